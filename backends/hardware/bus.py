@@ -1,0 +1,385 @@
+"""The servo bus: dynamixel-sdk over a serial port, with bounded retries and clear errors.
+
+One job: move bytes to and from named servos. It pings and identifies every expected servo,
+configures operating modes (EEPROM, so torque off first), reads Hardware Error Status, and
+does sync writes of goals and sync reads of present values. Every failed transaction is
+retried a bounded number of times (a sync read that fails once on a busy bus should not end
+a trial, one that keeps failing must), then raised as a `BusError` that names the port,
+the rate and the servo. `close()` disables torque on every servo that still answers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import dynamixel_sdk as dxl
+import serial
+
+from backends.base import BackendError
+from backends.hardware import control_table as ct
+
+log = logging.getLogger(__name__)
+
+SUPPORTED_BAUDS = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
+COMM_TIMEOUT_CODES = {dxl.COMM_RX_TIMEOUT, dxl.COMM_RX_FAIL}
+
+
+class BusError(BackendError):
+    """A servo bus failure, with one line that names the port, the rate or the servo."""
+
+
+class _Port(dxl.PortHandler):
+    """PortHandler whose packet timeout uses the adapter's real latency timer.
+
+    The SDK assumes 16 ms (the FTDI default), so a missing servo costs 34 ms; with the
+    latency timer set to 1 ms (as it should be for a U2D2) a timeout costs ~4 ms.
+    """
+
+    def __init__(self, port_name: str, latency_ms: float) -> None:
+        super().__init__(port_name)
+        self.latency_ms = latency_ms
+
+    def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 (SDK name)
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + self.latency_ms * 2.0 + 2.0
+
+
+def usb_latency_timer_ms(port: str) -> float | None:
+    """The FTDI latency timer of a /dev/ttyUSBn adapter, if Linux exposes it."""
+    name = Path(port).resolve().name
+    path = Path("/sys/bus/usb-serial/devices") / name / "latency_timer"
+    try:
+        return float(path.read_text().strip())
+    except (OSError, ValueError):
+        return None
+
+
+@dataclass(frozen=True)
+class ServoInfo:
+    dxl_id: int
+    name: str
+    model_number: int
+    firmware: int
+    position: int
+    temperature_c: int
+    voltage_v: float
+    hardware_error: int
+
+    @property
+    def model(self) -> str:
+        return ct.model_name(self.model_number)
+
+    @property
+    def error_text(self) -> str:
+        return ct.describe_hardware_error(self.hardware_error)
+
+
+class DynamixelBus:
+    """Servos by name on one port. `names` maps a joint name to its ID."""
+
+    def __init__(
+        self,
+        port: str,
+        names: Mapping[str, int],
+        baudrate: int = 1_000_000,
+        latency_ms: float | None = None,
+        retries: int = 3,
+        expected_model: int = ct.XM430_W350,
+    ) -> None:
+        self.port_name = port
+        self.baudrate = baudrate
+        self.names = dict(names)
+        self.ids = {v: k for k, v in self.names.items()}
+        self.retries = retries
+        self.expected_model = expected_model
+        if latency_ms is None:
+            latency_ms = usb_latency_timer_ms(port) or float(dxl.port_handler.LATENCY_TIMER)
+        self.latency_ms = latency_ms
+        self._port = _Port(port, latency_ms)
+        self._ph = dxl.PacketHandler(2.0)
+        self.is_open = False
+        self.alerts: set[int] = set()  # IDs whose status packets carried the alert bit
+
+    # -- connection --
+    @property
+    def where(self) -> str:
+        return f"{self.port_name} at {self.baudrate} bps"
+
+    def open(self) -> None:
+        if self.baudrate not in SUPPORTED_BAUDS:
+            rates = ", ".join(str(b) for b in SUPPORTED_BAUDS)
+            raise BusError(f"baud rate {self.baudrate} is not one a Dynamixel supports ({rates})")
+        try:
+            ok = self._port.openPort() and self._port.setBaudRate(self.baudrate)
+        except (serial.SerialException, OSError) as exc:
+            reason = getattr(exc, "strerror", None) or str(exc)
+            raise BusError(f"cannot open serial port {self.port_name}: {reason}") from None
+        if not ok:
+            raise BusError(f"cannot set {self.port_name} to {self.baudrate} bps")
+        self.is_open = True
+        if self.latency_ms > 4:
+            log.warning(
+                "%s: latency timer %.0f ms; set it to 1 ms for steady timing",
+                self.port_name,
+                self.latency_ms,
+            )
+
+    def close(self, torque_off: bool = True) -> list[int]:
+        """Disable torque where possible, close the port; return the IDs that did not answer."""
+        failed: list[int] = []
+        if self.is_open:
+            if torque_off:
+                failed = self.torque_off_all()
+            with contextlib.suppress(Exception):
+                self._port.closePort()
+            self.is_open = False
+        return failed
+
+    def __enter__(self) -> DynamixelBus:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- transactions with retries --
+    def _check(self, result: int, error: int, what: str, dxl_id: int | None) -> None:
+        servo = f"servo ID {dxl_id} ({self.ids.get(dxl_id, '?')})" if dxl_id else "the servos"
+        if result != dxl.COMM_SUCCESS:
+            reason = "no answer" if result in COMM_TIMEOUT_CODES else self._ph.getTxRxResult(result)
+            reason = reason.replace("[TxRxResult] ", "")
+            raise BusError(f"{what}: {servo} on {self.where}: {reason}")
+        if error & 0x7F:
+            reason = self._ph.getRxPacketError(error & 0x7F).replace("[RxPacketError] ", "")
+            raise BusError(f"{what}: {servo} on {self.where} refused: {reason}")
+
+    def _retry(self, fn, what: str, dxl_id: int | None):  # type: ignore[no-untyped-def]
+        last: BusError | None = None
+        for attempt in range(self.retries + 1):
+            try:
+                value, result, error = fn()
+            except (serial.SerialException, OSError) as exc:
+                raise BusError(f"{what}: {self.port_name} failed: {exc}") from None
+            try:
+                self._check(result, error, what, dxl_id)
+                if error & 0x80 and dxl_id is not None:
+                    self.alerts.add(dxl_id)  # a hardware error: the caller reads which
+                return value
+            except BusError as exc:
+                last = exc
+                if error & 0x7F:  # the servo understood and refused: retrying will not help
+                    break
+                log.debug("%s (attempt %d)", exc, attempt + 1)
+        assert last is not None
+        raise last
+
+    def ping(self, dxl_id: int) -> int:
+        """Model number of the servo, or BusError if it does not answer."""
+        return self._retry(lambda: self._ph.ping(self._port, dxl_id), "ping", dxl_id)
+
+    def try_ping(self, dxl_id: int) -> int | None:
+        try:
+            return self.ping(dxl_id)
+        except BusError:
+            return None
+
+    def read(self, dxl_id: int, reg: ct.Register) -> int:
+        fn = {1: self._ph.read1ByteTxRx, 2: self._ph.read2ByteTxRx, 4: self._ph.read4ByteTxRx}
+        raw = self._retry(
+            lambda: fn[reg.size](self._port, dxl_id, reg.address),
+            f"read address {reg.address}",
+            dxl_id,
+        )
+        return int(raw)
+
+    def write(self, dxl_id: int, reg: ct.Register, value: int) -> None:
+        fn = {1: self._ph.write1ByteTxRx, 2: self._ph.write2ByteTxRx, 4: self._ph.write4ByteTxRx}
+        value = ct.to_unsigned(int(value), reg.size)
+
+        def once():  # type: ignore[no-untyped-def]
+            result, error = fn[reg.size](self._port, dxl_id, reg.address, value)
+            return None, result, error
+
+        self._retry(once, f"write address {reg.address}", dxl_id)
+
+    def sync_write(self, reg: ct.Register, values: Mapping[int, int]) -> None:
+        """One packet for all servos; sync write has no status, so it cannot be confirmed."""
+        group = dxl.GroupSyncWrite(self._port, self._ph, reg.address, reg.size)
+        for dxl_id, value in values.items():
+            group.addParam(
+                dxl_id, ct.to_unsigned(int(value), reg.size).to_bytes(reg.size, "little")
+            )
+
+        def once():  # type: ignore[no-untyped-def]
+            return None, group.txPacket(), 0
+
+        self._retry(once, f"sync write address {reg.address}", None)
+
+    def sync_read(
+        self, regs: Iterable[ct.Register], ids: Iterable[int]
+    ) -> dict[int, dict[ct.Register, int]]:
+        """Read a contiguous span covering `regs` from every servo in one transaction.
+
+        Values come back signed where the register is (current, velocity, position).
+        """
+        regs = list(regs)
+        ids = list(ids)
+        start = min(r.address for r in regs)
+        length = max(r.address + r.size for r in regs) - start
+        group = dxl.GroupSyncRead(self._port, self._ph, start, length)
+        for dxl_id in ids:
+            group.addParam(dxl_id)
+        missing: list[int] = []
+
+        def once():  # type: ignore[no-untyped-def]
+            result = group.txRxPacket()
+            missing[:] = [i for i in ids if not group.isAvailable(i, start, length)]
+            return None, result, 0
+
+        try:
+            self._retry(once, f"sync read address {start}", None)
+        except BusError as exc:
+            who = ", ".join(f"ID {i} ({self.ids.get(i, '?')})" for i in missing) or "the servos"
+            raise BusError(f"sync read address {start}: {who} on {self.where}: no answer") from exc
+        signed = {
+            ct.PRESENT_CURRENT,
+            ct.PRESENT_VELOCITY,
+            ct.PRESENT_POSITION,
+            ct.GOAL_POSITION,
+            ct.GOAL_CURRENT,
+        }
+        out: dict[int, dict[ct.Register, int]] = {}
+        for dxl_id in ids:
+            row = {}
+            for reg in regs:
+                raw = group.getData(dxl_id, reg.address, reg.size)
+                row[reg] = ct.to_signed(raw, reg.size) if reg in signed else raw
+            out[dxl_id] = row
+        return out
+
+    # -- servo-level verbs --
+    def identify(self) -> tuple[list[ServoInfo], list[int]]:
+        """Ping every expected servo and read what `hw check` shows: (found, missing IDs)."""
+        found, missing = [], []
+        for name, dxl_id in self.names.items():
+            model = self.try_ping(dxl_id)
+            if model is None:
+                missing.append(dxl_id)
+                continue
+            found.append(
+                ServoInfo(
+                    dxl_id=dxl_id,
+                    name=name,
+                    model_number=model,
+                    firmware=self.read(dxl_id, ct.FIRMWARE_VERSION),
+                    position=ct.to_signed(self.read(dxl_id, ct.PRESENT_POSITION), 4),
+                    temperature_c=self.read(dxl_id, ct.PRESENT_TEMPERATURE),
+                    voltage_v=self.read(dxl_id, ct.PRESENT_INPUT_VOLTAGE) * ct.VOLT_PER_UNIT,
+                    hardware_error=self.read(dxl_id, ct.HARDWARE_ERROR_STATUS),
+                )
+            )
+        return found, missing
+
+    def require_all(self) -> list[ServoInfo]:
+        """Identify, and raise one clear line for the first missing or foreign servo."""
+        found, missing = self.identify()
+        if missing and not found:
+            raise BusError(self.explain_silence())
+        if missing:
+            names = ", ".join(f"ID {i} ({self.ids[i]})" for i in missing)
+            raise BusError(f"servo {names} did not answer on {self.where}")
+        for info in found:
+            if info.model_number != self.expected_model:
+                raise BusError(
+                    f"servo ID {info.dxl_id} ({info.name}) on {self.port_name} is a {info.model}, "
+                    f"expected {ct.model_name(self.expected_model)} ({self.expected_model})"
+                )
+            if info.hardware_error:
+                raise BusError(
+                    f"servo ID {info.dxl_id} ({info.name}) on {self.port_name} reports a "
+                    f"hardware error: {info.error_text} (power-cycle or reboot it)"
+                )
+        return found
+
+    def explain_silence(self) -> str:
+        """Nothing answered: say so, and say at which rate the servos do answer, if any."""
+        here = self.baudrate
+        first = next(iter(self.names.values()))
+        for rate in SUPPORTED_BAUDS:
+            if rate == here:
+                continue
+            try:
+                self._port.setBaudRate(rate)
+                if self._ph.ping(self._port, first)[1] == dxl.COMM_SUCCESS:
+                    return (
+                        f"no servo answered on {self.port_name} at {here} bps; "
+                        f"they answer at {rate} bps (use --baud {rate})"
+                    )
+            except (serial.SerialException, OSError):
+                break
+            finally:
+                with contextlib.suppress(Exception):
+                    self._port.setBaudRate(here)
+        return f"no servo answered on {self.port_name} at {here} bps (power, cable, IDs?)"
+
+    def hardware_errors(self, ids: Iterable[int] | None = None) -> dict[int, int]:
+        """Hardware Error Status of each servo that reports one (non-zero)."""
+        ids = list(self.names.values()) if ids is None else list(ids)
+        rows = self.sync_read([ct.HARDWARE_ERROR_STATUS], ids)
+        return {
+            i: r[ct.HARDWARE_ERROR_STATUS] for i, r in rows.items() if r[ct.HARDWARE_ERROR_STATUS]
+        }
+
+    def set_torque(self, ids: Iterable[int], on: bool) -> None:
+        for dxl_id in ids:
+            self.write(dxl_id, ct.TORQUE_ENABLE, 1 if on else 0)
+
+    def torque_off_all(self) -> list[int]:
+        """Torque off on every servo, each on its own (one dead servo must not spare the others).
+
+        Returns the IDs that could not be reached.
+        """
+        failed = []
+        for dxl_id in self.names.values():
+            try:
+                self.write(dxl_id, ct.TORQUE_ENABLE, 0)
+            except BusError:
+                failed.append(dxl_id)
+        if failed:
+            log.error("torque off failed on %s (%s)", failed, self.where)
+        return failed
+
+    def write_eeprom(self, dxl_id: int, reg: ct.Register, value: int) -> None:
+        """EEPROM needs torque off; write only what differs (EEPROM wears)."""
+        if self.read(dxl_id, reg) == ct.to_unsigned(value, reg.size):
+            return
+        self.write(dxl_id, ct.TORQUE_ENABLE, 0)
+        self.write(dxl_id, reg, value)
+
+    def configure(
+        self,
+        modes: Mapping[int, int],
+        current_limits: Mapping[int, int] | None = None,
+        position_limits: Mapping[int, tuple[int, int]] | None = None,
+    ) -> None:
+        """Operating modes, current and position limits, all written with torque off."""
+        for dxl_id in modes:
+            self.write(dxl_id, ct.TORQUE_ENABLE, 0)
+        for dxl_id, mode in modes.items():
+            self.write_eeprom(dxl_id, ct.OPERATING_MODE, mode)
+        for dxl_id, limit in (current_limits or {}).items():
+            self.write_eeprom(dxl_id, ct.CURRENT_LIMIT, limit)
+        for dxl_id, (lo, hi) in (position_limits or {}).items():
+            self.write_eeprom(dxl_id, ct.MIN_POSITION_LIMIT, lo)
+            self.write_eeprom(dxl_id, ct.MAX_POSITION_LIMIT, hi)
+
+    def reboot(self, dxl_id: int) -> None:
+        def once():  # type: ignore[no-untyped-def]
+            result, error = self._ph.reboot(self._port, dxl_id)
+            return None, result, error
+
+        self._retry(once, "reboot", dxl_id)

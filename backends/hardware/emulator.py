@@ -1,0 +1,404 @@
+"""A Protocol 2.0 servo bus emulator on a pseudo-terminal, for tests without the robot.
+
+`ServoBusEmulator` owns the master side of `pty.openpty()` and answers, in a thread, the
+packets that the real dynamixel-sdk sends to the slave device path (`emulator.port`):
+ping, read, write, reboot, sync read and sync write, with CRC-16 and byte stuffing. Each
+servo has its own XM430-W350 control table (EEPROM write-protected while torque is on) and
+moves toward its goal at a velocity limit, so the positions that come back are realistic.
+In current-based position mode a servo can be given an obstacle (the object between the
+gripper's fingers): it stops there and its present current rises to the goal current.
+
+Faults to inject: `silence(ids)` (a servo that does not answer, or a daisy chain cut
+mid-trajectory), `corrupt_next(n)` (status packets with a broken CRC), `set_hardware_error`
+(Hardware Error Status bits, the alert bit in every status, and torque off as the firmware
+does), `after_packets(n, action)` (trigger any of these at a deterministic point) and
+`unplug()` (the USB adapter disappears: the pty master closes). The baud rate the host set
+on the slave is read back with termios: at any other rate than the servos' own, nothing
+answers, as on a real bus.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pty
+import select
+import termios
+import threading
+import time
+import tty
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+from backends.hardware import control_table as ct
+from backends.hardware import protocol as p
+
+# termios speed constants -> bits per second, for the rates dynamixel-sdk accepts
+_TERMIOS_BAUD = {
+    getattr(termios, f"B{rate}"): rate
+    for rate in (
+        9600,
+        19200,
+        38400,
+        57600,
+        115200,
+        230400,
+        460800,
+        500000,
+        576000,
+        921600,
+        1000000,
+        1152000,
+        2000000,
+        2500000,
+        3000000,
+        3500000,
+        4000000,
+    )
+    if hasattr(termios, f"B{rate}")
+}
+
+_READ_ONLY = {
+    ct.MODEL_NUMBER.address,
+    ct.MODEL_NUMBER.address + 1,
+    2,
+    3,
+    4,
+    5,
+    ct.FIRMWARE_VERSION.address,
+    ct.HARDWARE_ERROR_STATUS.address,
+}
+_READ_ONLY.update(range(120, ct.TABLE_SIZE))  # the present values and ticks
+
+
+@dataclass
+class EmulatedServo:
+    """One servo: its control table and a first-order motion toward the goal."""
+
+    dxl_id: int
+    model_number: int = ct.XM430_W350
+    firmware: int = 48
+    position: float = float(ct.CENTER_TICK)  # ticks, the true shaft position
+    max_speed_tick_s: float = 3000.0  # ~ 44 rpm, the XM430-W350's no-load speed at 12 V
+    obstacle_tick: float | None = None  # where an object stops the motion (current-based)
+    voltage_dv: int = 120
+    temperature_c: int = 31
+    table: bytearray = field(default_factory=lambda: bytearray(ct.TABLE_SIZE))
+    silent: bool = False
+    _last_update: float = field(default_factory=time.monotonic)
+
+    def __post_init__(self) -> None:
+        self.poke(ct.MODEL_NUMBER, self.model_number)
+        self.poke(ct.FIRMWARE_VERSION, self.firmware)
+        self.poke(ct.ID, self.dxl_id)
+        self.poke(ct.BAUD_RATE, 3)  # 1 Mbps, as the RX150 ships
+        self.poke(ct.OPERATING_MODE, ct.MODE_POSITION)
+        self.poke(ct.CURRENT_LIMIT, 1193)
+        self.poke(ct.MAX_POSITION_LIMIT, 4095)
+        self.poke(ct.MIN_POSITION_LIMIT, 0)
+        self.table[13] = 2  # protocol type
+        self.table[68] = 2  # status return level: answer everything
+        self.poke(ct.GOAL_POSITION, int(self.position))
+        self._refresh_present(0.0)
+
+    # -- raw table access (little endian) --
+    def peek(self, reg: ct.Register) -> int:
+        return int.from_bytes(self.table[reg.address : reg.address + reg.size], "little")
+
+    def poke(self, reg: ct.Register, value: int) -> None:
+        value = ct.to_unsigned(int(value), reg.size)
+        self.table[reg.address : reg.address + reg.size] = value.to_bytes(reg.size, "little")
+
+    @property
+    def torque(self) -> bool:
+        return self.table[ct.TORQUE_ENABLE.address] == 1
+
+    # -- physics --
+    def update(self, now: float | None = None) -> None:
+        now = time.monotonic() if now is None else now
+        dt = max(0.0, now - self._last_update)
+        self._last_update = now
+        velocity = 0.0
+        if self.torque:
+            goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
+            speed = self.max_speed_tick_s
+            profile = self.peek(ct.PROFILE_VELOCITY)
+            if profile:  # 0.229 rpm per unit
+                speed = min(speed, profile * ct.RPM_PER_VELOCITY_UNIT / 60 * ct.TICKS_PER_REV)
+            if self.obstacle_tick is not None and self.mode == ct.MODE_CURRENT_BASED_POSITION:
+                # the object blocks the motion where it lies between the shaft and the goal
+                lo, hi = sorted((self.position, goal))
+                if lo <= self.obstacle_tick <= hi:
+                    goal = self.obstacle_tick
+            step = max(-speed * dt, min(speed * dt, goal - self.position))
+            velocity = step / dt if dt > 0 else 0.0
+            self.position += step
+        self._refresh_present(velocity)
+
+    @property
+    def mode(self) -> int:
+        return self.table[ct.OPERATING_MODE.address]
+
+    @property
+    def pressing(self) -> bool:
+        """Stopped against the obstacle with the goal beyond it."""
+        if self.obstacle_tick is None or not self.torque:
+            return False
+        goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
+        at = abs(self.position - self.obstacle_tick) < 0.5
+        beyond = (goal - self.obstacle_tick) * (self.obstacle_tick - self.position + 1e-9) >= 0
+        return at and abs(goal - self.obstacle_tick) > 1 and beyond
+
+    def _refresh_present(self, velocity_tick_s: float) -> None:
+        self.poke(ct.PRESENT_POSITION, round(self.position))
+        rpm = velocity_tick_s / ct.TICKS_PER_REV * 60
+        self.poke(ct.PRESENT_VELOCITY, round(rpm / ct.RPM_PER_VELOCITY_UNIT))
+        current = 0
+        if self.torque:
+            current = round(velocity_tick_s / 100.0)  # a little current to move
+            if self.pressing:
+                goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
+                limit = min(self.peek(ct.GOAL_CURRENT), self.peek(ct.CURRENT_LIMIT))
+                current = limit if goal > self.position else -limit
+        self.poke(ct.PRESENT_CURRENT, current)
+        self.poke(ct.PRESENT_INPUT_VOLTAGE, self.voltage_dv)
+        self.poke(ct.PRESENT_TEMPERATURE, self.temperature_c)
+
+    # -- instructions --
+    def read(self, address: int, length: int) -> tuple[int, bytes]:
+        if address + length > ct.TABLE_SIZE or length == 0:
+            return p.ERR_ACCESS, b""
+        self.update()
+        return 0, bytes(self.table[address : address + length])
+
+    def write(self, address: int, data: bytes) -> int:
+        end = address + len(data)
+        if end > ct.TABLE_SIZE or not data:
+            return p.ERR_ACCESS
+        if any(a in _READ_ONLY for a in range(address, end)):
+            return p.ERR_ACCESS
+        if address < ct.EEPROM_END and self.torque:
+            return p.ERR_ACCESS  # EEPROM is locked while torque is on
+        self.update()
+        before = bytes(self.table)
+        self.table[address:end] = data
+        if self.mode not in ct.OPERATING_MODES:
+            self.table[:] = before
+            return p.ERR_DATA_RANGE
+        if address <= ct.TORQUE_ENABLE.address < end:
+            if self.table[ct.TORQUE_ENABLE.address] > 1:
+                self.table[:] = before
+                return p.ERR_DATA_RANGE
+            if self.torque and self.peek(ct.HARDWARE_ERROR_STATUS):
+                self.table[:] = before  # the firmware refuses torque until a reboot
+                return p.ERR_RESULT_FAIL
+            if self.torque and not before[ct.TORQUE_ENABLE.address]:
+                # torque on: the goal becomes the present position, as on the real servo
+                self.poke(ct.GOAL_POSITION, round(self.position))
+        if address < ct.GOAL_POSITION.address + 4 and end > ct.GOAL_POSITION.address:
+            goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
+            lo, hi = self.peek(ct.MIN_POSITION_LIMIT), self.peek(ct.MAX_POSITION_LIMIT)
+            if not lo <= goal <= hi:
+                self.table[:] = before
+                return p.ERR_DATA_LIMIT
+        return 0
+
+    def reboot(self) -> None:
+        self.poke(ct.HARDWARE_ERROR_STATUS, 0)
+        self.table[ct.TORQUE_ENABLE.address] = 0
+
+    @property
+    def status_error(self) -> int:
+        return p.ERR_ALERT if self.peek(ct.HARDWARE_ERROR_STATUS) else 0
+
+
+class ServoBusEmulator:
+    """Servos on a pseudo-terminal. Use as a context manager; `port` is the device path."""
+
+    def __init__(self, servos: Iterable[EmulatedServo], baudrate: int = 1_000_000) -> None:
+        self.servos: dict[int, EmulatedServo] = {s.dxl_id: s for s in servos}
+        self.baudrate = baudrate
+        self.master_fd, self._slave_fd = pty.openpty()
+        tty.setraw(self._slave_fd)  # no echo or line discipline before the SDK opens it
+        self.port = os.ttyname(self._slave_fd)
+        self.packets_seen = 0
+        self.log: list[p.Packet] = []
+        self._corrupt = 0
+        self._triggers: list[tuple[int, Callable[[], None]]] = []
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, name="dxl-emulator", daemon=True)
+        self._unplugged = False
+
+    # -- lifecycle --
+    def start(self) -> ServoBusEmulator:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2)
+        for fd in (self.master_fd, self._slave_fd):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+    def __enter__(self) -> ServoBusEmulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -- faults --
+    def silence(self, ids: Iterable[int], silent: bool = True) -> None:
+        with self._lock:
+            for i in ids:
+                self.servos[i].silent = silent
+
+    def corrupt_next(self, n: int) -> None:
+        """Break the CRC of the next `n` status packets."""
+        with self._lock:
+            self._corrupt = n
+
+    def set_hardware_error(self, dxl_id: int, bits: int) -> None:
+        with self._lock:
+            servo = self.servos[dxl_id]
+            servo.update()
+            servo.poke(ct.HARDWARE_ERROR_STATUS, bits)
+            servo.table[ct.TORQUE_ENABLE.address] = 0  # shutdown: the firmware drops torque
+
+    def after_packets(self, n: int, action: Callable[[], None]) -> None:
+        """Run `action` once the emulator has seen `n` more instruction packets."""
+        with self._lock:
+            self._triggers.append((self.packets_seen + n, action))
+
+    def unplug(self) -> None:
+        """The adapter disappears: later reads on the slave fail (EIO), as a pulled USB cable."""
+        with self._lock:
+            self._unplugged = True
+            with contextlib.suppress(OSError):
+                os.close(self.master_fd)
+
+    def torque_enabled(self) -> dict[int, int]:
+        with self._lock:
+            return {i: s.table[ct.TORQUE_ENABLE.address] for i, s in self.servos.items()}
+
+    # -- the serving thread --
+    def host_baudrate(self) -> int | None:
+        try:
+            speed = termios.tcgetattr(self._slave_fd)[5]
+        except termios.error:
+            return None
+        return _TERMIOS_BAUD.get(speed)
+
+    def _serve(self) -> None:
+        parser = p.PacketParser()
+        while not self._stop.is_set() and not self._unplugged:
+            try:
+                ready, _, _ = select.select([self.master_fd], [], [], 0.02)
+                if not ready:
+                    continue
+                data = os.read(self.master_fd, 4096)
+            except OSError:
+                return
+            host = self.host_baudrate()
+            if host is not None and host != self.baudrate:
+                continue  # framing errors on the servos' side: nothing is understood
+            for packet in parser.feed(data):
+                with self._lock:
+                    reply = self._handle(packet)
+                if reply:
+                    try:
+                        os.write(self.master_fd, reply)
+                    except OSError:
+                        return
+
+    def _handle(self, packet: p.Packet) -> bytes:
+        self.packets_seen += 1
+        self.log.append(packet)
+        if len(self.log) > 2000:
+            del self.log[:1000]
+        due = [t for t in self._triggers if t[0] <= self.packets_seen]
+        self._triggers = [t for t in self._triggers if t[0] > self.packets_seen]
+        for _, action in due:
+            action()
+        if self._unplugged:
+            return b""
+        replies = self._answer(packet)
+        out = bytearray()
+        for reply in replies:
+            if self._corrupt > 0:
+                self._corrupt -= 1
+                reply = reply[:-1] + bytes([reply[-1] ^ 0x5A])
+            out.extend(reply)
+        return bytes(out)
+
+    def _answer(self, packet: p.Packet) -> list[bytes]:
+        inst, params = packet.instruction, packet.params
+        if packet.dxl_id == p.BROADCAST_ID:
+            if not packet.crc_ok:
+                return []
+            if inst == p.INST_SYNC_WRITE:
+                self._sync_write(params)
+                return []
+            if inst == p.INST_SYNC_READ:
+                return self._sync_read(params)
+            if inst == p.INST_PING:
+                return [self._ping(s) for s in self._answering(self.servos)]
+            return []
+        servo = self.servos.get(packet.dxl_id)
+        if servo is None or servo.silent:
+            return []
+        if not packet.crc_ok:
+            return [p.build_status(servo.dxl_id, p.ERR_CRC | servo.status_error)]
+        if inst == p.INST_PING:
+            return [self._ping(servo)]
+        if inst == p.INST_READ and len(params) == 4:
+            address, length = (
+                int.from_bytes(params[:2], "little"),
+                int.from_bytes(params[2:], "little"),
+            )
+            err, data = servo.read(address, length)
+            return [p.build_status(servo.dxl_id, err | servo.status_error, data)]
+        if inst == p.INST_WRITE and len(params) > 2:
+            err = servo.write(int.from_bytes(params[:2], "little"), params[2:])
+            return [p.build_status(servo.dxl_id, err | servo.status_error)]
+        if inst == p.INST_REBOOT:
+            servo.reboot()
+            return [p.build_status(servo.dxl_id, 0)]
+        return [p.build_status(servo.dxl_id, p.ERR_INSTRUCTION | servo.status_error)]
+
+    def _answering(self, ids: Iterable[int]) -> list[EmulatedServo]:
+        return [self.servos[i] for i in ids if i in self.servos and not self.servos[i].silent]
+
+    @staticmethod
+    def _ping(servo: EmulatedServo) -> bytes:
+        params = servo.model_number.to_bytes(2, "little") + bytes([servo.firmware])
+        return p.build_status(servo.dxl_id, servo.status_error, params)
+
+    def _sync_read(self, params: bytes) -> list[bytes]:
+        address, length = (
+            int.from_bytes(params[:2], "little"),
+            int.from_bytes(params[2:4], "little"),
+        )
+        replies = []
+        for servo in self._answering(params[4:]):
+            err, data = servo.read(address, length)
+            replies.append(p.build_status(servo.dxl_id, err | servo.status_error, data))
+        return replies
+
+    def _sync_write(self, params: bytes) -> None:
+        address, length = (
+            int.from_bytes(params[:2], "little"),
+            int.from_bytes(params[2:4], "little"),
+        )
+        body = params[4:]
+        for k in range(0, len(body) - length, length + 1):
+            servo = self.servos.get(body[k])
+            if servo is not None and not servo.silent:
+                servo.write(address, body[k + 1 : k + 1 + length])
+
+
+def rx150_servos(model_number: int = ct.XM430_W350) -> list[EmulatedServo]:
+    """The six servos of the ReactorX-150, IDs 1-6, all at their centre tick."""
+    return [EmulatedServo(dxl_id=i, model_number=model_number) for i in range(1, 7)]
