@@ -1,0 +1,147 @@
+"""From a wrist Trajectory to servo goals, checked against every limit before anything moves.
+
+`plan` maps each sample's (wrist_z, wrist_angle) to the grasp point (x_home, z_home +
+wrist_z) and the gripper pitch (pitch_home + swing_sign * wrist_angle), solves the planar
+IK for shoulder, elbow and wrist_angle (waist and wrist_rotate hold their home values),
+maps gripper width to ticks and force to Goal Current, and refuses the whole trajectory
+(`LimitError`, nothing sent) if any sample leaves the calibrated joint limits, the
+gripper's width range, its current limit, or the arm's reach, or if a step would need a
+joint faster than `max_joint_speed_rad_s`.
+
+`swing_sign` = +1 makes a positive trajectory angle pitch the gripper up, which swings a
+hanging object forward, away from the arm (the other way it would hit the forearm).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from backends.base import BackendError, Trajectory
+from backends.hardware.calibration import ARM_JOINTS, JOINT_IDS, Calibration
+from backends.hardware.kinematics import ArmGeometry, ReachError
+
+
+class LimitError(BackendError):
+    """A command outside the joint, gripper or speed limits; refused before it is sent."""
+
+
+@dataclass(frozen=True)
+class HomePose:
+    """Where the wrist trajectory's zero is: grasp point and pitch in the arm's plane."""
+
+    x_m: float = 0.30
+    z_m: float = 0.20
+    pitch_rad: float = 0.0
+    waist_rad: float = 0.0
+    wrist_rotate_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class JointPlan:
+    rate_hz: float
+    joints_rad: dict[str, np.ndarray]  # arm joint -> (N,)
+    goal_ticks: dict[int, np.ndarray]  # servo ID -> (N,) Goal Position, gripper included
+    gripper_current: np.ndarray  # (N,) Goal Current units
+    tactile_at: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.gripper_current)
+
+
+def joint_angles(
+    wrist_z: np.ndarray,
+    wrist_angle: np.ndarray,
+    home: HomePose,
+    geometry: ArmGeometry,
+    swing_sign: int = 1,
+) -> dict[str, np.ndarray]:
+    """Arm joint angles (rad) for wrist heights (m, from home) and angles (rad)."""
+    n = len(wrist_z)
+    x = np.full(n, home.x_m)
+    z = home.z_m + np.asarray(wrist_z, dtype=float)
+    pitch = home.pitch_rad + swing_sign * np.asarray(wrist_angle, dtype=float)
+    try:
+        q1, q2, q3 = geometry.inverse(x, z, pitch)
+    except ReachError as exc:
+        raise LimitError(str(exc)) from None
+    return {
+        "waist": np.full(n, home.waist_rad),
+        "shoulder": np.asarray(q1),
+        "elbow": np.asarray(q2),
+        "wrist_angle": np.asarray(q3),
+        "wrist_rotate": np.full(n, home.wrist_rotate_rad),
+    }
+
+
+def check_joint_limits(joints: dict[str, np.ndarray], cal: Calibration) -> None:
+    for name in ARM_JOINTS:
+        q = joints[name]
+        c = cal.joint(name)
+        bad = np.flatnonzero((q < c.min_rad - 1e-9) | (q > c.max_rad + 1e-9))
+        if len(bad):
+            k = int(bad[0])
+            raise LimitError(
+                f"{name} (ID {JOINT_IDS[name]}) would reach {math.degrees(q[k]):.1f} deg at "
+                f"sample {k}, outside its limits [{math.degrees(c.min_rad):.1f}, "
+                f"{math.degrees(c.max_rad):.1f}] deg; nothing was sent"
+            )
+
+
+def check_gripper(width_m: np.ndarray, force_n: np.ndarray, cal: Calibration) -> None:
+    g = cal.gripper
+    width_m, force_n = np.asarray(width_m, float), np.asarray(force_n, float)
+    bad = np.flatnonzero((width_m < g.closed_width_m - 1e-9) | (width_m > g.open_width_m + 1e-9))
+    if len(bad):
+        raise LimitError(
+            f"gripper width {width_m[bad[0]] * 1e3:.1f} mm at sample {bad[0]} is outside "
+            f"{g.closed_width_m * 1e3:.0f}-{g.open_width_m * 1e3:.0f} mm; nothing was sent"
+        )
+    bad = np.flatnonzero((force_n < 0) | (force_n > g.max_force_n + 1e-9))
+    if len(bad):
+        raise LimitError(
+            f"gripper force {force_n[bad[0]]:.1f} N at sample {bad[0]} is outside 0-"
+            f"{g.max_force_n:.1f} N (current limit {g.current_limit_a:.2f} A); nothing was sent"
+        )
+
+
+def plan(
+    traj: Trajectory,
+    cal: Calibration,
+    home: HomePose,
+    geometry: ArmGeometry | None = None,
+    swing_sign: int = 1,
+    max_joint_speed_rad_s: float = 4.0,
+) -> JointPlan:
+    """Servo goals for a whole trajectory, or LimitError before anything moves."""
+    if traj.rate_hz <= 0 or not math.isfinite(traj.rate_hz):
+        raise LimitError(f"trajectory rate {traj.rate_hz} Hz must be positive")
+    arrays = (traj.wrist_z, traj.wrist_angle, traj.gripper_width, traj.gripper_force)
+    if any(not np.all(np.isfinite(a)) for a in arrays):
+        raise LimitError("trajectory has NaN or infinite samples; nothing was sent")
+    geometry = geometry or ArmGeometry()
+    joints = joint_angles(traj.wrist_z, traj.wrist_angle, home, geometry, swing_sign)
+    check_joint_limits(joints, cal)
+    check_gripper(traj.gripper_width, traj.gripper_force, cal)
+    for name, q in joints.items():
+        if len(q) > 1:
+            speed = np.abs(np.diff(q)) * traj.rate_hz
+            if speed.max() > max_joint_speed_rad_s:
+                k = int(np.argmax(speed))
+                raise LimitError(
+                    f"{name} would turn at {speed[k]:.1f} rad/s at sample {k}, over the "
+                    f"{max_joint_speed_rad_s:.1f} rad/s allowed; nothing was sent"
+                )
+    goals = {
+        JOINT_IDS[name]: np.array([cal.joint(name).to_tick(v) for v in q], dtype=np.int64)
+        for name, q in joints.items()
+    }
+    g = cal.gripper
+    goals[JOINT_IDS["gripper"]] = np.array(
+        [g.width_to_tick(w) for w in traj.gripper_width], dtype=np.int64
+    )
+    current = np.array([g.force_to_current_units(f) for f in traj.gripper_force], np.int64)
+    return JointPlan(traj.rate_hz, joints, goals, current, np.asarray(traj.tactile_at))
