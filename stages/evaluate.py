@@ -1,0 +1,106 @@
+"""Metrics of the paper's Tables I and II, the noise floor, and PCA of embeddings (numpy only)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stages.models import PROPERTIES
+
+
+def mae(pred: np.ndarray, true: np.ndarray) -> float:
+    """Mean absolute error (degrees for angles)."""
+    pred, true = np.asarray(pred, np.float64), np.asarray(true, np.float64)
+    if pred.shape != true.shape or pred.size == 0:
+        raise ValueError(f"mae needs two equal, non-empty shapes, got {pred.shape} {true.shape}")
+    return float(np.mean(np.abs(pred - true)))
+
+
+def random_angles(n: int, train_angles: np.ndarray, seed: int) -> np.ndarray:
+    """The Random baseline: uniform over the range of final angles seen in training."""
+    lo, hi = float(np.min(train_angles)), float(np.max(train_angles))
+    return np.random.default_rng(seed).uniform(lo, hi, size=n)
+
+
+def friction_accuracy(pred: np.ndarray, true: np.ndarray) -> float:
+    return float(np.mean(np.asarray(pred) == np.asarray(true)))
+
+
+def property_errors(
+    pred: np.ndarray, true: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> dict[str, float]:
+    """Mean absolute error of each property on the 0-1 scale given by `lo` and `hi`."""
+    span = np.maximum(np.asarray(hi) - np.asarray(lo), 1e-12)
+    err = np.abs(np.asarray(pred) - np.asarray(true)) / span
+    return {name: float(err[:, i].mean()) for i, name in enumerate(PROPERTIES)}
+
+
+def random_properties(
+    true: np.ndarray, lo: np.ndarray, hi: np.ndarray, n_classes: int, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The Random row of Table II: uniform properties within [lo, hi], uniform friction class."""
+    rng = np.random.default_rng(seed)
+    props = rng.uniform(lo, hi, size=true.shape)
+    return props, rng.integers(0, n_classes, size=len(true))
+
+
+# Kernel widths tried per object, as fractions of its width range: narrow enough to follow a
+# steep rise of the angle, wide enough to average the repetition noise away.
+BANDWIDTHS = (0.02, 0.035, 0.05, 0.08, 0.12, 0.2, 0.35, 0.6, 1.0)
+
+
+def _loo_local_linear(w: np.ndarray, y: np.ndarray, h: float) -> np.ndarray:
+    """Leave-one-out local-linear (Gaussian kernel) estimate of y at every w."""
+    d = w[None, :] - w[:, None]  # d[i, j] = w_j - w_i
+    k = np.exp(-0.5 * (d / h) ** 2)
+    np.fill_diagonal(k, 0.0)  # leave trial i out of its own estimate
+    s0, s1, s2 = k.sum(1), (k * d).sum(1), (k * d * d).sum(1)
+    t0, t1 = k @ y, (k * d) @ y
+    det = s0 * s2 - s1 * s1
+    safe = det > 1e-9 * np.maximum(s0 * s2, 1e-300)
+    nw = np.divide(t0, s0, out=np.full_like(t0, y.mean()), where=s0 > 1e-300)
+    return np.where(safe, (s2 * t0 - s1 * t1) / np.where(safe, det, 1.0), nw)
+
+
+def object_curve_loo(w: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """LOO predictions of one object's angles from its other trials (bandwidth by LOO MAE)."""
+    w, y = np.asarray(w, np.float64), np.asarray(y, np.float64)
+    if len(w) < 2:
+        raise ValueError("an object needs two trials for a leave-one-out curve")
+    span = np.ptp(w)
+    if span == 0:
+        return (y.sum() - y) / (len(y) - 1)
+    fits = [_loo_local_linear(w, y, f * span) for f in BANDWIDTHS]
+    return min(fits, key=lambda p: float(np.mean(np.abs(p - y))))
+
+
+def noise_floor(
+    object_ids: np.ndarray,
+    widths: np.ndarray,
+    angles: np.ndarray,
+    test: np.ndarray,
+) -> tuple[float, np.ndarray]:
+    """Error of an oracle that knows each object's mean final angle at every width.
+
+    Per object, a local-linear smooth of angle on width, fitted to all the object's other
+    trials (leave-one-out), so it never sees the repetition noise of the trial it predicts.
+    Its one bandwidth is chosen per object by the same leave-one-out error over the object's
+    trials (one parameter per ~50 trials: little optimism). Returns (MAE, oracle predictions)
+    for the `test` rows (indices or a mask).
+    """
+    test = np.flatnonzero(test) if np.asarray(test).dtype == bool else np.asarray(test)
+    oracle = np.empty(len(angles))
+    for obj in set(np.asarray(object_ids)[test].tolist()):
+        rows = np.flatnonzero(object_ids == obj)
+        oracle[rows] = object_curve_loo(widths[rows], angles[rows])
+    return mae(oracle[test], angles[test]), oracle[test]
+
+
+def pca(x: np.ndarray, k: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Project rows of `x` on their first `k` principal axes: (scores (N, k), explained ratio)."""
+    x = np.asarray(x, np.float64)
+    centred = x - x.mean(0)
+    _, s, vt = np.linalg.svd(centred, full_matrices=False)
+    k = min(k, vt.shape[0])
+    var = s**2
+    ratio = var[:k] / var.sum() if var.sum() > 0 else np.zeros(k)
+    return centred @ vt[:k].T, ratio

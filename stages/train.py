@@ -1,0 +1,412 @@
+"""Training of the swing-angle predictor and of the property networks, on numpy arrays.
+
+Everything here is deterministic for a given `TrainSettings.seed`: torch is seeded, batches
+are drawn from a seeded generator and deterministic algorithms are switched on while fitting.
+Normalisation statistics come from the training arrays only and travel with the model.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+from torch import nn
+from torch.nn import functional as F
+
+from stages.models import (
+    FRICTIONS,
+    PROPERTIES,
+    Dims,
+    DisentangleHead,
+    PropertyNet,
+    SwingNet,
+    build_model,
+    uses_shake,
+    uses_tilt,
+)
+
+EpochCallback = Callable[[int, float, float], None]
+
+
+class TrainSettings(BaseModel):
+    """The `[train]` table of a recipe. Defaults fit a paper-scale run in ~3 min on 2 cores."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    seed: int = 0
+    lr: float = Field(1e-3, gt=0)
+    weight_decay: float = Field(1e-4, ge=0)
+    epochs: int = Field(40, ge=1)
+    batch_size: int = Field(64, ge=1)
+    patience: int = Field(8, ge=1, description="epochs without a better val loss before stopping")
+    val_fraction: float = Field(0.1, gt=0, lt=1)
+    loss: Literal["huber", "mse", "l1"] = "huber"
+    huber_beta: float = Field(0.1, gt=0, description="on the standardised angle")
+    conv_channels: tuple[int, int, int] = (16, 32, 32)
+    tilt_dim: int = Field(40, ge=1)
+    frame_dim: int = Field(40, ge=1, description="per shake frame; the LSTM's (h, c) is twice it")
+    fusion_dim: int = Field(32, ge=1, description="size of the physical embedding")
+    fusion_hidden: int = Field(64, ge=1)
+    predictor_hidden: int = Field(64, ge=1)
+    head_hidden: int = Field(64, ge=1, description="disentangle MLP (Table II)")
+    head_epochs: int = Field(300, ge=1)
+    head_lr: float = Field(3e-3, gt=0)
+    dropout: float = Field(0.1, ge=0, lt=1)
+
+    def dims(self) -> Dims:
+        return Dims(
+            conv_channels=tuple(self.conv_channels),
+            tilt_dim=self.tilt_dim,
+            frame_dim=self.frame_dim,
+            fusion_dim=self.fusion_dim,
+            fusion_hidden=self.fusion_hidden,
+            predictor_hidden=self.predictor_hidden,
+            head_hidden=self.head_hidden,
+            dropout=self.dropout,
+        )
+
+
+@dataclass
+class Arrays:
+    """Trials as plain arrays; `friction` holds indices into `stages.models.FRICTIONS`."""
+
+    tilt: np.ndarray  # (N, 3, 12, 14, 2): fields at 0, 20, 45 degrees
+    shake: np.ndarray  # (N, T, 12, 14, 2)
+    width_mm: np.ndarray  # (N,)
+    angle_deg: np.ndarray  # (N,)
+    friction: np.ndarray  # (N,) int
+    props: np.ndarray  # (N, 3): mass kg, com m, moi kg m^2
+
+    def __len__(self) -> int:
+        return len(self.width_mm)
+
+    def take(self, idx: np.ndarray) -> Arrays:
+        return Arrays(*(getattr(self, f)[idx] for f in self.__dataclass_fields__))
+
+
+@dataclass
+class Stats:
+    """Normalisation statistics of the training arrays, JSON-serialisable via `to_dict`."""
+
+    tilt_mean: list[float]
+    tilt_std: list[float]
+    shake_mean: list[float]
+    shake_std: list[float]
+    width_mean: float
+    width_std: float
+    angle_mean: float
+    angle_std: float
+    props_mean: list[float]
+    props_std: list[float]
+    props_min: list[float]
+    props_max: list[float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Stats:
+        return cls(**d)
+
+
+def _std(x: np.ndarray, axis: Any) -> np.ndarray:
+    # A floor keeps constant inputs (a dead marker channel, one width) from dividing by zero.
+    return np.maximum(x.std(axis=axis, dtype=np.float64), 1e-6)
+
+
+def tilt_channels(tilt: np.ndarray) -> np.ndarray:
+    """(N, 3, H, W, 2) -> (N, 4, H, W): 20 and 45 degree fields referenced to 0 degrees."""
+    diff = tilt[:, 1:] - tilt[:, :1]
+    n, a, h, w, c = diff.shape
+    return np.ascontiguousarray(diff.transpose(0, 1, 4, 2, 3)).reshape(n, a * c, h, w)
+
+
+def shake_channels(shake: np.ndarray) -> np.ndarray:
+    """(N, T, H, W, 2) -> (N, T, 2, H, W)."""
+    return np.ascontiguousarray(shake.transpose(0, 1, 4, 2, 3))
+
+
+def compute_stats(a: Arrays) -> Stats:
+    t = tilt_channels(a.tilt)
+    # Shake statistics from a strided subsample of trials: exact enough, and cheap.
+    s = a.shake[:: max(1, len(a) // 256)]
+    return Stats(
+        tilt_mean=t.mean(axis=(0, 2, 3), dtype=np.float64).tolist(),
+        tilt_std=_std(t, (0, 2, 3)).tolist(),
+        shake_mean=s.mean(axis=(0, 1, 2, 3), dtype=np.float64).tolist(),
+        shake_std=_std(s, (0, 1, 2, 3)).tolist(),
+        width_mean=float(a.width_mm.mean()),
+        width_std=float(_std(a.width_mm, None)),
+        angle_mean=float(a.angle_deg.mean()),
+        angle_std=float(_std(a.angle_deg, None)),
+        props_mean=a.props.mean(axis=0).tolist(),
+        props_std=_std(a.props, 0).tolist(),
+        props_min=a.props.min(axis=0).tolist(),
+        props_max=a.props.max(axis=0).tolist(),
+    )
+
+
+def props01(props: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Scale each property to 0-1 by the given min and max (the paper's Table II scale)."""
+    return (props - lo) / np.maximum(hi - lo, 1e-12)
+
+
+def to_tensors(a: Arrays, stats: Stats, variant: str) -> dict[str, torch.Tensor]:
+    """The model inputs and targets of `variant`, normalised, as float32 tensors (built once)."""
+    f32 = np.float32
+    out: dict[str, torch.Tensor] = {
+        "width": torch.from_numpy(
+            ((a.width_mm - stats.width_mean) / stats.width_std).astype(f32)[:, None]
+        ),
+        "angle": torch.from_numpy(((a.angle_deg - stats.angle_mean) / stats.angle_std).astype(f32)),
+        "friction": torch.from_numpy(a.friction.astype(np.int64)),
+        "props01": torch.from_numpy(
+            props01(a.props, np.array(stats.props_min), np.array(stats.props_max)).astype(f32)
+        ),
+    }
+    if uses_tilt(variant):
+        t = tilt_channels(a.tilt)
+        t = (t - np.array(stats.tilt_mean, f32)[:, None, None]) / np.array(stats.tilt_std, f32)[
+            :, None, None
+        ]
+        out["tilt"] = torch.from_numpy(t.astype(f32, copy=False))
+    if uses_shake(variant):
+        s = shake_channels(a.shake)
+        s -= np.array(stats.shake_mean, f32)[:, None, None]
+        s /= np.array(stats.shake_std, f32)[:, None, None]
+        out["shake"] = torch.from_numpy(s)
+    if variant == "pp":
+        onehot = np.eye(len(FRICTIONS), dtype=f32)[a.friction]
+        z = (a.props - np.array(stats.props_mean)) / np.array(stats.props_std)
+        out["pp"] = torch.from_numpy(np.concatenate([onehot, z.astype(f32)], axis=1))
+    return out
+
+
+def _batch(t: dict[str, torch.Tensor], idx: torch.Tensor) -> dict[str, torch.Tensor]:
+    return {k: v[idx] for k, v in t.items()}
+
+
+@contextlib.contextmanager
+def deterministic(seed: int) -> Iterator[torch.Generator]:
+    """Seed torch and turn on deterministic kernels for the block; restore the flag after."""
+    was = torch.are_deterministic_algorithms_enabled()
+    torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True)
+    try:
+        yield torch.Generator().manual_seed(seed)
+    finally:
+        torch.use_deterministic_algorithms(was)
+
+
+def _loss(model: nn.Module, b: dict[str, torch.Tensor], settings: TrainSettings) -> torch.Tensor:
+    if isinstance(model, PropertyNet):
+        props, logits = model(b)
+        return F.mse_loss(props, b["props01"]) + F.cross_entropy(logits, b["friction"])
+    pred = model(b)
+    if settings.loss == "mse":
+        return F.mse_loss(pred, b["angle"])
+    if settings.loss == "l1":
+        return F.l1_loss(pred, b["angle"])
+    return F.smooth_l1_loss(pred, b["angle"], beta=settings.huber_beta)
+
+
+@torch.no_grad()
+def _mean_loss(model: nn.Module, t: dict[str, torch.Tensor], settings: TrainSettings) -> float:
+    n = len(t["width"])
+    total = 0.0
+    for start in range(0, n, 256):
+        idx = torch.arange(start, min(n, start + 256))
+        total += float(_loss(model, _batch(t, idx), settings)) * len(idx)
+    return total / max(n, 1)
+
+
+@dataclass
+class FitResult:
+    model: SwingNet | PropertyNet
+    stats: Stats
+    history: list[dict[str, float]] = field(default_factory=list)
+    best_epoch: int = 0
+    best_val_loss: float = float("inf")
+    seconds: float = 0.0
+    stopped_early: bool = False
+
+
+def fit(
+    variant: str,
+    train: Arrays,
+    val: Arrays,
+    settings: TrainSettings,
+    on_epoch: EpochCallback | None = None,
+) -> FitResult:
+    """Train `variant` with early stopping on `val`; returns the best-on-val weights.
+
+    `on_epoch(epoch, train_loss, val_loss)` runs after every epoch (epochs count from 1); it
+    may raise (an Optuna pruner does) to abandon the run.
+    """
+    if len(train) == 0 or len(val) == 0:
+        raise ValueError("fit needs at least one training and one validation trial")
+    start = time.perf_counter()
+    stats = compute_stats(train)
+    tr, va = to_tensors(train, stats, variant), to_tensors(val, stats, variant)
+    with deterministic(settings.seed) as gen:
+        model = build_model(variant, settings.dims())
+        opt = torch.optim.AdamW(
+            model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay
+        )
+        result = FitResult(model, stats)
+        best_state = copy.deepcopy(model.state_dict())
+        n = len(train)
+        for epoch in range(1, settings.epochs + 1):
+            model.train()
+            perm = torch.randperm(n, generator=gen)
+            total = 0.0
+            for s in range(0, n, settings.batch_size):
+                idx = perm[s : s + settings.batch_size]
+                loss = _loss(model, _batch(tr, idx), settings)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += loss.item() * len(idx)
+            model.eval()
+            train_loss, val_loss = total / n, _mean_loss(model, va, settings)
+            result.history.append(
+                {
+                    "epoch": epoch,
+                    "train_loss": train_loss,
+                    "val_loss": val_loss,
+                    "seconds": time.perf_counter() - start,
+                }
+            )
+            if val_loss < result.best_val_loss:
+                result.best_val_loss, result.best_epoch = val_loss, epoch
+                best_state = copy.deepcopy(model.state_dict())
+            if on_epoch is not None:
+                on_epoch(epoch, train_loss, val_loss)
+            if epoch - result.best_epoch >= settings.patience:
+                result.stopped_early = True
+                break
+        model.load_state_dict(best_state)
+        model.eval()
+    result.seconds = time.perf_counter() - start
+    return result
+
+
+# --- inference -------------------------------------------------------------------------------
+
+
+@torch.no_grad()
+def embed(
+    model: SwingNet | PropertyNet, t: dict[str, torch.Tensor], batch: int = 256
+) -> np.ndarray:
+    """Physical embeddings (N, E) of prepared tensors, in eval mode."""
+    model.eval()
+    n = len(t["width"])
+    parts = [model.embed(_batch(t, torch.arange(s, min(n, s + batch)))) for s in range(0, n, batch)]
+    return torch.cat(parts).numpy() if parts else np.zeros((0, 0), np.float32)
+
+
+@torch.no_grad()
+def predict_angles(model: SwingNet, stats: Stats, a: Arrays) -> np.ndarray:
+    """Final angles in degrees for every trial of `a` at its own width."""
+    model.eval()
+    t = to_tensors(a, stats, model.variant)
+    emb = torch.from_numpy(embed(model, t))
+    pred = model.predict(emb, t["width"]).numpy().astype(np.float64)
+    return pred * stats.angle_std + stats.angle_mean
+
+
+@torch.no_grad()
+def predict_widths(
+    model: SwingNet,
+    stats: Stats,
+    tilt: np.ndarray,
+    shake: np.ndarray,
+    widths_mm: np.ndarray,
+    friction: int | None = None,
+    props: np.ndarray | None = None,
+) -> np.ndarray:
+    """One explored object, many candidate widths: angles (K,) with one embedding pass."""
+    widths_mm = np.asarray(widths_mm, dtype=np.float64).reshape(-1)
+    if model.variant == "pp" and (friction is None or props is None):
+        raise ValueError("the pp variant needs the object's friction and properties")
+    one = Arrays(
+        tilt=np.asarray(tilt, np.float32)[None],
+        shake=np.asarray(shake, np.float32)[None],
+        width_mm=widths_mm[:1] if len(widths_mm) else np.zeros(1),
+        angle_deg=np.zeros(1),
+        friction=np.array([friction or 0]),
+        props=np.zeros((1, len(PROPERTIES))) if props is None else np.asarray(props)[None],
+    )
+    model.eval()
+    emb = torch.from_numpy(embed(model, to_tensors(one, stats, model.variant)))
+    w = torch.from_numpy(((widths_mm - stats.width_mean) / stats.width_std).astype(np.float32))
+    pred = model.predict(emb.expand(len(w), -1), w[:, None]).numpy().astype(np.float64)
+    return pred * stats.angle_std + stats.angle_mean
+
+
+@torch.no_grad()
+def predict_properties(
+    model: PropertyNet, stats: Stats, a: Arrays
+) -> tuple[np.ndarray, np.ndarray]:
+    """End-to-end network: properties (N, 3) in physical units and friction classes (N,)."""
+    model.eval()
+    t = to_tensors(a, stats, model.variant)
+    emb = torch.from_numpy(embed(model, t))
+    return _decode(model.head, emb, stats)
+
+
+def _decode(
+    head: DisentangleHead, emb: torch.Tensor, stats: Stats
+) -> tuple[np.ndarray, np.ndarray]:
+    p01, logits = head(emb)
+    lo, hi = np.array(stats.props_min), np.array(stats.props_max)
+    return lo + p01.numpy().astype(np.float64) * (hi - lo), logits.argmax(1).numpy()
+
+
+# --- Table II: the disentangle head on a frozen embedding -----------------------------------
+
+
+@dataclass
+class HeadModel:
+    head: DisentangleHead
+    emb_mean: np.ndarray
+    emb_std: np.ndarray
+    stats: Stats  # only props_min / props_max are used: the target scale
+
+
+def fit_head(
+    emb: np.ndarray, friction: np.ndarray, props: np.ndarray, settings: TrainSettings
+) -> HeadModel:
+    """Train the three-layer disentangle MLP on frozen embeddings (full batch, fixed epochs)."""
+    mean, std = emb.mean(0), _std(emb, 0)
+    x = torch.from_numpy(((emb - mean) / std).astype(np.float32))
+    lo, hi = props.min(0), props.max(0)
+    y = torch.from_numpy(props01(props, lo, hi).astype(np.float32))
+    c = torch.from_numpy(friction.astype(np.int64))
+    stats = Stats([], [], [], [], 0, 1, 0, 1, [], [], lo.tolist(), hi.tolist())
+    with deterministic(settings.seed):
+        head = DisentangleHead(x.shape[1], settings.head_hidden)
+        opt = torch.optim.AdamW(
+            head.parameters(), lr=settings.head_lr, weight_decay=settings.weight_decay
+        )
+        for _ in range(settings.head_epochs):
+            p, logits = head(x)
+            loss = F.mse_loss(p, y) + F.cross_entropy(logits, c)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        head.eval()
+    return HeadModel(head, mean, std, stats)
+
+
+@torch.no_grad()
+def predict_head(h: HeadModel, emb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x = torch.from_numpy(((emb - h.emb_mean) / h.emb_std).astype(np.float32))
+    return _decode(h.head, x, h.stats)

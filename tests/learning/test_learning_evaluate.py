@@ -1,0 +1,101 @@
+"""Metrics against hand computations; the noise floor; PCA; the findings logic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stages import evaluate as m
+from stages.report import Results, findings
+
+
+def test_mae_friction_and_property_errors_by_hand() -> None:
+    assert m.mae(np.array([10.0, 20.0, 35.0]), np.array([12.0, 20.0, 30.0])) == pytest.approx(7 / 3)
+    assert m.friction_accuracy(np.array([0, 1, 2, 2]), np.array([0, 1, 1, 2])) == 0.75
+    pred = np.array([[1.0, 0.10, 5.0], [3.0, 0.20, 5.0]])
+    true = np.array([[2.0, 0.10, 7.0], [3.0, 0.30, 5.0]])
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([4.0, 0.5, 10.0])
+    err = m.property_errors(pred, true, lo, hi)
+    # mass: |1-2|/4, 0 -> 0.125; com: 0, 0.1/0.5 -> 0.1; moi: 2/10, 0 -> 0.1
+    assert err == pytest.approx({"mass_kg": 0.125, "com_m": 0.1, "moi_kgm2": 0.1})
+
+
+def test_mae_refuses_mismatched_shapes() -> None:
+    with pytest.raises(ValueError):
+        m.mae(np.zeros(3), np.zeros(2))
+
+
+def test_random_baseline_is_uniform_over_the_training_range() -> None:
+    r = m.random_angles(20000, np.array([30.0, 90.0, 150.0]), seed=0)
+    assert r.min() >= 30 and r.max() <= 150
+    assert r.mean() == pytest.approx(90, abs=1.5)
+    assert np.array_equal(r, m.random_angles(20000, np.array([30.0, 150.0]), seed=0))
+    # the expected |U - U'| of two uniforms is a third of the range: the paper's 66.7 of 200
+    truth = np.random.default_rng(1).uniform(0, 200, 20000)
+    assert m.mae(m.random_angles(20000, np.array([0.0, 200.0]), 2), truth) == pytest.approx(
+        66.7, abs=1.5
+    )
+
+
+def test_noise_floor_is_zero_for_a_noiseless_straight_line() -> None:
+    w = np.linspace(10, 40, 20)
+    ids = np.array(["a"] * 20)
+    floor, pred = m.noise_floor(ids, w, 3 * w + 1, np.arange(0, 20, 4))
+    assert floor == pytest.approx(0, abs=1e-6)
+    assert pred == pytest.approx((3 * w + 1)[::4])
+
+
+def test_noise_floor_matches_the_noise_and_never_sees_its_own_trial() -> None:
+    rng = np.random.default_rng(0)
+    ids, ws, ys = [], [], []
+    for k in range(6):
+        w = rng.uniform(10, 40, 60)
+        ids += [f"o{k}"] * 60
+        ws.append(w)
+        ys.append(20 + 150 / (1 + np.exp(-(w - 20 - 2 * k) / 4)) + rng.normal(0, 3.0, 60))
+    ids, w, y = np.array(ids), np.concatenate(ws), np.concatenate(ys)
+    floor, _ = m.noise_floor(ids, w, y, np.arange(len(w)))
+    ideal = 3.0 * np.sqrt(2 / np.pi)  # E|N(0, 3)|
+    assert ideal * 0.95 < floor < ideal * 1.3
+    # a trial's own label does not move its oracle prediction (leave-one-out)
+    y2 = y.copy()
+    y2[5] += 100
+    assert m.noise_floor(ids, w, y2, np.array([5]))[1] == pytest.approx(
+        m.noise_floor(ids, w, y, np.array([5]))[1]
+    )
+
+
+def test_pca_finds_the_long_axis() -> None:
+    rng = np.random.default_rng(0)
+    x = np.stack([rng.normal(0, 10, 500), rng.normal(0, 1, 500), np.zeros(500)], 1)
+    x = x @ np.array([[0.6, 0.8, 0], [-0.8, 0.6, 0], [0, 0, 1]]) + 5
+    scores, ratio = m.pca(x, 2)
+    assert scores.shape == (500, 2)
+    assert ratio[0] > 0.98 and ratio.sum() == pytest.approx(1.0)
+    assert abs(np.corrcoef(scores[:, 0], x @ np.array([0.6, 0.8, 0]))[0, 1]) > 0.999
+
+
+def test_findings_follow_the_numbers() -> None:
+    r = Results(
+        table1={
+            "unseen": {
+                "none": 30.0,
+                "pp": 14.0,
+                "tilt": 16.0,
+                "shake": 18.0,
+                "combined": 12.0,
+                "noise-floor": 7.0,
+            }
+        },
+        table2={
+            "unseen": {
+                "tilt": {"friction_acc": 0.9, "mass_kg": 0.1, "com_m": 0.1, "moi_kgm2": 0.1},
+                "shake": {"friction_acc": 0.8, "mass_kg": 0.2, "com_m": 0.05, "moi_kgm2": 0.2},
+            }
+        },
+    )
+    got = {f["claim"]: f["holds"] for f in findings(r)}
+    assert list(got.values()) == [True, True, True, False, False, False]
+    r.table1["unseen"]["pp"] = 11.0
+    assert [f["holds"] for f in findings(r)][:3] == [False, True, False]
+    assert all(f["holds"] is None for f in findings(Results()))
