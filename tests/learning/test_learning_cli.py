@@ -1,0 +1,207 @@
+"""`train` and `eval` through the CLI: outputs, refusals, and bad input as one line, exit 2."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import typer
+from conftest import make_dataset
+from typer.testing import CliRunner
+
+from stages.evaluate import mae
+from swingctl.commands.learn import register, train_all
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def app() -> typer.Typer:
+    a = typer.Typer()
+    register(a)
+    return a
+
+
+def train(app: typer.Typer, dataset: Path, variant: str, split: str, out: Path, *extra: str):
+    return runner.invoke(
+        app,
+        [
+            "train",
+            str(dataset),
+            "--variant",
+            variant,
+            "--split",
+            split,
+            "--out",
+            str(out),
+            "--epochs",
+            "3",
+            *extra,
+        ],
+    )
+
+
+def one_line_error(result, fragment: str) -> None:
+    assert result.exit_code == 2, (result.exit_code, result.stdout, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], result.stderr
+    assert "Traceback" not in result.stdout + result.stderr
+
+
+def test_train_writes_a_run_folder_json_and_recording(app, small_dataset: Path, tmp_path) -> None:
+    rec = tmp_path / "train.rrd"
+    r = train(
+        app, small_dataset, "tilt", "seen", tmp_path / "run", "--recording", str(rec), "--json"
+    )
+    assert r.exit_code == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["variant"] == "tilt" and summary["epochs"] == 3
+    assert {"val_loss", "train_loss", "seconds", "val_mae_deg"} <= set(summary)
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["variant"] == "tilt" and config["split"] == "seen"
+    assert config["settings"]["epochs"] == 3
+    curves = pd.read_csv(tmp_path / "run" / "curves.csv")
+    assert list(curves["epoch"]) == [1, 2, 3]
+    assert rec.is_file() and rec.stat().st_size > 0
+    # retraining the same run in place is allowed and reproduces it
+    weights = (tmp_path / "run" / "model.pt").read_bytes()
+    assert train(app, small_dataset, "tilt", "seen", tmp_path / "run", "--no-record").exit_code == 0
+    assert (tmp_path / "run" / "model.pt").read_bytes() == weights
+
+
+def test_train_refuses_to_overwrite_another_run(app, small_dataset: Path, tmp_path) -> None:
+    run = tmp_path / "run"
+    assert train(app, small_dataset, "none", "seen", run, "--no-record").exit_code == 0
+    r = train(app, small_dataset, "pp", "seen", run, "--no-record")
+    one_line_error(r, "holds a different run")
+    assert json.loads((run / "config.json").read_text())["variant"] == "none"
+    r = train(app, small_dataset, "pp", "seen", run, "--no-record", "--force")
+    assert r.exit_code == 0 and json.loads((run / "config.json").read_text())["variant"] == "pp"
+
+
+def test_bad_input_is_one_line_and_exit_2(app, small_dataset: Path, tmp_path) -> None:
+    one_line_error(
+        train(app, tmp_path / "nope", "tilt", "seen", tmp_path / "r1", "--no-record"),
+        "not a swingctl dataset",
+    )
+    corrupt = tmp_path / "corrupt"
+    shutil.copytree(small_dataset, corrupt)
+    (corrupt / "shards" / "shard-00000.parquet").write_bytes(b"garbage")
+    one_line_error(
+        train(app, corrupt, "tilt", "seen", tmp_path / "r2", "--no-record"), "corrupt shard"
+    )
+    one_line_error(
+        train(app, small_dataset, "lidar", "seen", tmp_path / "r3", "--no-record"),
+        "unknown variant 'lidar'",
+    )
+    one_line_error(
+        train(app, small_dataset, "tilt", "half", tmp_path / "r4", "--no-record"), "unknown split"
+    )
+    missing = make_dataset(tmp_path / "missing", unseen=["tape-1.0g@1mm"])
+    one_line_error(
+        train(app, missing, "tilt", "unseen", tmp_path / "r5", "--no-record"), "tape-1.0g@1mm"
+    )
+    bad_settings = make_dataset(tmp_path / "bad-settings", train={"epochz": 3})
+    one_line_error(
+        train(app, bad_settings, "tilt", "seen", tmp_path / "r6", "--no-record"), "epochz"
+    )
+    assert not any((tmp_path / f"r{k}").exists() for k in range(1, 7))
+
+
+@pytest.fixture(scope="module")
+def evaluated(app, small_dataset: Path, tmp_path_factory: pytest.TempPathFactory):
+    runs = tmp_path_factory.mktemp("runs")
+    variants = ("none", "pp", "tilt", "shake", "combined", "end-to-end", "random")
+    from swingctl.commands.learn import load_dataset, settings_for
+
+    settings = settings_for(load_dataset(small_dataset), epochs=4)
+    summaries = train_all(small_dataset, runs, variants, ("seen", "unseen"), settings)
+    assert len(summaries) == 12  # random is a baseline: nothing to train
+    report = tmp_path_factory.mktemp("report")
+    r = runner.invoke(
+        app, ["eval", str(small_dataset), "--runs", str(runs), "--out", str(report), "--json"]
+    )
+    assert r.exit_code == 0, r.stderr
+    return runs, report, json.loads(r.stdout)
+
+
+def test_eval_writes_the_report(evaluated) -> None:
+    _, report, payload = evaluated
+    names = {p.name for p in report.iterdir()}
+    assert {
+        "report.md",
+        "report.json",
+        "table1.csv",
+        "table2.csv",
+        "fig6.png",
+        "predictions.parquet",
+    } <= names
+    assert (report / "fig6.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    t1 = payload["table1"]
+    for split in ("seen", "unseen"):
+        assert set(t1[split]) == {
+            "random",
+            "none",
+            "pp",
+            "tilt",
+            "shake",
+            "combined",
+            "noise-floor",
+        }
+        assert set(payload["table2"][split]) == {
+            "random",
+            "tilt",
+            "shake",
+            "combined",
+            "end-to-end",
+        }
+    assert len(payload["findings"]) == 6
+    md = (report / "report.md").read_text()
+    assert "Table I" in md and "Table II" in md and "(12.9)" in md and "Findings" in md
+
+
+def test_eval_numbers_match_the_predictions_file(evaluated, small_dataset: Path) -> None:
+    _, report, payload = evaluated
+    preds = pd.read_parquet(report / "predictions.parquet")
+    assert {"trial_id", "variant", "split", "predicted_angle_deg"} <= set(preds.columns)
+    for (variant, split), g in preds.groupby(["variant", "split"]):
+        assert payload["table1"][split][variant] == pytest.approx(
+            mae(g["predicted_angle_deg"].to_numpy(), g["final_angle_deg"].to_numpy())
+        )
+    unseen = preds[(preds.split == "unseen") & (preds.variant == "none")]
+    held = set(
+        json.loads((small_dataset / "manifest.json").read_text())["recipe"]["splits"][
+            "unseen_test_objects"
+        ]
+    )
+    assert set(unseen["object_id"]) == held
+    assert np.all(preds[preds.split == "seen"].groupby("variant").size() == 24)
+
+
+def test_train_all_reuses_identical_runs(evaluated, small_dataset: Path) -> None:
+    runs, _, _ = evaluated
+    from swingctl.commands.learn import load_dataset, settings_for
+
+    settings = settings_for(load_dataset(small_dataset), epochs=4)
+    again = train_all(small_dataset, runs, ("tilt",), ("seen",), settings)
+    assert again[0].get("cached") is True
+
+
+def test_eval_refuses_runs_of_another_dataset_or_shape(app, evaluated, tmp_path) -> None:
+    runs, _, _ = evaluated
+    other = make_dataset(tmp_path / "other", frames=4)
+    r = runner.invoke(app, ["eval", str(other), "--runs", str(runs), "--out", str(tmp_path / "o")])
+    one_line_error(r, "shake frames")
+    same_shape = make_dataset(tmp_path / "same", seed=5)
+    r = runner.invoke(
+        app, ["eval", str(same_shape), "--runs", str(runs), "--out", str(tmp_path / "o")]
+    )
+    one_line_error(r, "another dataset")
+    r = runner.invoke(
+        app, ["eval", str(other), "--runs", str(tmp_path / "none"), "--out", str(tmp_path / "o")]
+    )
+    one_line_error(r, "no such runs folder")
