@@ -1,0 +1,127 @@
+"""The small interface every backend offers, so that a stage never asks which one it has.
+
+Units are SI throughout (m, rad, N, s, kg). Angles about the grasp axis (the pads' normal)
+are positive in the swing-up direction; an in-hand angle of 0 means the object hangs
+straight down from the grasp point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+FIELD_ROWS = 12  # H: marker rows of the model's tactile grid (paper: W=14, H=12)
+FIELD_COLS = 14  # W
+
+
+class BackendError(RuntimeError):
+    """A failure of the robot or the simulation that a stage cannot recover from."""
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """A template object: a handle of one material, the rack, and one disk on the rack."""
+
+    object_id: str
+    material: str  # foam | tape | plastic
+    mu: float  # sliding friction of the handle surface against the pads
+    disk_mass_kg: float
+    disk_pos_m: float  # distance of the disk centre below the grasp point
+    mass_kg: float  # whole object
+    com_m: float  # centre of mass below the grasp point
+    moi_kgm2: float  # moment of inertia about the grasp axis through the grasp point
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A time-parameterised command for the wrist and the gripper together.
+
+    Sampled at `rate_hz`; the backend executes it whole (the paper buffered trajectories
+    on the controller because streaming sample by sample added actuation noise).
+    `tactile_at` lists the sample indices after which a tactile field is read.
+    """
+
+    rate_hz: float
+    wrist_z: np.ndarray  # (N,) m, vertical offset of the wrist from its home height
+    wrist_angle: np.ndarray  # (N,) rad, rotation about the grasp axis
+    gripper_width: np.ndarray  # (N,) m, goal width between the pads
+    gripper_force: np.ndarray  # (N,) N, force (current) limit of the gripper
+    tactile_at: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def __post_init__(self) -> None:
+        n = len(self.wrist_z)
+        for name in ("wrist_angle", "gripper_width", "gripper_force"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"trajectory: {name} has {len(getattr(self, name))} samples, not {n}")
+        if len(self.tactile_at) and (self.tactile_at.min() < 0 or self.tactile_at.max() >= n):
+            raise ValueError("trajectory: tactile_at indexes past the trajectory")
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.wrist_z)
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_samples / self.rate_hz
+
+
+@dataclass
+class TactileReading:
+    """The marker displacement field (H x W x 2, in marker pitches) and, if any, the frame."""
+
+    field: np.ndarray  # float32 (FIELD_ROWS, FIELD_COLS, 2)
+    frame: np.ndarray | None = None  # uint8 (h, w, 3) image of the gel, where there is one
+    time_s: float = 0.0  # when it was read, from the start of the trajectory that read it
+
+
+@dataclass
+class TrajectoryResult:
+    """What was measured along a trajectory, one row per sample."""
+
+    time_s: np.ndarray  # (N,) achieved sample times from the trajectory start
+    wrist_z: np.ndarray  # (N,) m
+    wrist_angle: np.ndarray  # (N,) rad
+    gripper_width: np.ndarray  # (N,) m
+    object_angle: np.ndarray  # (N,) rad, in-hand angle (continuous, not wrapped)
+    tactile: list[TactileReading]  # one per index of Trajectory.tactile_at
+    in_hand: bool  # False if the object left the hand during the trajectory
+    steps: int = 0  # simulation steps taken (0 on hardware)
+    poses: dict[str, np.ndarray] | None = None  # body name -> (N, 7) pos+quat (wxyz), sim only
+
+
+class Backend(Protocol):
+    """The verbs that stages use. Both backends implement all of them."""
+
+    name: str
+
+    def prepare(self, obj: ObjectSpec, seed: int) -> None:
+        """Present `obj` at the pick-up pose (sim: build or re-seat it; hardware: wait)."""
+
+    def grasp(self, width_m: float, force_n: float) -> TrajectoryResult:
+        """Close the gripper to `width_m` with the force limit `force_n` and hold."""
+
+    def release(self) -> TrajectoryResult:
+        """Open the gripper fully."""
+
+    def execute(self, trajectory: Trajectory) -> TrajectoryResult:
+        """Run a whole trajectory and return what was measured along it."""
+
+    def read_tactile(self) -> TactileReading:
+        """Read the tactile marker field now."""
+
+    def object_angle(self) -> float:
+        """The object's in-hand angle now, rad."""
+
+    def object_in_hand(self) -> bool:
+        """Whether the object is still held between the pads."""
+
+    def reset(self) -> bool:
+        """Drop the object into the recycle box and return it to the pick-up pose.
+
+        Returns whether the object reached the box (a reset that found the object
+        already gone still succeeds)."""
+
+    def close(self) -> None:
+        """Shut down safely (hardware: torque off on every servo)."""

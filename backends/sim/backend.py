@@ -1,0 +1,274 @@
+"""The sim backend: the MuJoCo rig behind the verbs of `backends.base.Backend`.
+
+Speed comes from the paper's own insight: every stage is an open-loop trajectory fixed in
+advance (its noise included, drawn from the trial's seed), so the loop below only writes the
+next sample's controls and calls `mj_step` with `nstep` for the steps of one sample; Python
+touches the state at tactile frames alone. Results are bit-identical for the same seed,
+whatever ran before: `prepare` resets all simulation state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from backends.base import ObjectSpec, TactileReading, Trajectory, TrajectoryResult
+from backends.sim import objects as obj
+from backends.sim import rig
+from backends.sim.gelsight import GelSettings, Loads, MarkerModel
+
+# qpos layout of the rig (fixed by rig.build_xml)
+Q_WRIST_Z, Q_WRIST_ANGLE, Q_GRIP_GEL, Q_GRIP_RIGID = 0, 1, 2, 3
+Q_OBJ_POS = slice(4, 7)
+Q_OBJ_QUAT = slice(7, 11)
+OPEN_WIDTH = 0.03  # m: fully open
+SAMPLE_RATE_HZ = 200.0  # trajectories of grasp and release
+
+
+@dataclass(frozen=True)
+class SimNoise:
+    """Actuation noise of the simulated robot, drawn per trajectory from the trial's seed.
+
+    The paper found timing the main error source of its robot: the whole trajectory runs a
+    little fast or slow, and the gripper's channel lags or leads the wrist's."""
+
+    rate_std: float = 0.02  # relative speed error of a trajectory
+    gripper_lag_std_s: float = 0.003  # gripper channel offset against the wrist
+    amplitude_std: float = 0.02  # relative gain error of the wrist motion
+    servo_std_deg: float = 0.2  # white noise on each wrist-angle sample
+    grasp_offset_mm: float = 1.5  # std of where the handle sits between the pads (z, x)
+    grasp_angle_deg: float = 2.0  # std of the handle's initial in-hand angle
+
+    def scaled(self, factor: float) -> SimNoise:
+        return SimNoise(**{k: v * factor for k, v in self.__dict__.items()})
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    noise: SimNoise = field(default_factory=SimNoise)
+    gains: rig.ServoGains = field(default_factory=rig.ServoGains)
+    gel: GelSettings = field(default_factory=GelSettings)
+    render_frames: bool = False  # also draw the tactile frame as an image
+    record_poses: bool = False  # keep body poses per sample (for 3D recordings)
+
+
+def in_hand_angles(qpos: np.ndarray) -> np.ndarray:
+    """In-hand angle (rad) of the object about the grasp axis, from rows of qpos."""
+    w, x, y, z = (qpos[..., 7 + i] for i in range(4))
+    world = np.arctan2(2 * (x * z + w * y), 1 - 2 * (x * x + y * y))
+    return world - qpos[..., Q_WRIST_ANGLE]
+
+
+def gel_loads(snapshots: np.ndarray) -> Loads:
+    """The loads on the gel face from rows of `SimBackend._gel_snapshot` (one per frame).
+
+    The contact sensor reports the force that the gel (geom1) exerts on the handle in the
+    contact frame; the gel feels the opposite. Points and forces go into the pad's frame,
+    whose x and z span the gel face and whose +y looks at the handle."""
+    pad_pos = snapshots[:, 1:4]
+    pad_rot = snapshots[:, 4:13].reshape(-1, 3, 3)
+    c = snapshots[:, 13:].reshape(len(snapshots), rig.GEL_CONTACTS, rig.CONTACT_FIELDS)
+    found = np.arange(rig.GEL_CONTACTS)[None, :] < c[:, :1, 0]  # (F, K)
+    normal, tangent = c[..., 10:13], c[..., 13:16]
+    frame = np.stack([normal, tangent, np.cross(normal, tangent)], axis=-2)  # (F, K, 3, 3)
+    on_gel = -np.einsum("fki,fkij->fkj", c[..., 1:4], frame)
+    local_f = np.einsum("fkj,fji->fki", on_gel, pad_rot)
+    local_p = np.einsum("fkj,fji->fki", c[..., 7:10] - pad_pos[:, None], pad_rot)
+    torsion = -c[..., 4] * np.einsum("fkj,fj->fk", normal, pad_rot[:, :, 1])
+    w = found.astype(float)
+    return Loads(
+        points=local_p[..., [0, 2]],
+        tangential=local_f[..., [0, 2]] * w[..., None],
+        normal=-local_f[..., 1] * w,
+        torsion=torsion * w,
+    )
+
+
+class SimBackend:
+    """The simulated rig. One instance serves any number of trials and objects."""
+
+    name = "sim"
+
+    def __init__(self, config: SimConfig = SimConfig()):
+        self.config = config
+        self._models: dict[str, mujoco.MjModel] = {}
+        self.model: mujoco.MjModel | None = None
+        self.data: mujoco.MjData | None = None
+        self.rng = np.random.default_rng(0)
+        self.steps = 0
+        self.spec: ObjectSpec | None = None
+        self.grasp_offset_mm = 0.0
+        self.markers = MarkerModel(rig.PAD_HALF[0], rig.PAD_HALF[2], config.gel)
+
+    # --- lifecycle -------------------------------------------------------------------
+    def prepare(self, spec: ObjectSpec, seed: int) -> None:
+        if spec.object_id not in self._models:
+            self._models[spec.object_id] = rig.compile_model(spec, self.config.gains)
+        if self.model is not self._models[spec.object_id]:
+            self.model = self._models[spec.object_id]
+            self.data = mujoco.MjData(self.model)
+            m = self.model
+            self._geom_gel = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, rig.GEL_GEOM)
+            self._geom_rigid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, rig.RIGID_GEOM)
+            self._geom_handle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, rig.HANDLE_GEOM)
+            self._body_names = [m.body(i).name for i in range(1, m.nbody)]
+        self.spec = spec
+        self.rng = np.random.default_rng(seed)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self._seat_object()
+        mujoco.mj_forward(m, d)
+        self.markers.reset(d.time)
+
+    def _seat_object(self) -> None:
+        """The recycle box returns the object to the pick-up pose, never exactly."""
+        n = self.config.noise
+        d = self.data
+        dz, dx = self.rng.normal(0.0, n.grasp_offset_mm, 2) / 1000.0
+        angle = np.deg2rad(self.rng.normal(0.0, n.grasp_angle_deg))
+        self.grasp_offset_mm = float(dz * 1000.0)
+        d.qpos[Q_GRIP_GEL] = d.qpos[Q_GRIP_RIGID] = obj.HANDLE_HALF[1] + 0.003  # open
+        d.qpos[Q_OBJ_POS] = (dx, 0.0, rig.HOME_Z + dz)
+        d.qpos[Q_OBJ_QUAT] = (np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0)
+        d.ctrl[:] = (0.0, 0.0, d.qpos[Q_GRIP_GEL], d.qpos[Q_GRIP_RIGID])
+        # the object is held up by the box's return mechanism until the pads close on it
+        self._hold_object = True
+
+    def close(self) -> None:
+        self.model = self.data = None
+        self._models.clear()
+
+    # --- motion ----------------------------------------------------------------------
+    def _noisy(self, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        """The controls the servos actually follow: timing and gain errors, servo noise."""
+        n = self.config.noise
+        t = np.arange(traj.n_samples) / traj.rate_hz
+        rate = 1.0 + self.rng.normal(0.0, n.rate_std)
+        lag = self.rng.normal(0.0, n.gripper_lag_std_s)
+        gain = 1.0 + self.rng.normal(0.0, n.amplitude_std)
+        ts = t * rate
+        z = np.interp(ts, t, traj.wrist_z)
+        a0 = traj.wrist_angle[0]
+        angle = a0 + gain * (np.interp(ts, t, traj.wrist_angle) - a0)
+        angle = angle + np.deg2rad(self.rng.normal(0.0, n.servo_std_deg, traj.n_samples))
+        width = np.interp(ts - lag, t, traj.gripper_width)
+        force = np.interp(ts - lag, t, traj.gripper_force)
+        ctrl = np.stack([z, angle, width / 2, width / 2], axis=1)
+        return ctrl, force
+
+    def execute(self, traj: Trajectory) -> TrajectoryResult:
+        m, d = self.model, self.data
+        nstep = max(1, round(1.0 / (traj.rate_hz * m.opt.timestep)))
+        ctrl, force = self._noisy(traj)
+        n = traj.n_samples
+        qpos = np.empty((n, m.nq))
+        times = np.empty(n)
+        reads = set(traj.tactile_at.tolist())
+        snapshots: list[np.ndarray] = []
+        poses = np.empty((n, len(self._body_names), 7)) if self.config.record_poses else None
+        t0 = d.time
+        last_force = None
+        for i in range(n):
+            d.ctrl[:] = ctrl[i]
+            if force[i] != last_force:
+                last_force = force[i]
+                m.actuator_forcerange[2:4] = (-last_force, last_force)
+            if self._hold_object:
+                self._hold_object = self._support_until_gripped()
+            mujoco.mj_step(m, d, nstep)
+            qpos[i] = d.qpos
+            times[i] = d.time - t0
+            if poses is not None:
+                poses[i, :, :3] = d.xpos[1:]
+                poses[i, :, 3:] = d.xquat[1:]
+            if i in reads:
+                snapshots.append(self._gel_snapshot())
+        self.steps += n * nstep
+        tactile = self._fields(np.stack(snapshots), t0) if snapshots else []
+        angles = np.unwrap(in_hand_angles(qpos))
+        return TrajectoryResult(
+            time_s=times,
+            wrist_z=qpos[:, Q_WRIST_Z].copy(),
+            wrist_angle=qpos[:, Q_WRIST_ANGLE].copy(),
+            gripper_width=qpos[:, Q_GRIP_GEL] + qpos[:, Q_GRIP_RIGID],
+            object_angle=angles,
+            tactile=tactile,
+            in_hand=self.object_in_hand(),
+            steps=n * nstep,
+            poses=None if poses is None else dict(zip(self._body_names, poses.transpose(1, 0, 2), strict=True)),
+        )
+
+    def _support_until_gripped(self) -> bool:
+        """Until both pads touch the handle, the box's return mechanism holds it still."""
+        d = self.data
+        if self._pad_contacts() == (True, True):
+            return False
+        d.qvel[4:10] = 0.0
+        d.qacc_warmstart[4:10] = 0.0
+        return True
+
+    def _ramp(self, width: float, force: float, seconds: float, hold: float) -> Trajectory:
+        d = self.data
+        start = d.qpos[Q_GRIP_GEL] + d.qpos[Q_GRIP_RIGID]
+        n_ramp = max(1, int(seconds * SAMPLE_RATE_HZ))
+        n_hold = int(hold * SAMPLE_RATE_HZ)
+        w = np.concatenate([np.linspace(start, width, n_ramp), np.full(n_hold, width)])
+        n = len(w)
+        return Trajectory(
+            rate_hz=SAMPLE_RATE_HZ,
+            wrist_z=np.full(n, d.ctrl[0]),
+            wrist_angle=np.full(n, d.ctrl[1]),
+            gripper_width=w,
+            gripper_force=np.full(n, force),
+        )
+
+    def grasp(self, width_m: float, force_n: float) -> TrajectoryResult:
+        return self.execute(self._ramp(width_m, force_n, 0.08, 0.12))
+
+    def release(self) -> TrajectoryResult:
+        return self.execute(self._ramp(OPEN_WIDTH, 5.0, 0.05, 0.0))
+
+    def reset(self) -> bool:
+        """Open the gripper and let the object fall into the recycle box."""
+        self._hold_object = False
+        self.release()
+        m, d = self.model, self.data
+        fell = False
+        for _ in range(40):  # at most 0.4 s of fall
+            mujoco.mj_step(m, d, 10)
+            self.steps += 10
+            if d.qpos[6] < rig.HOME_Z - 0.1:
+                fell = True
+                break
+        return fell
+
+    # --- sensing ---------------------------------------------------------------------
+    def _pad_contacts(self) -> tuple[bool, bool]:
+        d = self.data
+        geoms = d.contact.geom[: d.ncon]
+        handle = (geoms == self._geom_handle).any(axis=1)
+        gel = handle & (geoms == self._geom_gel).any(axis=1)
+        rigid = handle & (geoms == self._geom_rigid).any(axis=1)
+        return bool(gel.any()), bool(rigid.any())
+
+    def object_in_hand(self) -> bool:
+        return any(self._pad_contacts())
+
+    def object_angle(self) -> float:
+        return float(in_hand_angles(self.data.qpos))
+
+    def _gel_snapshot(self) -> np.ndarray:
+        """What the marker model needs of this instant: time, the gel's pose, its contacts."""
+        d = self.data
+        g = self._geom_gel
+        return np.concatenate([[d.time], d.geom_xpos[g], d.geom_xmat[g], d.sensordata])
+
+    def _fields(self, snapshots: np.ndarray, t0: float) -> list[TactileReading]:
+        times = snapshots[:, 0]
+        fields = self.markers.read(gel_loads(snapshots), times, self.rng)
+        return [TactileReading(field=f, time_s=t - t0) for f, t in zip(fields, times, strict=True)]
+
+    def read_tactile(self) -> TactileReading:
+        return self._fields(self._gel_snapshot()[None], self.data.time)[0]

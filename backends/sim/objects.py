@@ -1,0 +1,83 @@
+"""Template objects (paper Fig. 5): a handle, the 15.6 g pole rack, and one disk on the rack.
+
+The object frame's origin is the grasp point (the handle's centre); the rack hangs along -z.
+Mass, centre of mass and moment of inertia follow from the geometry below, so the recipe
+only names the material, the disk mass and the disk position.
+
+Note on the paper's ranges: it quotes centres of mass of 77-134 mm and moments of inertia of
+0.03-0.58 g·m². About the grasp point I >= m·com² (parallel axis theorem), and with the 15.6 g
+rack alone m·com² >= 0.019 kg x (0.077 m)² = 0.11 g·m², so both ranges cannot hold about the
+same point. We match the centre-of-mass range and report the moment of inertia about the grasp
+point that follows from it (about 0.30-0.90 g·m²).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from backends.base import ObjectSpec
+
+# Handle: a box, held between the pads across its thickness (y).
+HANDLE_HALF = (0.008, 0.005, 0.015)  # m: width (x), half-thickness (y), length (z)
+HANDLE_MASS = 0.006  # kg
+# Rack: a thin rod from the handle's lower end down to RACK_END.
+RACK_MASS = 0.0156  # kg (paper)
+RACK_START = 0.015  # m below the grasp point
+RACK_END = 0.215
+RACK_RADIUS = 0.003
+# Disks: slotted weights on the rack, axis along the rack.
+DISK_RADIUS = 0.015
+DISK_HALF_THICKNESS = 0.002
+
+
+@dataclass(frozen=True)
+class Material:
+    """A handle surface: sliding friction, and how soft the surface layer is."""
+
+    name: str
+    mu: float
+    solref_timeconst: float  # s: a larger time constant is a softer contact (foam)
+
+
+MATERIALS: dict[str, Material] = {
+    "foam": Material("foam", mu=0.9, solref_timeconst=0.008),
+    "plastic": Material("plastic", mu=0.5, solref_timeconst=0.004),
+    "tape": Material("tape", mu=0.25, solref_timeconst=0.004),
+}
+
+
+def _rod_inertia(mass: float, a: float, b: float) -> float:
+    """Moment of inertia of a uniform thin rod from a to b about a perpendicular axis at 0."""
+    return mass * (b**3 - a**3) / (3.0 * (b - a))
+
+
+def object_id(material: str, disk_g: float, disk_mm: float) -> str:
+    return f"{material}-{disk_g:g}g@{disk_mm:g}mm"
+
+
+def make_object(material: str, disk_g: float, disk_mm: float) -> ObjectSpec:
+    """The template object with the given handle material and disk."""
+    if material not in MATERIALS:
+        raise ValueError(f"unknown handle material {material!r} (known: {', '.join(MATERIALS)})")
+    disk_m, pos = disk_g / 1000.0, disk_mm / 1000.0
+    if not RACK_START <= pos <= RACK_END:
+        raise ValueError(
+            f"disk position {disk_mm:g} mm is off the rack ({RACK_START * 1e3:g}-{RACK_END * 1e3:g} mm)"
+        )
+    rack_com = 0.5 * (RACK_START + RACK_END)
+    mass = HANDLE_MASS + RACK_MASS + disk_m
+    com = (RACK_MASS * rack_com + disk_m * pos) / mass
+    hx, _, hz = HANDLE_HALF
+    handle_i = HANDLE_MASS * ((2 * hx) ** 2 + (2 * hz) ** 2) / 12.0
+    disk_i = disk_m * (DISK_RADIUS**2 / 4 + (2 * DISK_HALF_THICKNESS) ** 2 / 12 + pos**2)
+    moi = handle_i + _rod_inertia(RACK_MASS, RACK_START, RACK_END) + disk_i
+    return ObjectSpec(
+        object_id=object_id(material, disk_g, disk_mm),
+        material=material,
+        mu=MATERIALS[material].mu,
+        disk_mass_kg=disk_m,
+        disk_pos_m=pos,
+        mass_kg=mass,
+        com_m=com,
+        moi_kgm2=moi,
+    )

@@ -1,0 +1,78 @@
+"""Deploy: choose the swing width for a target angle from the model's predictions.
+
+Candidates are sampled over the width range as the recipe's `[deploy]` settings say; the
+model predicts the final angle for all of them in one batch. Two strategies:
+- `closest` (the paper's rule): the width whose prediction is closest to the target;
+- `confident`: the width minimising |prediction - target| + risk x (ensemble spread), which
+  prefers widths whose outcome is both close to the target and predictable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from stages.settings import Settings
+
+
+class DeploySettings(Settings):
+    candidates: int = Field(1000, ge=2, le=100_000, description="widths sampled per decision")
+    sampling: Literal["uniform", "random"] = "uniform"
+    width_range_mm: tuple[float, float] | None = Field(
+        None, description="candidate range; default: the swing's width range"
+    )
+    strategy: Literal["closest", "confident"] = "closest"
+    risk: float = Field(1.0, ge=0, description="weight of the ensemble spread (confident)")
+    ensemble: int = Field(5, ge=1, le=32, description="models trained for the spread")
+
+    @model_validator(mode="after")
+    def _range(self) -> DeploySettings:
+        if self.width_range_mm is not None and not 0 < self.width_range_mm[0] < self.width_range_mm[1]:
+            raise ValueError(f"width_range_mm must be 0 < low < high, got {self.width_range_mm}")
+        return self
+
+
+def candidate_widths(
+    settings: DeploySettings, swing_range_mm: tuple[float, float], rng: np.random.Generator
+) -> np.ndarray:
+    """The widths to predict for, inside the swing's range (a wider request is clipped)."""
+    lo, hi = settings.width_range_mm or swing_range_mm
+    lo, hi = max(lo, swing_range_mm[0]), min(hi, swing_range_mm[1])
+    if settings.sampling == "uniform":
+        return np.linspace(lo, hi, settings.candidates)
+    return np.sort(rng.uniform(lo, hi, settings.candidates))
+
+
+@dataclass
+class Decision:
+    width_mm: float
+    predicted_angle_deg: float
+    spread_deg: float
+    index: int
+    reachable: bool  # False: no candidate's prediction comes within `tolerance` of the target
+
+
+def choose(
+    widths: np.ndarray,
+    predictions: np.ndarray,
+    target_deg: float,
+    settings: DeploySettings,
+    spread: np.ndarray | None = None,
+    tolerance_deg: float = 15.0,
+) -> Decision:
+    """Pick a width. `predictions` (n,) is the mean; `spread` (n,) the ensemble std, if any."""
+    error = np.abs(predictions - target_deg)
+    score = error
+    if settings.strategy == "confident" and spread is not None:
+        score = error + settings.risk * spread
+    i = int(np.argmin(score))
+    return Decision(
+        width_mm=float(widths[i]),
+        predicted_angle_deg=float(predictions[i]),
+        spread_deg=float(spread[i]) if spread is not None else 0.0,
+        index=i,
+        reachable=bool(error.min() <= tolerance_deg),
+    )

@@ -1,0 +1,173 @@
+"""`swingctl collect`: every trial of a recipe into a dataset, in parallel, resumable.
+
+Work is split into chunks of trials (one shard each). A chunk's shard is written atomically
+when the chunk is done, so a run killed at any moment leaves complete shards only, and
+`--resume` runs exactly the chunks that are missing: no trial lost or duplicated.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from collections import Counter
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from swingctl import __version__, dataset
+from swingctl.backend_factory import make_backend
+from swingctl.errors import UserError
+from swingctl.pipeline import TrialResult, TrialSpec, chunks, plan, run_trial
+from swingctl.recipe import Recipe, from_dict
+from swingctl.recording import Recorder
+
+
+@dataclass
+class CollectRequest:
+    recipe: Recipe
+    out: Path
+    workers: int = 1
+    objects: list[str] | None = None
+    resume: bool = False
+    backend: str = "sim"
+    keep_stages: bool = False  # send stage signals back for the recording
+
+
+@dataclass
+class CollectSummary:
+    out: Path
+    trials_planned: int
+    trials_run: int
+    trials_skipped: int  # already in the dataset (resume)
+    outcomes: dict[str, int] = field(default_factory=dict)
+    steps: int = 0
+    wall_s: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "dataset": str(self.out),
+            "trials_planned": self.trials_planned,
+            "trials_run": self.trials_run,
+            "trials_skipped": self.trials_skipped,
+            "outcomes": self.outcomes,
+            "steps": self.steps,
+            "wall_s": round(self.wall_s, 3),
+            "steps_per_s": round(self.steps / self.wall_s) if self.wall_s > 0 else 0,
+        }
+
+
+def selected_trials(recipe: Recipe, objects: list[str] | None) -> list[TrialSpec]:
+    trials = plan(recipe)
+    if objects:
+        known = {s.object_id for s in recipe.object_specs()}
+        for o in objects:
+            if o not in known:
+                raise UserError(f"unknown object {o!r} in recipe {recipe.name!r}")
+        trials = [t for t in trials if t.object.object_id in objects]
+    return trials
+
+
+def _manifest(req: CollectRequest, trials: list[TrialSpec], status: str, **extra: Any) -> dict:
+    return {
+        "schema_version": dataset.SCHEMA_VERSION,
+        "swingctl_version": __version__,
+        "recipe": req.recipe.as_dict(),
+        "recipe_name": req.recipe.name,
+        "recipe_hash": req.recipe.digest(),
+        "backend": req.backend,
+        "objects": req.objects or [],
+        "trials_planned": len(trials),
+        "shake_frames": req.recipe.shake.frames,
+        "tilt_angles_deg": list(req.recipe.tilt.angles_deg),
+        "status": status,
+        **extra,
+    }
+
+
+def check_output(req: CollectRequest) -> set[int]:
+    """Refuse an output folder that holds something else; return the chunks already done."""
+    out = req.out
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{out}: exists and is not a folder")
+    if not out.exists() or not any(out.iterdir()):
+        if req.resume:
+            raise UserError(f"{out}: nothing to resume (no dataset there)")
+        return set()
+    if not (out / dataset.MANIFEST).is_file():
+        raise UserError(f"{out}: folder is not empty and holds no swingctl dataset")
+    old = dataset.read_manifest(out)
+    if not req.resume:
+        raise UserError(f"{out}: holds a dataset already; pass --resume to continue it")
+    if old.get("recipe_hash") != req.recipe.digest() or old.get("objects", []) != (req.objects or []):
+        raise UserError(f"{out}: holds a dataset of another recipe or object selection; not resuming")
+    return dataset.completed_chunks(out)
+
+
+# --- workers -------------------------------------------------------------------------------
+_worker: dict[str, Any] = {}
+
+
+def _init_worker(recipe: dict, backend: str, keep_stages: bool) -> None:
+    r = from_dict(recipe)
+    _worker.update(recipe=r, backend=make_backend(r, backend), keep=keep_stages)
+
+
+def _run_chunk(job: tuple[int, list[TrialSpec]]) -> tuple[int, list[TrialResult]]:
+    chunk, trials = job
+    out = []
+    for t in trials:
+        res = run_trial(_worker["backend"], _worker["recipe"], t)
+        if not _worker["keep"]:
+            res.stages = {}
+        out.append(res)
+    return chunk, out
+
+
+def _results(req: CollectRequest, jobs: list[tuple[int, list[TrialSpec]]]) -> Iterator[tuple[int, list[TrialResult]]]:
+    args = (req.recipe.as_dict(), req.backend, req.keep_stages)
+    if req.workers <= 1:
+        _init_worker(*args)
+        try:
+            yield from map(_run_chunk, jobs)
+        finally:
+            _worker["backend"].close()
+        return
+    # spawn, not fork: the parent holds Rerun's threads, which a fork would copy half-alive
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(req.workers, initializer=_init_worker, initargs=args) as pool:
+        yield from pool.imap_unordered(_run_chunk, jobs)
+
+
+def collect(
+    req: CollectRequest,
+    recorder: Recorder,
+    on_trials: Callable[[int], None] = lambda n: None,
+) -> CollectSummary:
+    """Run every missing chunk, write its shard, log its trials; finish the manifest."""
+    trials = selected_trials(req.recipe, req.objects)
+    done = check_output(req)
+    jobs = [(c, ts) for c, ts in chunks(trials) if c not in done]
+    skipped = len(trials) - sum(len(ts) for _, ts in jobs)
+    req.out.mkdir(parents=True, exist_ok=True)
+    dataset.write_json(req.out / dataset.MANIFEST, _manifest(req, trials, "incomplete"))
+    t0 = time.perf_counter()
+    run = steps_run = 0
+    for chunk, results in _results(req, jobs):
+        dataset.write_shard(req.out, chunk, [r.row for r in results], req.recipe.shake.frames)
+        for r in results:
+            recorder.log_trial(r.row, r.stages)
+        run += len(results)
+        steps_run += sum(r.row["steps"] for r in results)
+        on_trials(len(results))
+    wall = time.perf_counter() - t0
+    table = dataset.read_table(req.out) if trials else None
+    outcomes = dict(Counter(table.column("outcome").to_pylist())) if table is not None else {}
+    steps = int(sum(table.column("steps").to_pylist())) if table is not None else 0
+    written = table.num_rows if table is not None else 0
+    status = "complete" if written == len(trials) else "incomplete"
+    dataset.write_json(
+        req.out / dataset.MANIFEST,
+        _manifest(req, trials, status, trials_written=written, outcomes=outcomes, total_steps=steps),
+    )
+    return CollectSummary(req.out, len(trials), run, skipped, outcomes, steps_run, wall)

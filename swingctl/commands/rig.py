@@ -1,0 +1,191 @@
+"""`swingctl collect` and `swingctl stage NAME`: the rig's stages, alone or as a dataset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from swingctl import console
+from swingctl.commands.options import (
+    ConnectOpt,
+    JsonOpt,
+    LevelOpt,
+    NoRecordOpt,
+    RecordingOpt,
+    open_recorder,
+)
+from swingctl.errors import UserError
+
+STAGES = ("grasp", "tilt", "shake", "swing", "reset", "scene")
+
+
+def load_recipe(path: Path, *, seed: int | None = None, trials_per_object: int | None = None):
+    from swingctl import recipe as recipes
+
+    r = recipes.load(path)
+    update = {}
+    if seed is not None:
+        update["seed"] = seed
+    if trials_per_object is not None:
+        if trials_per_object < 1:
+            raise UserError("--trials-per-object must be at least 1")
+        update["trials_per_object"] = trials_per_object
+    return recipes.from_dict({**r.as_dict(), **update}, str(path)) if update else r
+
+
+def register(app: typer.Typer) -> None:
+    app.command("collect")(collect_command)
+    app.command("stage")(stage_command)
+
+
+def collect_command(
+    recipe: Annotated[Path, typer.Argument(help="Recipe TOML file")],
+    out: Annotated[Path, typer.Option("--out", help="Dataset folder")] = Path("data/dataset"),
+    workers: Annotated[int, typer.Option(min=1, max=64, help="Worker processes")] = 1,
+    objects: Annotated[str | None, typer.Option(help="Comma-separated object ids")] = None,
+    trials_per_object: Annotated[int | None, typer.Option(help="Override the recipe")] = None,
+    seed: Annotated[int | None, typer.Option(help="Override the recipe's seed")] = None,
+    resume: Annotated[bool, typer.Option(help="Continue the dataset in --out")] = False,
+    backend: Annotated[str, typer.Option(help="sim or hardware")] = "sim",
+    recording: RecordingOpt = None,
+    no_record: NoRecordOpt = False,
+    connect: ConnectOpt = None,
+    record_level: LevelOpt = "frames",
+    json: JsonOpt = False,
+) -> None:
+    """Run grasp, tilt, shake, swing (random width) and reset for every trial of RECIPE."""
+    from swingctl.collect import CollectRequest, check_output, collect, selected_trials
+
+    r = load_recipe(recipe, seed=seed, trials_per_object=trials_per_object)
+    req = CollectRequest(
+        recipe=r,
+        out=out,
+        workers=workers,
+        objects=[o.strip() for o in objects.split(",") if o.strip()] if objects else None,
+        resume=resume,
+        backend=backend,
+    )
+    trials = selected_trials(r, req.objects)  # validates --objects before anything runs
+    check_output(req)  # refuses a folder holding something else before anything runs
+    rec = open_recorder(
+        "collect",
+        r.name,
+        recording=recording,
+        no_record=no_record,
+        connect=connect,
+        recipe_name=r.name,
+        recipe_text=recipe.read_text(),
+        seed=r.seed,
+        level=record_level,
+    )
+    req.keep_stages = rec.enabled
+    with rec, console.progress(not json) as bar:
+        task = bar.add_task(f"collect {r.name}", total=len(trials))
+        summary = collect(req, rec, on_trials=lambda n: bar.advance(task, n))
+        bar.update(task, completed=len(trials))
+    result = summary.as_dict() | {"recording": str(rec.path) if rec.path else None}
+    if json:
+        console.print_json(result)
+        return
+    rows = {k: v for k, v in result.items() if k != "outcomes"}
+    rows |= {f"outcome {k}": v for k, v in summary.outcomes.items()}
+    console.out.print(console.summary_table(f"collect {r.name}", rows))
+
+
+def _stage_result(name: str, res) -> dict:
+    if name == "grasp":
+        return {"in_hand": res.in_hand, "width_mm": float(res.measured.gripper_width[-1] * 1000)}
+    if name in ("tilt", "shake"):
+        mag = np.linalg.norm(res.fields, axis=-1)
+        return {
+            "frames": int(len(res.fields)),
+            "mean_displacement": [round(float(x), 5) for x in mag.mean(axis=(1, 2))],
+            "in_hand": res.measured.in_hand,
+        }
+    return {}
+
+
+def stage_command(
+    name: Annotated[str, typer.Argument(help=f"One of: {', '.join(STAGES)}")],
+    recipe: Annotated[Path, typer.Option("--recipe", help="Recipe TOML file")],
+    object_id: Annotated[str, typer.Option("--object", help="Object id from the recipe")],
+    seed: Annotated[int, typer.Option(help="Trial seed")] = 0,
+    width: Annotated[float | None, typer.Option(help="Swing width, mm")] = None,
+    out: Annotated[Path | None, typer.Option("--out", help="scene: MJCF file to write")] = None,
+    recording: RecordingOpt = None,
+    no_record: NoRecordOpt = False,
+    connect: ConnectOpt = None,
+    json: JsonOpt = False,
+) -> None:
+    """Run one stage alone on one object (after the grasp it needs), or write the scene."""
+    from stages import grasp, reset, shake, swing, tilt
+    from swingctl.backend_factory import make_backend
+
+    if name not in STAGES:
+        raise UserError(f"unknown stage {name!r} (one of: {', '.join(STAGES)})")
+    r = load_recipe(recipe)
+    spec = r.object(object_id)
+    if name == "scene":
+        return _write_scene(r, spec, out)
+    lo, hi = r.swing.width_range_mm
+    w = (lo + hi) / 2 if width is None else width
+    if name == "swing" and not lo <= w <= hi:
+        raise UserError(f"--width {w:g} mm is outside the recipe's range {lo:g}-{hi:g} mm")
+    backend = make_backend(r, record_poses=False)
+    rec = open_recorder(
+        f"stage-{name}",
+        f"{r.name}-{object_id}",
+        recording=recording,
+        no_record=no_record,
+        connect=connect,
+        recipe_name=r.name,
+        recipe_text=recipe.read_text(),
+        seed=seed,
+    )
+    g = r.grasp
+    try:
+        backend.prepare(spec, seed)
+        held = grasp.run(backend, g)
+        stages = {"grasp": held.measured}
+        result: dict = {"stage": name, "object_id": object_id, "seed": seed}
+        if name == "grasp":
+            result |= _stage_result("grasp", held)
+        elif name in ("tilt", "shake"):
+            mod = tilt if name == "tilt" else shake
+            res = mod.run(backend, getattr(r, name), g.width_mm / 1000, g.force_n)
+            stages[name] = res.measured
+            result |= _stage_result(name, res)
+        elif name == "swing":
+            res = swing.run(backend, r.swing, w, g.width_mm / 1000, g.force_n)
+            stages["swing"] = res.measured
+            result |= {"width_mm": w, "final_angle_deg": res.final_angle_deg, "outcome": res.outcome}
+        else:
+            result |= {"reached_box": reset.run(backend)}
+    finally:
+        backend.close()
+    with rec:
+        row = {"trial_id": 0, "object_id": object_id, "outcome": result.get("outcome", name),
+               "width_mm": w, "final_angle_deg": result.get("final_angle_deg", float("nan"))}
+        rec.log_trial(row, stages)
+    if json:
+        console.print_json(result)
+    else:
+        console.out.print(console.summary_table(f"stage {name}", result))
+
+
+def _write_scene(r, spec, out: Path | None) -> None:
+    import mujoco
+
+    from backends.sim import rig
+
+    if out is None:
+        raise UserError("stage scene needs --out FILE.xml")
+    if out.exists():
+        raise UserError(f"{out}: exists; not overwriting")
+    model = rig.compile_model(spec)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    mujoco.mj_saveLastXML(str(out), model)
+    console.out.print(f"wrote {out} ({spec.object_id}); open it with: python -m mujoco.viewer --mjcf {out}")

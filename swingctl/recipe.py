@@ -1,0 +1,139 @@
+"""Recipes: TOML experiment descriptions, validated with errors that name the field.
+
+A recipe names the template objects, the trials, the splits, and the settings of every stage.
+A bad recipe is refused before anything moves (`load` raises `UserError`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import Field, ValidationError, model_validator
+
+from backends.base import ObjectSpec
+from backends.sim.objects import MATERIALS, make_object, object_id
+from stages.deploy import DeploySettings
+from stages.grasp import GraspSettings
+from stages.settings import Settings
+from stages.shake import ShakeSettings
+from stages.swing import SwingSettings
+from stages.tilt import TiltSettings
+from stages.train import TrainSettings
+from swingctl.errors import UserError
+
+
+class ObjectSet(Settings):
+    """The template objects: every handle material with every (disk mass, disk position)."""
+
+    materials: list[str] = Field(min_length=1)
+    disks: list[tuple[float, float]] = Field(min_length=1, description="[disk grams, disk mm]")
+    exclude: list[str] = Field(default_factory=list, description="object ids left out")
+
+    @model_validator(mode="after")
+    def _known(self) -> ObjectSet:
+        for m in self.materials:
+            if m not in MATERIALS:
+                raise ValueError(f"unknown material {m!r} (known: {', '.join(MATERIALS)})")
+        ids = {object_id(m, g, p) for m in self.materials for g, p in self.disks}
+        for x in self.exclude:
+            if x not in ids:
+                raise ValueError(f"exclude names unknown object {x!r}")
+        return self
+
+    def specs(self) -> list[ObjectSpec]:
+        out = []
+        for m in self.materials:
+            for g, p in self.disks:
+                if object_id(m, g, p) not in self.exclude:
+                    out.append(make_object(m, g, p))
+        return out
+
+
+class Splits(Settings):
+    seen_test_fraction: float = Field(0.1, gt=0, lt=1)
+    unseen_test_objects: list[str] = Field(default_factory=list)
+
+
+class SimSettings(Settings):
+    """The simulated robot's imperfections. noise_scale multiplies every actuation noise."""
+
+    noise_scale: float = Field(1.0, ge=0)
+    render_frames: bool = False
+
+
+class Recipe(Settings):
+    name: str = "recipe"
+    seed: int = 0
+    backend: Literal["sim", "hardware"] = "sim"
+    trials_per_object: int = Field(50, ge=1)
+    objects: ObjectSet
+    splits: Splits = Field(default_factory=Splits)
+    sim: SimSettings = Field(default_factory=SimSettings)
+    grasp: GraspSettings = Field(default_factory=GraspSettings)
+    tilt: TiltSettings = Field(default_factory=TiltSettings)
+    shake: ShakeSettings = Field(default_factory=ShakeSettings)
+    swing: SwingSettings = Field(default_factory=SwingSettings)
+    train: TrainSettings = Field(default_factory=TrainSettings)
+    deploy: DeploySettings = Field(default_factory=DeploySettings)
+    sweep: dict[str, Any] = Field(default_factory=dict, description="see swingctl.sweep")
+
+    @model_validator(mode="after")
+    def _splits(self) -> Recipe:
+        ids = {s.object_id for s in self.objects.specs()}
+        for x in self.splits.unseen_test_objects:
+            if x not in ids:
+                raise ValueError(f"splits.unseen_test_objects names unknown object {x!r}")
+        return self
+
+    def object_specs(self) -> list[ObjectSpec]:
+        return self.objects.specs()
+
+    def object(self, object_id_: str) -> ObjectSpec:
+        for s in self.object_specs():
+            if s.object_id == object_id_:
+                return s
+        raise UserError(f"unknown object {object_id_!r} in recipe {self.name!r}")
+
+    def as_dict(self) -> dict[str, Any]:
+        return self.model_dump(mode="json")
+
+    def digest(self) -> str:
+        """A hash of the validated recipe: equal recipes collect equal datasets."""
+        text = json.dumps(self.as_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _describe(err: ValidationError, source: str) -> str:
+    e = err.errors()[0]
+    where = ".".join(str(p) for p in e["loc"]) or "recipe"
+    msg = e["msg"].removeprefix("Value error, ")
+    if e["type"] == "extra_forbidden":
+        msg = "unknown field"
+    more = f" (and {len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
+    return f"{source}: {where}: {msg}{more}"
+
+
+def from_dict(data: dict[str, Any], source: str = "recipe") -> Recipe:
+    try:
+        return Recipe.model_validate(data)
+    except ValidationError as err:
+        raise UserError(_describe(err, source)) from None
+
+
+def load(path: Path | str) -> Recipe:
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: no such recipe file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UserError(f"{path}: not a valid TOML recipe ({exc})") from None
+    return from_dict(data, str(path))
+
+
+def text_of(path: Path | str) -> str:
+    return Path(path).read_text()
