@@ -3,7 +3,8 @@
 Safety is the frame around everything: every verb runs inside `_guarded`, so any error (a
 bus failure, a limit, a camera, Ctrl-C) disables torque on every servo that still answers
 before it propagates as a BackendError (KeyboardInterrupt propagates as itself, after the
-torque is off). `close()` (also registered with atexit) moves the arm to its sleep pose
+torque is off). The one exception is LimitError: a command refused before anything was sent
+leaves the rig exactly as it was, so it stays powered and the caller may go on. `close()` (also registered with atexit) moves the arm to its sleep pose
 when the rig is healthy, then disables torque. The gripper's current is capped twice: the
 servo's Current Limit register, and a refusal of any command above it before it is sent.
 """
@@ -61,7 +62,7 @@ class HardwareConfig:
     swing_sign: int = 1
     control_rate_hz: float = 100.0  # for the backend's own moves (home, grasp, release)
     move_speed_rad_s: float = 0.8
-    max_joint_speed_rad_s: float = 4.0
+    max_joint_speed_rad_s: float = 4.5  # XM430-W350: 4.8 rad/s no-load
     settle_s: float = 0.3  # after a grasp, before the object is taken to hang at rest
     prepare_timeout_s: float = 30.0  # waiting for the recycle box to present the object
     max_following_error_rad: float = 0.5
@@ -164,6 +165,8 @@ class HardwareBackend:
             raise BackendError(f"hardware backend is closed; cannot {what}")
         try:
             yield
+        except LimitError:
+            raise  # refused before anything was sent: the rig is as it was, keep it powered
         except KeyboardInterrupt:
             self._shutdown(sleep=False)
             self._closed = True

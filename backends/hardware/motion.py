@@ -32,8 +32,10 @@ class LimitError(BackendError):
 class HomePose:
     """Where the wrist trajectory's zero is: grasp point and pitch in the arm's plane."""
 
-    x_m: float = 0.30
-    z_m: float = 0.20
+    # chosen for range: here the wrist can pitch the gripper from -30 to +60 deg over
+    # +-5 cm of wrist_z before wrist_angle meets its -100 deg limit
+    x_m: float = 0.36
+    z_m: float = 0.18
     pitch_rad: float = 0.0
     waist_rad: float = 0.0
     wrist_rotate_rad: float = 0.0
@@ -114,7 +116,7 @@ def plan(
     home: HomePose,
     geometry: ArmGeometry | None = None,
     swing_sign: int = 1,
-    max_joint_speed_rad_s: float = 4.0,
+    max_joint_speed_rad_s: float = 4.5,
 ) -> JointPlan:
     """Servo goals for a whole trajectory, or LimitError before anything moves."""
     if traj.rate_hz <= 0 or not math.isfinite(traj.rate_hz):

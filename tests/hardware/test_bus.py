@@ -1,0 +1,151 @@
+"""The servo bus on the real dynamixel-sdk against the pty emulator."""
+
+import time
+
+import pytest
+
+from backends.base import BackendError
+from backends.hardware import control_table as ct
+from backends.hardware.bus import BusError, DynamixelBus
+from backends.hardware.calibration import JOINT_IDS
+from backends.hardware.emulator import EmulatedServo, ServoBusEmulator, rx150_servos
+from tests.hardware.support import LATENCY_MS
+
+
+def open_bus(emu: ServoBusEmulator, **kw) -> DynamixelBus:
+    bus = DynamixelBus(emu.port, JOINT_IDS, latency_ms=LATENCY_MS, **kw)
+    bus.open()
+    return bus
+
+
+def test_identify_finds_all_six_servos_with_their_state(emulator):
+    emulator.servos[3].position = 1900.0
+    emulator.servos[3].temperature_c = 44
+    bus = open_bus(emulator)
+    found, missing = bus.identify()
+    assert missing == []
+    assert [(s.dxl_id, s.name, s.model) for s in found] == [
+        (1, "waist", "XM430-W350"),
+        (2, "shoulder", "XM430-W350"),
+        (3, "elbow", "XM430-W350"),
+        (4, "wrist_angle", "XM430-W350"),
+        (5, "wrist_rotate", "XM430-W350"),
+        (6, "gripper", "XM430-W350"),
+    ]
+    elbow = found[2]
+    assert (elbow.position, elbow.temperature_c, elbow.voltage_v, elbow.firmware) == (
+        1900,
+        44,
+        pytest.approx(12.0),
+        48,
+    )
+    # round trip, for the report (not asserted: timing depends on the machine)
+    t = time.perf_counter()
+    for _ in range(50):
+        bus.ping(1)
+    print(f"ping round trip {(time.perf_counter() - t) / 50 * 1e3:.3f} ms")
+    bus.close()
+
+
+def test_configure_writes_modes_and_limits_with_torque_off(emulator):
+    bus = open_bus(emulator)
+    bus.set_torque(JOINT_IDS.values(), True)
+    modes = {i: ct.MODE_POSITION for i in range(1, 6)} | {6: ct.MODE_CURRENT_BASED_POSITION}
+    bus.configure(modes, {6: 300}, {2: (900, 3200)})
+    s = emulator.servos
+    assert [s[i].mode for i in range(1, 7)] == [3, 3, 3, 3, 3, 5]
+    assert s[6].peek(ct.CURRENT_LIMIT) == 300
+    assert (s[2].peek(ct.MIN_POSITION_LIMIT), s[2].peek(ct.MAX_POSITION_LIMIT)) == (900, 3200)
+    assert all(v == 0 for v in emulator.torque_enabled().values())
+
+
+def test_eeprom_write_with_torque_on_is_refused_by_the_servo(emulator):
+    bus = open_bus(emulator)
+    bus.write(2, ct.TORQUE_ENABLE, 1)
+    with pytest.raises(BusError, match=r"servo ID 2 \(shoulder\).*refused.*not available"):
+        bus.write(2, ct.OPERATING_MODE, ct.MODE_CURRENT_BASED_POSITION)
+    assert emulator.servos[2].mode == ct.MODE_POSITION
+
+
+def test_sync_write_moves_servos_and_sync_read_sees_them_arrive(emulator):
+    bus = open_bus(emulator)
+    bus.set_torque(JOINT_IDS.values(), True)
+    goals = {i: 2048 + 100 * i for i in range(1, 7)}
+    bus.sync_write(ct.GOAL_POSITION, goals)
+    rows = bus.sync_read([ct.PRESENT_POSITION, ct.PRESENT_CURRENT], goals)
+    first = {i: r[ct.PRESENT_POSITION] for i, r in rows.items()}
+    assert all(2048 <= first[i] < goals[i] for i in goals)  # moving, at a finite speed
+    time.sleep(0.3)  # 600 ticks at 3000 ticks/s take 0.2 s
+    rows = bus.sync_read([ct.PRESENT_POSITION], goals)
+    assert {i: r[ct.PRESENT_POSITION] for i, r in rows.items()} == goals
+
+
+def test_corrupted_status_packets_are_retried_then_reported(emulator):
+    bus = open_bus(emulator, retries=3)
+    emulator.corrupt_next(2)  # two broken answers: the third attempt succeeds
+    assert bus.read(1, ct.MODEL_NUMBER) == ct.XM430_W350
+    emulator.corrupt_next(100)
+    with pytest.raises(BusError, match=r"servo ID 4 \(wrist_angle\).*Incorrect status packet"):
+        bus.read(4, ct.PRESENT_POSITION)
+    emulator.corrupt_next(3)  # a sync read retries too
+    rows = bus.sync_read([ct.PRESENT_POSITION], [1, 2])
+    assert rows[1][ct.PRESENT_POSITION] == 2048
+
+
+def test_missing_servo_is_named(emulator):
+    emulator.silence([3])
+    bus = open_bus(emulator)
+    with pytest.raises(BusError, match=rf"servo ID 3 \(elbow\) did not answer on {emulator.port}"):
+        bus.require_all()
+    with pytest.raises(BusError, match=r"sync read .*ID 3 \(elbow\).*no answer"):
+        bus.sync_read([ct.PRESENT_POSITION], [1, 2, 3])
+
+
+def test_servo_of_another_model_is_named():
+    servos = rx150_servos()
+    servos[3] = EmulatedServo(dxl_id=4, model_number=1060)
+    with ServoBusEmulator(servos) as emu:
+        bus = open_bus(emu)
+        with pytest.raises(
+            BusError,
+            match=r"servo ID 4 \(wrist_angle\) .* is a XL430-W250, "
+            r"expected XM430-W350 \(1020\)",
+        ):
+            bus.require_all()
+
+
+def test_wrong_baud_rate_says_which_rate_answers(emulator):
+    bus = DynamixelBus(emulator.port, JOINT_IDS, baudrate=57600, latency_ms=LATENCY_MS)
+    bus.open()
+    with pytest.raises(BusError, match=r"at 57600 bps; they answer at 1000000 bps"):
+        bus.require_all()
+
+
+def test_unsupported_baud_and_missing_port_are_one_clear_line(emulator):
+    with pytest.raises(BusError, match=r"baud rate 12345 is not one a Dynamixel supports"):
+        DynamixelBus(emulator.port, JOINT_IDS, baudrate=12345).open()
+    with pytest.raises(BusError, match=r"cannot open serial port /dev/ttyNOPE7"):
+        DynamixelBus("/dev/ttyNOPE7", JOINT_IDS, latency_ms=1).open()
+
+
+def test_hardware_error_is_read_and_reported(emulator):
+    bus = open_bus(emulator)
+    emulator.set_hardware_error(2, 1 << 5)  # overload
+    assert bus.hardware_errors() == {2: 1 << 5}
+    with pytest.raises(BusError, match=r"ID 2 \(shoulder\).*hardware error: overload error"):
+        bus.require_all()
+    assert 2 in bus.alerts  # the status packets carried the alert bit
+    with pytest.raises(BusError, match="refused"):
+        bus.write(2, ct.TORQUE_ENABLE, 1)  # the firmware keeps torque off until a reboot
+    bus.reboot(2)
+    assert bus.hardware_errors() == {}
+
+
+def test_close_disables_torque_on_every_servo_that_answers(emulator):
+    bus = open_bus(emulator)
+    bus.set_torque(JOINT_IDS.values(), True)
+    emulator.silence([5])
+    assert bus.close() == [5]
+    torque = emulator.torque_enabled()
+    assert [torque[i] for i in (1, 2, 3, 4, 6)] == [0, 0, 0, 0, 0]
+    assert isinstance(BusError("x"), BackendError)
