@@ -4,7 +4,8 @@ Safety is the frame around everything: every verb runs inside `_guarded`, so any
 bus failure, a limit, a camera, Ctrl-C) disables torque on every servo that still answers
 before it propagates as a BackendError (KeyboardInterrupt propagates as itself, after the
 torque is off). The one exception is LimitError: a command refused before anything was sent
-leaves the rig exactly as it was, so it stays powered and the caller may go on. `close()` (also registered with atexit) moves the arm to its sleep pose
+leaves the rig exactly as it was, so it stays powered and the caller may go on.
+`close()` (also registered with atexit) moves the arm to its sleep pose
 when the rig is healthy, then disables torque. The gripper's current is capped twice: the
 servo's Current Limit register, and a refusal of any command above it before it is sent.
 """
