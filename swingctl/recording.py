@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from backends.base import FIELD_COLS, FIELD_ROWS, TrajectoryResult
@@ -132,6 +133,21 @@ class Recorder:
         vectors = np.asarray(field, np.float32).reshape(-1, 2) * MARKER_PITCH_PX * ARROW_GAIN
         self.stream.log("tactile/markers", rr.Arrows2D(origins=marker_grid_px(), vectors=vectors))
 
+    def log_fields(self, times: np.ndarray, fields: np.ndarray, trial_id: int) -> None:
+        """Many tactile reads at once (columns: one call, not one per frame)."""
+        if self.stream is None:
+            return
+        n = len(fields)
+        idx = [
+            rr.TimeColumn(self.time_name, duration=times),
+            rr.TimeColumn("trial", sequence=np.full(n, trial_id)),
+        ]
+        self.stream.send_columns("tactile/field", indexes=idx, columns=[tensor_column(fields)])
+        grid = marker_grid_px()
+        vectors = np.asarray(fields, np.float32).reshape(-1, 2) * MARKER_PITCH_PX * ARROW_GAIN
+        arrows = rr.Arrows2D.columns(vectors=vectors, origins=np.tile(grid, (n, 1)))
+        self.stream.send_columns("tactile/markers", indexes=idx, columns=arrows.partition([len(grid)] * n))
+
     def log_trajectory(self, measured: TrajectoryResult, trial_id: int, start_s: float) -> None:
         """A stage's measured signals, on the trial's stretch of the time axis."""
         if self.stream is None:
@@ -166,15 +182,67 @@ class Recorder:
             if self.level != "summary":
                 self.log_trajectory(measured, tid, start)
             reads = measured.tactile if self.level != "summary" or name == "tilt" else []
-            for reading in reads:
-                self.stream.set_time(self.time_name, duration=start + reading.time_s)
-                self.log_field(reading.field)
+            if reads:
+                self.log_fields(
+                    np.array([start + r.time_s for r in reads]),
+                    np.stack([r.field for r in reads]),
+                    tid,
+                )
             start += float(measured.time_s[-1]) if len(measured.time_s) else 0.0
         self.stream.set_time(self.time_name, duration=start)
         self.stream.log("trial/outcome", rr.TextLog(f"{row['object_id']}: {row['outcome']}"))
         self.stream.log("trial/width", rr.Scalars(float(row["width_mm"])))
         if np.isfinite(row["final_angle_deg"]):
             self.stream.log("trial/final_angle", rr.Scalars(float(row["final_angle_deg"])))
+
+
+class _ArrowBatch:
+    """A ready Arrow array that Rerun accepts as a component batch."""
+
+    def __init__(self, array: pa.Array, descriptor: rr.ComponentDescriptor) -> None:
+        self.array, self.descriptor = array, descriptor
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+    def component_descriptor(self) -> rr.ComponentDescriptor:
+        return self.descriptor
+
+
+_TENSOR_TYPE = rr.components.TensorDataBatch(
+    rr.components.TensorData(array=np.zeros((1, 1), np.float32))
+).as_arrow_array().type
+_TENSOR_DESCRIPTOR = rr.ComponentDescriptor(
+    "Tensor:data", archetype="rerun.archetypes.Tensor", component_type="rerun.components.TensorData"
+)
+
+
+def tensor_column(tensors: np.ndarray, dim_names: tuple[str, ...] = ("row", "col", "xy")) -> rr.ComponentColumn:
+    """A column of float32 tensors, one per row of `tensors`, for `send_columns`.
+
+    The SDK's `Tensor.columns` refuses batches ("Tensors do not support batches"), and one
+    `log` call per frame costs ~0.35 ms; this builds the same Arrow layout (shape, names, an
+    F32 buffer in the dense union) for the whole column at once."""
+    t = np.ascontiguousarray(tensors, np.float32)
+    n, size = len(t), int(np.prod(t.shape[1:]))
+    union = _TENSOR_TYPE.field("buffer").type
+    children = []
+    for f in union:
+        if f.name == "F32":
+            offsets = pa.array(np.arange(n + 1, dtype=np.int32) * size)
+            children.append(pa.ListArray.from_arrays(offsets, pa.array(t.reshape(-1)), type=f.type))
+        else:
+            children.append(pa.array([], type=f.type))
+    code = union.type_codes[[f.name for f in union].index("F32")]
+    types = pa.array(np.full(n, code, np.int8))
+    offsets = pa.array(np.arange(n, dtype=np.int32))
+    buffer = pa.Array.from_buffers(
+        union, n, [None, types.buffers()[1], offsets.buffers()[1]], children=children
+    )
+    shape = pa.array([list(t.shape[1:])] * n, type=_TENSOR_TYPE.field("shape").type)
+    names = pa.array([list(dim_names)] * n, type=_TENSOR_TYPE.field("names").type)
+    array = pa.StructArray.from_arrays([shape, names, buffer], fields=list(_TENSOR_TYPE))
+    return rr.ComponentColumn(_TENSOR_DESCRIPTOR, _ArrowBatch(array, _TENSOR_DESCRIPTOR))
 
 
 def default_path(kind: str, name: str, folder: Path = Path("recordings")) -> Path:
