@@ -30,7 +30,7 @@ FIELD_HW = (12, 14)
 class Dims:
     """Layer sizes; `stages.train.TrainSettings` holds the user-facing copy of these."""
 
-    conv_channels: tuple[int, int, int] = (16, 32, 32)
+    conv_channels: tuple[int, int, int] = (8, 16, 32)
     tilt_dim: int = 40
     frame_dim: int = 40  # per shaking frame; the LSTM state (h, c) doubles it
     fusion_dim: int = 32

@@ -46,10 +46,11 @@ class TrainSettings(BaseModel):
     epochs: int = Field(40, ge=1)
     batch_size: int = Field(64, ge=1)
     patience: int = Field(8, ge=1, description="epochs without a better val loss before stopping")
+    lr_patience: int = Field(3, ge=1, description="epochs on a plateau before halving the lr")
     val_fraction: float = Field(0.1, gt=0, lt=1)
     loss: Literal["huber", "mse", "l1"] = "huber"
     huber_beta: float = Field(0.1, gt=0, description="on the standardised angle")
-    conv_channels: tuple[int, int, int] = (16, 32, 32)
+    conv_channels: tuple[int, int, int] = (8, 16, 32)
     tilt_dim: int = Field(40, ge=1)
     frame_dim: int = Field(40, ge=1, description="per shake frame; the LSTM's (h, c) is twice it")
     fusion_dim: int = Field(32, ge=1, description="size of the physical embedding")
@@ -260,6 +261,10 @@ def fit(
         opt = torch.optim.AdamW(
             model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay
         )
+        # Halving the lr on a plateau lets the fit settle before early stopping gives up.
+        plateau = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            opt, factor=0.5, patience=settings.lr_patience
+        )
         result = FitResult(model, stats)
         best_state = copy.deepcopy(model.state_dict())
         n = len(train)
@@ -276,6 +281,7 @@ def fit(
                 total += loss.item() * len(idx)
             model.eval()
             train_loss, val_loss = total / n, _mean_loss(model, va, settings)
+            plateau.step(val_loss)
             result.history.append(
                 {
                     "epoch": epoch,
