@@ -54,7 +54,9 @@ class Trajectory:
         n = len(self.wrist_z)
         for name in ("wrist_angle", "gripper_width", "gripper_force"):
             if len(getattr(self, name)) != n:
-                raise ValueError(f"trajectory: {name} has {len(getattr(self, name))} samples, not {n}")
+                raise ValueError(
+                    f"trajectory: {name} has {len(getattr(self, name))} samples, not {n}"
+                )
         if len(self.tactile_at) and (self.tactile_at.min() < 0 or self.tactile_at.max() >= n):
             raise ValueError("trajectory: tactile_at indexes past the trajectory")
 

@@ -30,7 +30,10 @@ class DeploySettings(Settings):
 
     @model_validator(mode="after")
     def _range(self) -> DeploySettings:
-        if self.width_range_mm is not None and not 0 < self.width_range_mm[0] < self.width_range_mm[1]:
+        if (
+            self.width_range_mm is not None
+            and not 0 < self.width_range_mm[0] < self.width_range_mm[1]
+        ):
             raise ValueError(f"width_range_mm must be 0 < low < high, got {self.width_range_mm}")
         return self
 

@@ -16,13 +16,13 @@ from stages.settings import Settings
 
 
 class SwingSettings(Settings):
-    width_range_mm: tuple[float, float] = (6.0, 9.7)
+    width_range_mm: tuple[float, float] = (5.0, 9.7)
     rate_hz: float = Field(200.0, gt=0)
     momentum_s: float = Field(0.2, gt=0, description="wrist accelerates up and forward")
-    momentum_dps: float = Field(1000.0, description="wrist rotation speed at the impulse, deg/s")
+    momentum_dps: float = Field(1200.0, description="wrist rotation speed at the impulse, deg/s")
     lift_mps: float = Field(0.4, description="wrist rise speed at the impulse, m/s")
     impulse_s: float = Field(0.05, gt=0, description="wrist reverses: down and back")
-    reverse_dps: float = Field(-1000.0, description="wrist rotation speed after the reversal")
+    reverse_dps: float = Field(-1200.0, description="wrist rotation speed after the reversal")
     drop_mps: float = Field(-0.8, description="wrist fall speed after the reversal, m/s")
     stop_s: float = Field(0.1, gt=0, description="wrist comes to rest")
     close_after_s: float = Field(0.2, gt=0, description="impulse start to re-tightening")
@@ -39,7 +39,9 @@ class SwingSettings(Settings):
     def check_width(self, width_mm: float) -> None:
         lo, hi = self.width_range_mm
         if not lo <= width_mm <= hi:
-            raise ValueError(f"width {width_mm:g} mm is outside the recipe's range {lo:g}-{hi:g} mm")
+            raise ValueError(
+                f"width {width_mm:g} mm is outside the recipe's range {lo:g}-{hi:g} mm"
+            )
 
 
 @dataclass
@@ -53,11 +55,13 @@ class SwingResult:
 def _profile(peak: float, reverse: float, s: SwingSettings) -> np.ndarray:
     """Velocity of one wrist channel: build up to `peak`, reverse to `reverse`, stop."""
     rate = s.rate_hz
-    return np.concatenate([
-        motion.blend(0.0, peak, s.momentum_s, rate),
-        motion.blend(peak, reverse, s.impulse_s, rate),
-        motion.blend(reverse, 0.0, s.stop_s, rate),
-    ])
+    return np.concatenate(
+        [
+            motion.blend(0.0, peak, s.momentum_s, rate),
+            motion.blend(peak, reverse, s.impulse_s, rate),
+            motion.blend(reverse, 0.0, s.stop_s, rate),
+        ]
+    )
 
 
 def trajectory(
@@ -71,14 +75,18 @@ def trajectory(
     n_momentum = round(s.momentum_s * rate)
     n_open = max(1, round((s.close_after_s - s.close_s) * rate))
     open_w = width_mm / 1000.0
-    width = np.concatenate([
-        np.full(n_momentum, grip_width_m),
-        np.full(n_open, open_w),
-        motion.segment(open_w, grip_width_m, s.close_s, rate),
-    ])
+    width = np.concatenate(
+        [
+            np.full(n_momentum, grip_width_m),
+            np.full(n_open, open_w),
+            motion.segment(open_w, grip_width_m, s.close_s, rate),
+        ]
+    )
     n = max(len(z), len(width)) + round(s.settle_s * rate)
+
     def pad(x: np.ndarray) -> np.ndarray:
         return np.concatenate([x, np.full(n - len(x), x[-1])])
+
     return Trajectory(
         rate_hz=rate,
         wrist_z=pad(z),

@@ -25,5 +25,9 @@ def make_backend(recipe: Recipe, name: str | None = None, **options) -> Backend:
             from backends.hardware.backend import HardwareBackend, HardwareConfig
         except ImportError as exc:  # pragma: no cover - the hardware backend ships with swingctl
             raise UserError(f"hardware backend unavailable ({exc})") from None
-        return HardwareBackend(HardwareConfig(**{k: v for k, v in options.items() if v is not None and k != "record_poses"}))
+        return HardwareBackend(
+            HardwareConfig(
+                **{k: v for k, v in options.items() if v is not None and k != "record_poses"}
+            )
+        )
     raise UserError(f"unknown backend {name!r} (sim or hardware)")

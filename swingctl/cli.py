@@ -16,7 +16,7 @@ from swingctl.errors import UserError
 
 app = typer.Typer(
     name="swingctl",
-    help="Tactile in-hand exploration and swing-up experiments (SwingBot) on a MuJoCo rig or a real robot.",
+    help="Tactile in-hand exploration and swing-up (SwingBot) on a MuJoCo rig or a real robot.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,

@@ -99,8 +99,12 @@ def check_output(req: CollectRequest) -> set[int]:
     old = dataset.read_manifest(out)
     if not req.resume:
         raise UserError(f"{out}: holds a dataset already; pass --resume to continue it")
-    if old.get("recipe_hash") != req.recipe.digest() or old.get("objects", []) != (req.objects or []):
-        raise UserError(f"{out}: holds a dataset of another recipe or object selection; not resuming")
+    if old.get("recipe_hash") != req.recipe.digest() or old.get("objects", []) != (
+        req.objects or []
+    ):
+        raise UserError(
+            f"{out}: holds a dataset of another recipe or object selection; not resuming"
+        )
     return dataset.completed_chunks(out)
 
 
@@ -124,7 +128,9 @@ def _run_chunk(job: tuple[int, list[TrialSpec]]) -> tuple[int, list[TrialResult]
     return chunk, out
 
 
-def _results(req: CollectRequest, jobs: list[tuple[int, list[TrialSpec]]]) -> Iterator[tuple[int, list[TrialResult]]]:
+def _results(
+    req: CollectRequest, jobs: list[tuple[int, list[TrialSpec]]]
+) -> Iterator[tuple[int, list[TrialResult]]]:
     args = (req.recipe.as_dict(), req.backend, req.keep_stages)
     if req.workers <= 1:
         _init_worker(*args)
@@ -147,7 +153,7 @@ def collect(
     """Run every missing chunk, write its shard, log its trials; finish the manifest."""
     trials = selected_trials(req.recipe, req.objects)
     done = check_output(req)
-    jobs = [(c, ts) for c, ts in chunks(trials) if c not in done]
+    jobs = [(c, ts) for c, ts in chunks(trials, req.recipe.trials_per_object) if c not in done]
     skipped = len(trials) - sum(len(ts) for _, ts in jobs)
     req.out.mkdir(parents=True, exist_ok=True)
     dataset.write_json(req.out / dataset.MANIFEST, _manifest(req, trials, "incomplete"))
@@ -168,6 +174,8 @@ def collect(
     status = "complete" if written == len(trials) else "incomplete"
     dataset.write_json(
         req.out / dataset.MANIFEST,
-        _manifest(req, trials, status, trials_written=written, outcomes=outcomes, total_steps=steps),
+        _manifest(
+            req, trials, status, trials_written=written, outcomes=outcomes, total_steps=steps
+        ),
     )
     return CollectSummary(req.out, len(trials), run, skipped, outcomes, steps_run, wall)

@@ -122,8 +122,10 @@ def read_manifest(root: Path) -> dict[str, Any]:
     except (OSError, ValueError) as exc:
         raise UserError(f"{path}: unreadable manifest ({exc})") from None
     if manifest.get("schema_version") != SCHEMA_VERSION:
-        raise UserError(f"{path}: schema version {manifest.get('schema_version')!r}, "
-                        f"this swingctl reads {SCHEMA_VERSION}")
+        raise UserError(
+            f"{path}: schema version {manifest.get('schema_version')!r}, "
+            f"this swingctl reads {SCHEMA_VERSION}"
+        )
     return manifest
 
 

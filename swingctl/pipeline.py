@@ -45,11 +45,14 @@ def plan(recipe: Recipe, trials_per_object: int | None = None) -> list[TrialSpec
     return specs
 
 
-def chunks(trials: list[TrialSpec]) -> list[tuple[int, list[TrialSpec]]]:
-    """Group the trials of each object into chunks of CHUNK_TRIALS; chunk ids are stable."""
+def chunks(trials: list[TrialSpec], trials_per_object: int) -> list[tuple[int, list[TrialSpec]]]:
+    """Group the trials of each object into chunks of up to CHUNK_TRIALS; chunk ids are stable
+    (they follow from trial ids), so a resumed run finds the same chunks."""
+    per_object = -(-trials_per_object // CHUNK_TRIALS)
     by_chunk: dict[int, list[TrialSpec]] = {}
     for t in trials:
-        by_chunk.setdefault(t.trial_id // CHUNK_TRIALS, []).append(t)
+        obj, k = divmod(t.trial_id, trials_per_object)
+        by_chunk.setdefault(obj * per_object + k // CHUNK_TRIALS, []).append(t)
     return sorted(by_chunk.items())
 
 

@@ -92,7 +92,9 @@ class Recorder:
     def enabled(self) -> bool:
         return self.stream is not None
 
-    def set_time(self, timeline: str, *, sequence: int | None = None, seconds: float | None = None) -> None:
+    def set_time(
+        self, timeline: str, *, sequence: int | None = None, seconds: float | None = None
+    ) -> None:
         if self.stream is None:
             return
         if sequence is not None:
@@ -146,7 +148,9 @@ class Recorder:
         grid = marker_grid_px()
         vectors = np.asarray(fields, np.float32).reshape(-1, 2) * MARKER_PITCH_PX * ARROW_GAIN
         arrows = rr.Arrows2D.columns(vectors=vectors, origins=np.tile(grid, (n, 1)))
-        self.stream.send_columns("tactile/markers", indexes=idx, columns=arrows.partition([len(grid)] * n))
+        self.stream.send_columns(
+            "tactile/markers", indexes=idx, columns=arrows.partition([len(grid)] * n)
+        )
 
     def log_trajectory(self, measured: TrajectoryResult, trial_id: int, start_s: float) -> None:
         """A stage's measured signals, on the trial's stretch of the time axis."""
@@ -164,7 +168,9 @@ class Recorder:
             "object/angle": np.rad2deg(measured.object_angle),
         }
         for entity, values in series.items():
-            self.stream.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(scalars=values))
+            self.stream.send_columns(
+                entity, indexes=idx, columns=rr.Scalars.columns(scalars=values)
+            )
 
     def log_trial(self, row: Mapping, stages: Mapping[str, TrajectoryResult]) -> None:
         """Everything of one trial: stage signals, every tactile read, the outcome."""
@@ -209,15 +215,19 @@ class _ArrowBatch:
         return self.descriptor
 
 
-_TENSOR_TYPE = rr.components.TensorDataBatch(
-    rr.components.TensorData(array=np.zeros((1, 1), np.float32))
-).as_arrow_array().type
+_TENSOR_TYPE = (
+    rr.components.TensorDataBatch(rr.components.TensorData(array=np.zeros((1, 1), np.float32)))
+    .as_arrow_array()
+    .type
+)
 _TENSOR_DESCRIPTOR = rr.ComponentDescriptor(
     "Tensor:data", archetype="rerun.archetypes.Tensor", component_type="rerun.components.TensorData"
 )
 
 
-def tensor_column(tensors: np.ndarray, dim_names: tuple[str, ...] = ("row", "col", "xy")) -> rr.ComponentColumn:
+def tensor_column(
+    tensors: np.ndarray, dim_names: tuple[str, ...] = ("row", "col", "xy")
+) -> rr.ComponentColumn:
     """A column of float32 tensors, one per row of `tensors`, for `send_columns`.
 
     The SDK's `Tensor.columns` refuses batches ("Tensors do not support batches"), and one

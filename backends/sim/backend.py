@@ -197,7 +197,9 @@ class SimBackend:
             tactile=tactile,
             in_hand=self.object_in_hand(),
             steps=n * nstep,
-            poses=None if poses is None else dict(zip(self._body_names, poses.transpose(1, 0, 2), strict=True)),
+            poses=None
+            if poses is None
+            else dict(zip(self._body_names, poses.transpose(1, 0, 2), strict=True)),
         )
 
     def _support_until_gripped(self) -> bool:

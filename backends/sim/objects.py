@@ -40,9 +40,9 @@ class Material:
 
 
 MATERIALS: dict[str, Material] = {
-    "foam": Material("foam", mu=0.9, solref_timeconst=0.008),
+    "foam": Material("foam", mu=0.7, solref_timeconst=0.008),
     "plastic": Material("plastic", mu=0.5, solref_timeconst=0.004),
-    "tape": Material("tape", mu=0.25, solref_timeconst=0.004),
+    "tape": Material("tape", mu=0.3, solref_timeconst=0.004),
 }
 
 
@@ -61,9 +61,8 @@ def make_object(material: str, disk_g: float, disk_mm: float) -> ObjectSpec:
         raise ValueError(f"unknown handle material {material!r} (known: {', '.join(MATERIALS)})")
     disk_m, pos = disk_g / 1000.0, disk_mm / 1000.0
     if not RACK_START <= pos <= RACK_END:
-        raise ValueError(
-            f"disk position {disk_mm:g} mm is off the rack ({RACK_START * 1e3:g}-{RACK_END * 1e3:g} mm)"
-        )
+        rack = f"{RACK_START * 1e3:g}-{RACK_END * 1e3:g} mm"
+        raise ValueError(f"disk position {disk_mm:g} mm is off the rack ({rack})")
     rack_com = 0.5 * (RACK_START + RACK_END)
     mass = HANDLE_MASS + RACK_MASS + disk_m
     com = (RACK_MASS * rack_com + disk_m * pos) / mass

@@ -15,7 +15,10 @@ RecordingOpt = Annotated[
 NoRecordOpt = Annotated[bool, typer.Option("--no-record", help="Write no Rerun recording")]
 ConnectOpt = Annotated[
     str | None,
-    typer.Option("--connect", help="Also stream live to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy"),
+    typer.Option(
+        "--connect",
+        help="Also stream live to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy",
+    ),
 ]
 LevelOpt = Annotated[
     str, typer.Option("--record-level", help=f"What to record: {', '.join(LEVELS)}")

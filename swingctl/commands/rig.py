@@ -161,14 +161,23 @@ def stage_command(
         elif name == "swing":
             res = swing.run(backend, r.swing, w, g.width_mm / 1000, g.force_n)
             stages["swing"] = res.measured
-            result |= {"width_mm": w, "final_angle_deg": res.final_angle_deg, "outcome": res.outcome}
+            result |= {
+                "width_mm": w,
+                "final_angle_deg": res.final_angle_deg,
+                "outcome": res.outcome,
+            }
         else:
             result |= {"reached_box": reset.run(backend)}
     finally:
         backend.close()
     with rec:
-        row = {"trial_id": 0, "object_id": object_id, "outcome": result.get("outcome", name),
-               "width_mm": w, "final_angle_deg": result.get("final_angle_deg", float("nan"))}
+        row = {
+            "trial_id": 0,
+            "object_id": object_id,
+            "outcome": result.get("outcome", name),
+            "width_mm": w,
+            "final_angle_deg": result.get("final_angle_deg", float("nan")),
+        }
         rec.log_trial(row, stages)
     if json:
         console.print_json(result)
@@ -188,4 +197,6 @@ def _write_scene(r, spec, out: Path | None) -> None:
     model = rig.compile_model(spec)
     out.parent.mkdir(parents=True, exist_ok=True)
     mujoco.mj_saveLastXML(str(out), model)
-    console.out.print(f"wrote {out} ({spec.object_id}); open it with: python -m mujoco.viewer --mjcf {out}")
+    console.out.print(
+        f"wrote {out} ({spec.object_id}); open it with: python -m mujoco.viewer --mjcf {out}"
+    )

@@ -1,0 +1,3 @@
+from swingctl.cli import main
+
+main()
