@@ -1,7 +1,7 @@
 """`HardwareBackend`: the Backend verbs on the ReactorX-150, the GelSight and the angle camera.
 
 Safety is the frame around everything: every verb runs inside `_guarded`, so any error (a
-bus failure, a limit, a camera, Ctrl-C) disables torque on every servo that still answers
+bus failure, a hardware error, a camera, Ctrl-C) disables torque on every servo that still answers
 before it propagates as a BackendError (KeyboardInterrupt propagates as itself, after the
 torque is off). The one exception is LimitError: a command refused before anything was sent
 leaves the rig exactly as it was, so it stays powered and the caller may go on.
@@ -214,7 +214,25 @@ class HardwareBackend:
             i: np.rint(start[i] + s * (targets[i] - start[i])).astype(np.int64) for i in targets
         }
         joint_plan = JointPlan(rate, {}, goals, np.full(n, gripper_current, np.int64))
-        return self._run(joint_plan)
+        execution = self._run(joint_plan)
+        self._wait_arrival({i: t for i, t in targets.items() if i != self.gripper_id})
+        return execution
+
+    def _wait_arrival(self, targets: dict[int, int], tol_ticks: int = 3) -> None:
+        """Wait until the arm joints reach their last goals (the servos lag the ramp)."""
+        deadline = time.monotonic() + 2.0
+        while True:
+            present = self._present()
+            if all(abs(present[i] - t) <= tol_ticks for i, t in targets.items()):
+                return
+            if time.monotonic() > deadline:
+                late = {
+                    self.bus.ids[i]: present[i] - t
+                    for i, t in targets.items()
+                    if abs(present[i] - t) > tol_ticks
+                }
+                raise BackendError(f"the arm did not reach its goal: {late} ticks off")
+            time.sleep(0.005)
 
     def _move_joints(self, joints: dict[str, float], width_m: float | None = None) -> Execution:
         cal = self.calibration
@@ -363,6 +381,8 @@ class HardwareBackend:
                 self.config.swing_sign,
                 self.config.max_joint_speed_rad_s,
             )
+            if len(trajectory.tactile_at) and self.gelsight is None:
+                raise BackendError("the trajectory asks for tactile fields; no GelSight camera")
             # reach the first sample at the move speed, then run on schedule
             first = {n: float(q[0]) for n, q in joint_plan.joints_rad.items()}
             self._move_joints(first, float(trajectory.gripper_width[0]))
@@ -372,8 +392,7 @@ class HardwareBackend:
 
             def on_sample(k: int) -> None:
                 if k in wanted:
-                    if self.gelsight is None:
-                        raise BackendError("trajectory asks for tactile fields; no GelSight set")
+                    assert self.gelsight is not None
                     tactile.append(self.gelsight.read())
                     angles[k] = self._angle_or_nan()
 

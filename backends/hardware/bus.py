@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import termios
+import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +28,8 @@ log = logging.getLogger(__name__)
 
 SUPPORTED_BAUDS = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
 COMM_TIMEOUT_CODES = {dxl.COMM_RX_TIMEOUT, dxl.COMM_RX_FAIL}
+# what a vanished adapter raises: pyserial, the OS, or termios (flushing a dead tty)
+PORT_ERRORS = (serial.SerialException, OSError, termios.error)
 
 
 class BusError(BackendError):
@@ -115,7 +119,7 @@ class DynamixelBus:
             raise BusError(f"baud rate {self.baudrate} is not one a Dynamixel supports ({rates})")
         try:
             ok = self._port.openPort() and self._port.setBaudRate(self.baudrate)
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             reason = getattr(exc, "strerror", None) or str(exc)
             raise BusError(f"cannot open serial port {self.port_name}: {reason}") from None
         if not ok:
@@ -162,8 +166,11 @@ class DynamixelBus:
         for attempt in range(self.retries + 1):
             try:
                 value, result, error = fn()
-            except (serial.SerialException, OSError) as exc:
-                raise BusError(f"{what}: {self.port_name} failed: {exc}") from None
+            except PORT_ERRORS as exc:
+                raise BusError(f"{what}: {self.port_name} failed (unplugged?): {exc}") from None
+            except (IndexError, ValueError):
+                # the SDK indexes past a short packet: a late reply to an earlier request
+                value, result, error = None, dxl.COMM_RX_CORRUPT, 0
             try:
                 self._check(result, error, what, dxl_id)
                 if error & 0x80 and dxl_id is not None:
@@ -174,8 +181,15 @@ class DynamixelBus:
                 if error & 0x7F:  # the servo understood and refused: retrying will not help
                     break
                 log.debug("%s (attempt %d)", exc, attempt + 1)
+                self._drain()
         assert last is not None
         raise last
+
+    def _drain(self) -> None:
+        """Let a late status packet arrive and drop it, so the retry reads its own answer."""
+        time.sleep((2 * self.latency_ms + 1.0) / 1000)
+        with contextlib.suppress(*PORT_ERRORS):
+            self._port.clearPort()
 
     def ping(self, dxl_id: int) -> int:
         """Model number of the servo, or BusError if it does not answer."""
@@ -188,13 +202,14 @@ class DynamixelBus:
             return None
 
     def read(self, dxl_id: int, reg: ct.Register) -> int:
-        fn = {1: self._ph.read1ByteTxRx, 2: self._ph.read2ByteTxRx, 4: self._ph.read4ByteTxRx}
-        raw = self._retry(
-            lambda: fn[reg.size](self._port, dxl_id, reg.address),
-            f"read address {reg.address}",
-            dxl_id,
-        )
-        return int(raw)
+        def once():  # type: ignore[no-untyped-def]
+            data, result, error = self._ph.readTxRx(self._port, dxl_id, reg.address, reg.size)
+            if result == dxl.COMM_SUCCESS and len(data) != reg.size:
+                result = dxl.COMM_RX_CORRUPT  # a reply to another request
+            return data, result, error
+
+        data = self._retry(once, f"read address {reg.address}", dxl_id)
+        return int.from_bytes(bytes(data), "little")
 
     def write(self, dxl_id: int, reg: ct.Register, value: int) -> None:
         fn = {1: self._ph.write1ByteTxRx, 2: self._ph.write2ByteTxRx, 4: self._ph.write4ByteTxRx}
@@ -238,6 +253,8 @@ class DynamixelBus:
         def once():  # type: ignore[no-untyped-def]
             result = group.txRxPacket()
             missing[:] = [i for i in ids if not group.isAvailable(i, start, length)]
+            if result == dxl.COMM_SUCCESS and any(len(group.data_dict[i]) != length for i in ids):
+                result = dxl.COMM_RX_CORRUPT  # a late reply to another request slipped in
             return None, result, 0
 
         try:
@@ -319,7 +336,7 @@ class DynamixelBus:
                         f"no servo answered on {self.port_name} at {here} bps; "
                         f"they answer at {rate} bps (use --baud {rate})"
                     )
-            except (serial.SerialException, OSError):
+            except PORT_ERRORS:
                 break
             finally:
                 with contextlib.suppress(Exception):

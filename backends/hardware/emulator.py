@@ -80,7 +80,7 @@ class EmulatedServo:
     firmware: int = 48
     position: float = float(ct.CENTER_TICK)  # ticks, the true shaft position
     max_speed_tick_s: float = 3000.0  # ~ 44 rpm, the XM430-W350's no-load speed at 12 V
-    obstacle_tick: float | None = None  # where an object stops the motion (current-based)
+    obstacle_tick: float | None = None  # where an object stops closing (current-based mode)
     voltage_dv: int = 120
     temperature_c: int = 31
     table: bytearray = field(default_factory=lambda: bytearray(ct.TABLE_SIZE))
@@ -125,11 +125,8 @@ class EmulatedServo:
             profile = self.peek(ct.PROFILE_VELOCITY)
             if profile:  # 0.229 rpm per unit
                 speed = min(speed, profile * ct.RPM_PER_VELOCITY_UNIT / 60 * ct.TICKS_PER_REV)
-            if self.obstacle_tick is not None and self.mode == ct.MODE_CURRENT_BASED_POSITION:
-                # the object blocks the motion where it lies between the shaft and the goal
-                lo, hi = sorted((self.position, goal))
-                if lo <= self.obstacle_tick <= hi:
-                    goal = self.obstacle_tick
+            if self._blocked(goal):
+                goal = self.obstacle_tick  # the handle stops the closing fingers
             step = max(-speed * dt, min(speed * dt, goal - self.position))
             velocity = step / dt if dt > 0 else 0.0
             self.position += step
@@ -139,15 +136,22 @@ class EmulatedServo:
     def mode(self) -> int:
         return self.table[ct.OPERATING_MODE.address]
 
+    def _blocked(self, goal: float) -> bool:
+        """Closing (toward lower ticks) onto the obstacle from its open side."""
+        return (
+            self.obstacle_tick is not None
+            and self.mode == ct.MODE_CURRENT_BASED_POSITION
+            and self.position >= self.obstacle_tick - 0.5
+            and goal < self.obstacle_tick
+        )
+
     @property
     def pressing(self) -> bool:
-        """Stopped against the obstacle with the goal beyond it."""
-        if self.obstacle_tick is None or not self.torque:
+        """Stopped on the obstacle with the goal beyond it."""
+        if not self.torque or self.obstacle_tick is None:
             return False
         goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
-        at = abs(self.position - self.obstacle_tick) < 0.5
-        beyond = (goal - self.obstacle_tick) * (self.obstacle_tick - self.position + 1e-9) >= 0
-        return at and abs(goal - self.obstacle_tick) > 1 and beyond
+        return self._blocked(goal) and abs(self.position - self.obstacle_tick) < 0.5
 
     def _refresh_present(self, velocity_tick_s: float) -> None:
         self.poke(ct.PRESENT_POSITION, round(self.position))
@@ -157,9 +161,8 @@ class EmulatedServo:
         if self.torque:
             current = round(velocity_tick_s / 100.0)  # a little current to move
             if self.pressing:
-                goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
                 limit = min(self.peek(ct.GOAL_CURRENT), self.peek(ct.CURRENT_LIMIT))
-                current = limit if goal > self.position else -limit
+                current = -limit  # pressing in the closing direction
         self.poke(ct.PRESENT_CURRENT, current)
         self.poke(ct.PRESENT_INPUT_VOLTAGE, self.voltage_dv)
         self.poke(ct.PRESENT_TEMPERATURE, self.temperature_c)

@@ -2,7 +2,8 @@
 
 Each sample: wait for its deadline (sleep, then a short spin: `time.sleep` alone overshoots
 by up to a millisecond), sync-write every Goal Position (and Goal Current when it changes),
-sync-read present current and position, check the following error. The time of each goal
+sync-read present current and position, check the following error (and, every few
+samples, Hardware Error Status). The time of each goal
 write is recorded: the paper found timing noise the main error source of the real rig, so
 the achieved period and the deviation from the schedule are reported with every trajectory.
 
@@ -90,6 +91,7 @@ def run_plan(
     on_sample: Callable[[int], None] | None = None,
     max_following_error_ticks: int = 330,
     following_samples: int = 5,
+    error_check_every: int = 10,
 ) -> Execution:
     """Execute every sample of `plan`; BusError on a communication or hardware failure."""
     ids = list(plan.goal_ticks)
@@ -119,6 +121,11 @@ def run_plan(
         error = max(abs(int(ticks[i][k]) - int(plan.goal_ticks[i][ref])) for i in arm_ids)
         behind = behind + 1 if error > max_following_error_ticks else 0
         if behind >= following_samples:
+            raise BusError(_stalled_message(bus, arm_ids, error, k))
+        # a servo in a hardware error drops its torque; a 1-byte sync read now and then finds
+        # it even where the trajectory would not move that joint far enough to notice
+        due = error_check_every and k % error_check_every == error_check_every - 1
+        if due and bus.hardware_errors(ids):
             raise BusError(_stalled_message(bus, arm_ids, error, k))
         if on_sample is not None:
             on_sample(k)

@@ -69,7 +69,7 @@ def joint_angles(
     try:
         q1, q2, q3 = geometry.inverse(x, z, pitch)
     except ReachError as exc:
-        raise LimitError(str(exc)) from None
+        raise LimitError(f"{exc}; nothing was sent") from None
     return {
         "waist": np.full(n, home.waist_rad),
         "shoulder": np.asarray(q1),
