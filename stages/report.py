@@ -183,7 +183,7 @@ def markdown(r: Results, figure: str | None) -> str:
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "noise-floor: per-object leave-one-out polynomial of angle on width "
+        "noise-floor: per object, a leave-one-out local-linear smooth of angle on width "
         "(an oracle that knows each object's mean response); the paper reports none.",
         "",
     ]

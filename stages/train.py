@@ -206,6 +206,17 @@ def deterministic(seed: int) -> Iterator[torch.Generator]:
         torch.use_deterministic_algorithms(was)
 
 
+@contextlib.contextmanager
+def one_thread() -> Iterator[None]:
+    """Run tiny ops on one thread: on a busy machine, more threads spin and run ~10x slower."""
+    was = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(was)
+
+
 def _loss(model: nn.Module, b: dict[str, torch.Tensor], settings: TrainSettings) -> torch.Tensor:
     if isinstance(model, PropertyNet):
         props, logits = model(b)
@@ -397,7 +408,7 @@ def fit_head(
     y = torch.from_numpy(props01(props, lo, hi).astype(np.float32))
     c = torch.from_numpy(friction.astype(np.int64))
     stats = Stats([], [], [], [], 0, 1, 0, 1, [], [], lo.tolist(), hi.tolist())
-    with deterministic(settings.seed):
+    with deterministic(settings.seed), one_thread():
         head = DisentangleHead(x.shape[1], settings.head_hidden)
         opt = torch.optim.AdamW(
             head.parameters(), lr=settings.head_lr, weight_decay=settings.weight_decay

@@ -237,3 +237,18 @@ def predict_ensemble(
     """Mean and spread (std) of the predictions of several runs (e.g. K training seeds)."""
     preds = np.stack([predict(m, c, tilt, shake, widths_mm) for m, c in runs])
     return preds.mean(0), preds.std(0)
+
+
+def load_ensemble(path: Path | str, **expect: Any) -> list[tuple[SwingNet | PropertyNet, dict]]:
+    """A run folder as a one-member ensemble, or every run folder directly inside `path`."""
+    path = Path(path)
+    if (path / CONFIG).is_file():
+        return [load_run(path, **expect)]
+    members = sorted(p for p in path.iterdir() if (p / CONFIG).is_file()) if path.is_dir() else []
+    if not members:
+        raise UserError(f"{path}: neither a run folder nor a folder of run folders")
+    runs = [load_run(p, **expect) for p in members]
+    kinds = {(c["variant"], c["split"], c["dataset"].get("fingerprint")) for _, c in runs}
+    if len(kinds) > 1:
+        raise UserError(f"{path}: ensemble members differ in variant, split or dataset")
+    return runs

@@ -263,6 +263,35 @@ def train_all(
     return summaries
 
 
+def train_ensemble(
+    dataset_dir: Path | str,
+    out_dir: Path | str,
+    variant: str = "combined",
+    split: str = "unseen",
+    seeds: Sequence[int] = (0, 1, 2, 3, 4),
+    settings: TrainSettings | None = None,
+    progress: Progress | None = None,
+    *,
+    force: bool = False,
+) -> list[dict[str, Any]]:
+    """K training seeds of one variant into OUT/seed-<k>/ (load with `load_ensemble(OUT)`).
+
+    The split and its validation carve stay the recipe's; only the weights' seed changes.
+    """
+    data = load_dataset(dataset_dir)
+    base = settings or settings_for(data)
+    sp = make_split(data, split, base.val_fraction)
+    out = []
+    for seed in seeds:
+        s = base.model_copy(update={"seed": int(seed)})
+        run_dir = Path(out_dir) / f"seed-{seed}"
+        summary = _cached(run_dir, data, variant, split, s)
+        out.append(
+            summary or train_run(data, variant, sp, s, run_dir, force=force, progress=progress)
+        )
+    return out
+
+
 def _recorder(data: Dataset, settings: TrainSettings, path: Path | None) -> Recorder:
     recipe = data.manifest.get("recipe", {})
     return Recorder(
@@ -565,4 +594,11 @@ def register(app: typer.Typer) -> None:
     app.command("eval")(eval_command)
 
 
-__all__: Sequence[str] = ("evaluate", "load_dataset", "register", "train_all", "train_run")
+__all__: Sequence[str] = (
+    "evaluate",
+    "load_dataset",
+    "register",
+    "train_all",
+    "train_ensemble",
+    "train_run",
+)

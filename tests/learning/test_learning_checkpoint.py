@@ -95,3 +95,25 @@ def test_target_folder_protection(saved, tmp_path: Path) -> None:
     (stuff / "notes.txt").write_text("mine")
     with pytest.raises(UserError, match="not this run"):
         checkpoint.check_target(stuff, config, force=False)
+
+
+def test_ensemble_of_seeds_gives_mean_and_spread(small_dataset: Path, tmp_path: Path) -> None:
+    from swingctl.commands.learn import train_ensemble
+
+    data = load_dataset(small_dataset)
+    out = tmp_path / "ens"
+    summaries = train_ensemble(
+        small_dataset, out, "tilt", "seen", (0, 1), settings_for(data, epochs=2)
+    )
+    assert [s["seed"] for s in summaries] == [0, 1]
+    runs = checkpoint.load_ensemble(out, variant="tilt")
+    assert len(runs) == 2 and len(checkpoint.load_ensemble(out / "seed-0")) == 1
+    a = to_arrays(data)
+    mean, spread = checkpoint.predict_ensemble(runs, a.tilt[0], a.shake[0], np.array([15.0, 30.0]))
+    each = [
+        checkpoint.predict(m, c, a.tilt[0], a.shake[0], np.array([15.0, 30.0])) for m, c in runs
+    ]
+    assert mean == pytest.approx((each[0] + each[1]) / 2)
+    assert np.all(spread > 0)  # two seeds, two different models
+    with pytest.raises(UserError, match="neither a run folder"):
+        checkpoint.load_ensemble(tmp_path / "nothing")
