@@ -10,7 +10,8 @@ needs no wires, cv2.aruco finds its corners to sub-pixel precision, and a tag's 
 rotation follows from its corners alone, so no camera intrinsics are needed (a camera
 tilted by e from the grasp axis errs by ~ 1 - cos e, 0.4% at 5 deg). The angle is the
 object tag's rotation minus the gripper tag's, which cancels the camera's mounting angle and
-the wrist's own pitch; without a gripper tag the wrist pitch from the servos is used. Zero
+the wrist's own pitch; configured without a gripper tag, the wrist pitch from the servos
+is subtracted instead (a configured gripper tag out of view gives no measurement). Zero
 is taken with the object hanging at rest (`zero()`), as base.py defines it, and successive
 angles are unwrapped so a swing past 180 deg stays continuous. The object is in hand while
 its tag is seen within `max_offset_px` of the gripper tag (a falling object leaves it).
@@ -101,12 +102,13 @@ class ArucoAngleSensor:
         obj = poses.get(self.object_tag)
         if obj is None:
             return math.nan, math.nan
-        ref = poses.get(self.gripper_tag) if self.gripper_tag is not None else None
-        if ref is not None:
-            return self.sign * (obj.angle - ref.angle), float(
-                np.linalg.norm(obj.centre - ref.centre)
-            )
-        return self.sign * obj.angle - gripper_pitch_rad, math.nan
+        if self.gripper_tag is None:
+            return self.sign * obj.angle - gripper_pitch_rad, math.nan
+        ref = poses.get(self.gripper_tag)
+        if ref is None:  # not a different reference in silence: no measurement
+            return math.nan, math.nan
+        offset = float(np.linalg.norm(obj.centre - ref.centre))
+        return self.sign * (obj.angle - ref.angle), offset
 
     def zero(self, image: np.ndarray, gripper_pitch_rad: float = 0.0) -> None:
         """The object hangs at rest now: call this angle 0."""

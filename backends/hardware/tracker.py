@@ -82,7 +82,10 @@ def detect_markers(
         ring = cv2.dilate(blob, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8))
         # exclude other blobs' pixels from the ring
         ring[(labels[y0:y1, x0:x1] != k) & (labels[y0:y1, x0:x1] != 0)] = 0
-        weight = np.maximum(dark[y0:y1, x0:x1] - floor, 0.0) * ring
+        patch = dark[y0:y1, x0:x1]
+        # weigh only the dot itself: below a fifth of its depth is mostly sensor noise
+        cut = max(floor, 0.2 * float(patch[blob > 0].max()))
+        weight = np.maximum(patch - cut, 0.0) * ring
         total = float(weight.sum())
         if total <= 0:
             continue
