@@ -205,3 +205,27 @@ def test_eval_refuses_runs_of_another_dataset_or_shape(app, evaluated, tmp_path)
         app, ["eval", str(other), "--runs", str(tmp_path / "none"), "--out", str(tmp_path / "o")]
     )
     one_line_error(r, "no such runs folder")
+
+
+def test_losses_go_to_the_epoch_timeline(small_dataset: Path) -> None:
+    from swingctl.commands.learn import load_dataset, settings_for, train_run
+    from swingctl.splits import make_split
+
+    class Spy:
+        def __init__(self) -> None:
+            self.calls: list[tuple] = []
+
+        def set_time(self, timeline: str, *, sequence: int) -> None:
+            self.calls.append((timeline, sequence))
+
+        def scalar(self, entity: str, value: float) -> None:
+            self.calls.append((entity, round(value, 12)))
+
+    data = load_dataset(small_dataset)
+    spy = Spy()
+    s = train_run(
+        data, "none", make_split(data, "seen", 0.1), settings_for(data, epochs=2), recorder=spy
+    )
+    assert [c[0] for c in spy.calls] == ["epoch", "train/loss", "val/loss"] * 2
+    assert [c[1] for c in spy.calls if c[0] == "epoch"] == [1, 2]
+    assert s["run"] is None and s["epochs"] == 2
