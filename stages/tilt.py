@@ -16,8 +16,8 @@ from stages.settings import Settings
 
 class TiltSettings(Settings):
     angles_deg: tuple[float, ...] = (0.0, 20.0, 45.0)
-    move_s: float = Field(0.15, gt=0)
-    settle_s: float = Field(0.15, gt=0, description="hold before the field is read")
+    move_s: float = Field(0.1, gt=0)
+    settle_s: float = Field(0.12, gt=0, description="hold before the field is read")
     rate_hz: float = Field(200.0, gt=0)
 
 

@@ -101,6 +101,8 @@ class SimBackend:
         self.spec: ObjectSpec | None = None
         self.grasp_offset_mm = 0.0
         self.markers = MarkerModel(rig.PAD_HALF[0], rig.PAD_HALF[2], config.gel)
+        # benchmarks set a list here to get every executed control sequence back
+        self.control_log: list[tuple[np.ndarray, np.ndarray, int]] | None = None
 
     # --- lifecycle -------------------------------------------------------------------
     def prepare(self, spec: ObjectSpec, seed: int) -> None:
@@ -162,6 +164,8 @@ class SimBackend:
         m, d = self.model, self.data
         nstep = max(1, round(1.0 / (traj.rate_hz * m.opt.timestep)))
         ctrl, force = self._noisy(traj)
+        if self.control_log is not None:
+            self.control_log.append((ctrl, force, nstep))
         n = traj.n_samples
         qpos = np.empty((n, m.nq))
         times = np.empty(n)
