@@ -44,7 +44,7 @@ from swingctl.recording import Recorder
 from swingctl.splits import SPLITS, Split, make_split
 
 EpochCallback = Callable[[int, float, float], None]
-TILT_VARIANTS = ("tilt", "shake", "combined")  # embeddings that Table II disentangles
+EMBEDDING_VARIANTS = ("tilt", "shake", "combined")  # what Table II disentangles
 
 
 # --- data -----------------------------------------------------------------------------------
@@ -341,7 +341,6 @@ def evaluate(
     Returns the report as JSON-ready data (also written to REPORT/report.json).
     """
     data = load_dataset(dataset_dir)
-    arrays = to_arrays(data)
     runs = _find_runs(Path(runs_dir), int(data.shake.shape[1]))
     fp = checkpoint.dataset_fingerprint(data)
     for _model, config, d in runs.values():
@@ -350,66 +349,24 @@ def evaluate(
                 f"{d} was trained on another dataset (or another version of it); "
                 "retrain it on this one"
             )
-    seed = int(data.manifest.get("recipe", {}).get("seed", 0))
     out = Path(report_dir)
     out.mkdir(parents=True, exist_ok=True)
     splits = [s for s in SPLITS if any(k[1] == s for k in runs)]
     task = progress.add_task("evaluate", total=len(runs) + len(splits) + 1) if progress else None
+
+    def tick() -> None:
+        if progress is not None:
+            progress.advance(task)
+
     res = report.Results()
-    lo, hi = arrays.props.min(0), arrays.props.max(0)  # the paper's 0-1 scale: whole dataset
     rows: list[dict[str, Any]] = []
     figure = None
     for split_name in splits:
-        any_cfg = next(c for (v, s), (_, c, _) in runs.items() if s == split_name)
-        split = make_split(data, split_name, TrainSettings(**any_cfg["settings"]).val_fraction)
-        train_idx = np.union1d(split.train, split.val)
-        train, test = arrays.take(train_idx), arrays.take(split.test)
-        res.split_sizes[split_name] = {
-            "train": len(split.train),
-            "val": len(split.val),
-            "test": len(split.test),
-            "test_objects": len(set(data["object_id"][split.test])),
-        }
-        t1, t2 = res.table1.setdefault(split_name, {}), res.table2.setdefault(split_name, {})
-        base = {
-            "trial_id": data["trial_id"][split.test],
-            "object_id": data["object_id"][split.test],
-            "width_mm": test.width_mm,
-            "final_angle_deg": test.angle_deg,
-        }
-        preds = {"random": metrics.random_angles(len(test), train.angle_deg, seed)}
-        preds["noise-floor"] = metrics.noise_floor(
-            data["object_id"], arrays.width_mm, arrays.angle_deg, split.test
-        )[1]
-        p_props, p_fric = metrics.random_properties(test.props, lo, hi, len(FRICTIONS), seed)
-        t2["random"] = _table2_row(p_props, p_fric, test, lo, hi)
-        for (variant, s), (model, config, _) in runs.items():
-            if s != split_name:
-                continue
-            stats = Stats.from_dict(config["stats"])
-            if variant in ANGLE_VARIANTS:
-                preds[variant] = predict_angles(model, stats, test)
-            else:
-                t2[variant] = _table2_row(*predict_properties(model, stats, test), test, lo, hi)
-            if variant in TILT_VARIANTS:
-                t2[variant] = _disentangle(model, stats, config, train, test, lo, hi)
-            if variant == "combined" and split_name == "unseen":
-                figure = _figure(model, stats, test, base["object_id"], out)
-            if progress is not None:
-                progress.advance(task)
-        for name, p in preds.items():
-            t1[name] = metrics.mae(p, test.angle_deg)
-            rows += [
-                {
-                    **{k: v[i] for k, v in base.items()},
-                    "variant": name,
-                    "split": split_name,
-                    "predicted_angle_deg": float(p[i]),
-                }
-                for i in range(len(test))
-            ]
-        if progress is not None:
-            progress.advance(task)
+        mine = {v: (m, c) for (v, s), (m, c, _) in runs.items() if s == split_name}
+        split_rows, split_figure = _evaluate_split(data, split_name, mine, res, out, tick)
+        rows += split_rows
+        figure = figure or split_figure
+        tick()
     if figure is None:
         res.notes.append("Fig. 6 needs a combined run on the unseen split; none was found.")
     res.notes.append(
@@ -418,9 +375,72 @@ def evaluate(
     )
     _write_predictions(out / "predictions.parquet", rows)
     payload = report.write_report(res, out, figure)
-    if progress is not None:
-        progress.advance(task)
+    tick()
     return payload
+
+
+def _evaluate_split(
+    data: Dataset,
+    split_name: str,
+    runs: dict[str, tuple[Any, dict]],
+    res: report.Results,
+    out: Path,
+    tick: Callable[[], None],
+) -> tuple[list[dict[str, Any]], str | None]:
+    """Fill `res` for one split; return its prediction rows and Fig. 6's file, if drawn."""
+    arrays = to_arrays(data)
+    seed = int(data.manifest.get("recipe", {}).get("seed", 0))
+    lo, hi = arrays.props.min(0), arrays.props.max(0)  # the paper's 0-1 scale: whole dataset
+    any_settings = TrainSettings(**next(iter(runs.values()))[1]["settings"])
+    split = make_split(data, split_name, any_settings.val_fraction)
+    # The disentangle heads learn from all training trials: they have no early stopping.
+    train = arrays.take(np.union1d(split.train, split.val))
+    test = arrays.take(split.test)
+    res.split_sizes[split_name] = {
+        "train": len(split.train),
+        "val": len(split.val),
+        "test": len(split.test),
+        "test_objects": len(set(data["object_id"][split.test])),
+    }
+    t1, t2 = res.table1.setdefault(split_name, {}), res.table2.setdefault(split_name, {})
+    objects = data["object_id"][split.test]
+    preds = {
+        "random": metrics.random_angles(len(test), train.angle_deg, seed),
+        "noise-floor": metrics.noise_floor(
+            data["object_id"], arrays.width_mm, arrays.angle_deg, split.test
+        )[1],
+    }
+    t2["random"] = _table2_row(
+        *metrics.random_properties(test.props, lo, hi, len(FRICTIONS), seed), test, lo, hi
+    )
+    figure = None
+    for variant, (model, config) in runs.items():
+        stats = Stats.from_dict(config["stats"])
+        if variant in ANGLE_VARIANTS:
+            preds[variant] = predict_angles(model, stats, test)
+        else:
+            t2[variant] = _table2_row(*predict_properties(model, stats, test), test, lo, hi)
+        if variant in EMBEDDING_VARIANTS:
+            t2[variant] = _disentangle(model, stats, config, train, test, lo, hi)
+        if variant == "combined" and split_name == "unseen":
+            figure = _figure(model, stats, test, objects, out)
+        tick()
+    rows = []
+    for name, p in preds.items():
+        t1[name] = metrics.mae(p, test.angle_deg)
+        rows += [
+            {
+                "trial_id": int(data["trial_id"][split.test[i]]),
+                "object_id": str(objects[i]),
+                "variant": name,
+                "split": split_name,
+                "width_mm": float(test.width_mm[i]),
+                "final_angle_deg": float(test.angle_deg[i]),
+                "predicted_angle_deg": float(p[i]),
+            }
+            for i in range(len(test))
+        ]
+    return rows, figure
 
 
 def _disentangle(
