@@ -173,11 +173,10 @@ def to_tensors(a: Arrays, stats: Stats, variant: str) -> dict[str, torch.Tensor]
         ),
     }
     if uses_tilt(variant):
-        t = tilt_channels(a.tilt)
-        t = (t - np.array(stats.tilt_mean, f32)[:, None, None]) / np.array(stats.tilt_std, f32)[
-            :, None, None
-        ]
-        out["tilt"] = torch.from_numpy(t.astype(f32, copy=False))
+        t = tilt_channels(a.tilt)  # a fresh array: normalise it in place
+        t -= np.array(stats.tilt_mean, f32)[:, None, None]
+        t /= np.array(stats.tilt_std, f32)[:, None, None]
+        out["tilt"] = torch.from_numpy(t)
     if uses_shake(variant):
         s = shake_channels(a.shake)
         s -= np.array(stats.shake_mean, f32)[:, None, None]
