@@ -405,3 +405,30 @@ class ServoBusEmulator:
 def rx150_servos(model_number: int = ct.XM430_W350) -> list[EmulatedServo]:
     """The six servos of the ReactorX-150, IDs 1-6, all at their centre tick."""
     return [EmulatedServo(dxl_id=i, model_number=model_number) for i in range(1, 7)]
+
+
+def main() -> None:
+    """`python -m backends.hardware.emulator`: serve an emulated RX150 until Ctrl-C."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("--baud", type=int, default=1_000_000, help="the servos' rate")
+    parser.add_argument("--missing", type=int, nargs="*", default=[], help="IDs that stay silent")
+    parser.add_argument("--model", type=int, default=ct.XM430_W350, help="model number of ID 4")
+    args = parser.parse_args()
+    servos = rx150_servos()
+    servos[3] = EmulatedServo(dxl_id=4, model_number=args.model)
+    with ServoBusEmulator(servos, baudrate=args.baud) as emu:
+        emu.silence(args.missing)
+        print(
+            f"emulated ReactorX-150 on {emu.port} at {args.baud} bps (Ctrl-C to stop)", flush=True
+        )
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+
+
+if __name__ == "__main__":
+    main()
