@@ -9,12 +9,15 @@ model predicts the final angle for all of them in one batch. Two strategies:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
+from backends.base import Backend, BackendError, ObjectSpec, TrajectoryResult
+from stages import grasp, reset, shake, swing, tilt
 from stages.settings import Settings
 
 
@@ -55,7 +58,7 @@ class Decision:
     predicted_angle_deg: float
     spread_deg: float
     index: int
-    reachable: bool  # False: no candidate's prediction comes within `tolerance` of the target
+    reachable: bool  # False: no candidate's prediction comes within the tolerance of the target
 
 
 def choose(
@@ -78,4 +81,68 @@ def choose(
         spread_deg=float(spread[i]) if spread is not None else 0.0,
         index=i,
         reachable=bool(error.min() <= tolerance_deg),
+    )
+
+
+Predictor = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray | None]]
+
+
+@dataclass
+class SwingUp:
+    """One deployed swing-up: what was felt, decided and achieved."""
+
+    target_deg: float
+    widths_mm: np.ndarray
+    predictions_deg: np.ndarray
+    spread_deg: np.ndarray | None
+    decision: Decision
+    achieved_deg: float
+    outcome: str
+    tilt: np.ndarray
+    shake: np.ndarray
+    stages: dict[str, TrajectoryResult]
+
+    @property
+    def error_deg(self) -> float:
+        return abs(self.achieved_deg - self.target_deg)
+
+
+def run(
+    backend: Backend,
+    obj: ObjectSpec,
+    seed: int,
+    target_deg: float,
+    predictor: Predictor,
+    settings: DeploySettings,
+    *,
+    grasp_settings: grasp.GraspSettings,
+    tilt_settings: tilt.TiltSettings,
+    shake_settings: shake.ShakeSettings,
+    swing_settings: swing.SwingSettings,
+) -> SwingUp:
+    """Grasp, explore (tilt, shake), predict over the candidates in one batch, choose, swing."""
+    rng = np.random.default_rng([seed, 7])
+    widths = candidate_widths(settings, swing_settings.width_range_mm, rng)
+    grip, force = grasp_settings.width_mm / 1000.0, grasp_settings.force_n
+    backend.prepare(obj, seed)
+    held = grasp.run(backend, grasp_settings)
+    if not held.in_hand:
+        raise BackendError("the grasp failed: the object is not between the pads")
+    t = tilt.run(backend, tilt_settings, grip, force)
+    s = shake.run(backend, shake_settings, grip, force)
+    mean, spread = predictor(t.fields, s.fields, widths)
+    decision = choose(widths, mean, target_deg, settings, spread)
+    sw = swing.run(backend, swing_settings, decision.width_mm, grip, force)
+    reset.run(backend)
+    return SwingUp(
+        target_deg=target_deg,
+        widths_mm=widths,
+        predictions_deg=mean,
+        spread_deg=spread,
+        decision=decision,
+        achieved_deg=sw.final_angle_deg,
+        outcome=sw.outcome,
+        tilt=t.fields,
+        shake=s.fields,
+        stages={"grasp": held.measured, "tilt": t.measured, "shake": s.measured, "swing": sw.measured},
     )

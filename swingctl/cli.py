@@ -10,7 +10,7 @@ import typer
 
 from backends.base import BackendError
 from swingctl import __version__
-from swingctl.commands import hw, learn, rig
+from swingctl.commands import deploy, hw, learn, reproduce, rig
 from swingctl.console import error_line
 from swingctl.errors import UserError
 
@@ -40,6 +40,8 @@ def _root(
 
 rig.register(app)
 learn.register(app)
+deploy.register(app)
+reproduce.register(app)
 app.add_typer(hw.app, name="hw")
 
 

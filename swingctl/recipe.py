@@ -65,6 +65,18 @@ class SimSettings(Settings):
     render_frames: bool = False
 
 
+class HardwareSettings(Settings):
+    """The real rig (`--backend hardware`); see backends/hardware/README.md."""
+
+    port: str = "/dev/ttyUSB0"
+    baudrate: int = 1_000_000
+    latency_ms: float | None = None
+    calibration: str | None = Field(None, description="the robot's calibration JSON")
+    camera: str | None = Field(None, description="GelSight: device index/path or a video file")
+    grid: tuple[int, int] = (8, 10)
+    angle_camera: str | None = Field(None, description="the camera that sees the ArUco tags")
+
+
 class Recipe(Settings):
     name: str = "recipe"
     seed: int = 0
@@ -73,6 +85,7 @@ class Recipe(Settings):
     objects: ObjectSet
     splits: Splits = Field(default_factory=Splits)
     sim: SimSettings = Field(default_factory=SimSettings)
+    hardware: HardwareSettings = Field(default_factory=HardwareSettings)
     grasp: GraspSettings = Field(default_factory=GraspSettings)
     tilt: TiltSettings = Field(default_factory=TiltSettings)
     shake: ShakeSettings = Field(default_factory=ShakeSettings)

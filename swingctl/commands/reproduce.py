@@ -1,0 +1,112 @@
+"""`swingctl reproduce`: the whole experiment, one command, one progress view.
+
+collect (or reuse / resume) -> train every variant on both splits (+ an ensemble of the
+combined model for the confident strategy) -> eval (Tables I, II, Fig. 6) -> Table III."""
+
+from __future__ import annotations
+
+import json as jsonlib
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from swingctl import console
+from swingctl.commands.options import JsonOpt, NoRecordOpt
+from swingctl.errors import UserError
+
+
+def register(app: typer.Typer) -> None:
+    app.command("reproduce")(reproduce_command)
+
+
+def reproduce_command(
+    recipe: Annotated[Path, typer.Argument(help="Recipe TOML file")],
+    out: Annotated[Path, typer.Option("--out", help="Experiment folder")] = Path("runs/experiment"),
+    workers: Annotated[int, typer.Option(min=1, max=64, help="Collection workers")] = 2,
+    swing_trials: Annotated[int, typer.Option(min=1, help="Table III trials per object and target")] = 5,
+    no_record: NoRecordOpt = False,
+    json: JsonOpt = False,
+) -> None:
+    """Collect, train all variants on seen and unseen, evaluate, and run the swing-up table."""
+    from swingctl import dataset
+    from swingctl.collect import CollectRequest, check_output, collect, selected_trials
+    from swingctl.commands.learn import evaluate, train_all, train_ensemble
+    from swingctl.commands.rig import load_recipe
+    from swingctl.recording import Recorder
+    from swingctl.table3 import ENSEMBLE_DIR, run_table3, summarise, table1_unseen, write_report
+
+    r = load_recipe(recipe)
+    data_dir, runs, report = out / "dataset", out / "runs", out / "report"
+    recordings = None if no_record else out / "recordings"
+    req = CollectRequest(recipe=r, out=data_dir, workers=workers, resume=data_dir.exists())
+    trials = selected_trials(r, None)
+    reuse = False
+    if data_dir.exists() and (data_dir / dataset.MANIFEST).is_file():
+        m = dataset.read_manifest(data_dir)
+        if m.get("recipe_hash") != r.digest():
+            raise UserError(f"{data_dir}: holds a dataset of another recipe; choose another --out")
+        reuse = m.get("status") == "complete"
+    else:
+        req.resume = False
+        check_output(req)
+    t0 = time.perf_counter()
+    timings = {}
+    with console.progress(not json) as bar:
+        if not reuse:
+            task = bar.add_task(f"collect {r.name}", total=len(trials))
+            rec_path = None if recordings is None else _fresh(recordings / "collect.rrd")
+            rec = Recorder("collect", path=rec_path, recipe_name=r.name,
+                           recipe_text=recipe.read_text(), seed=r.seed)
+            req.keep_stages = rec.enabled
+            with rec:
+                collect(req, rec, on_trials=lambda n: bar.advance(task, n))
+            bar.update(task, completed=len(trials))
+        timings["collect_s"] = time.perf_counter() - t0
+        t = time.perf_counter()
+        summaries = train_all(data_dir, runs, progress=bar, recordings_dir=recordings)
+        train_ensemble(data_dir, runs / ENSEMBLE_DIR, seeds=range(r.deploy.ensemble), progress=bar)
+        timings["train_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        payload = evaluate(data_dir, runs, report, progress=bar)
+        timings["eval_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        n_swings = 3 * len(r.splits.unseen_test_objects) * 4 * swing_trials
+        task = bar.add_task("swing-up (Table III)", total=n_swings)
+        swing_rec = Recorder("eval-swing", path=None if recordings is None else _fresh(recordings / "eval-swing.rrd"),
+                             recipe_name=r.name, seed=r.seed)
+        with swing_rec:
+            rows = run_table3(r, runs, trials_per_target=swing_trials, recorder=swing_rec,
+                              on_swing=lambda: bar.advance(task))
+        table3 = summarise(rows, table1_unseen(report))
+        write_report(report, rows, table3)
+        timings["swing_s"] = time.perf_counter() - t
+    result = {
+        "out": str(out),
+        "reused_dataset": reuse,
+        "runs_trained": sum(not s.get("cached") for s in summaries),
+        "table1": payload.get("table1"),
+        "findings": payload.get("findings"),
+        "table3": {m: s["mean_error_deg"] for m, s in table3["methods"].items()},
+        "table3_checks": table3["checks"],
+        "seconds": {k: round(v, 1) for k, v in timings.items()} | {"total": round(time.perf_counter() - t0, 1)},
+    }
+    (out / "reproduce.json").write_text(jsonlib.dumps(result, indent=2, default=float) + "\n")
+    if json:
+        console.print_json(result)
+        return
+    rows_ = {f"Table I unseen {k}": v for k, v in (payload.get("table1", {}).get("unseen", {}) or {}).items()}
+    rows_ |= {f"Table III {k}": v for k, v in result["table3"].items()}
+    rows_ |= {k: v for k, v in result["seconds"].items()}
+    console.out.print(console.summary_table(f"reproduce {r.name} -> {out}", rows_))
+    console.out.print(f"report: {report / 'report.md'} and {report / 'table3.md'}")
+
+
+def _fresh(path: Path) -> Path:
+    """`path`, or a numbered sibling if it exists: a recording is never overwritten."""
+    k, p = 1, path
+    while p.exists():
+        p = path.with_name(f"{path.stem}-{k}{path.suffix}")
+        k += 1
+    return p

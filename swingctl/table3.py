@@ -1,0 +1,168 @@
+"""Table III: swing-up on the unseen test objects, targets 45/90/135/180 deg, 5 trials each,
+for `combined` and for `none` (no exploration), with the paper's closest-prediction rule and,
+where an ensemble was trained, the `confident` strategy beside it."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from swingctl.backend_factory import make_backend
+from swingctl.dataset import atomic_write_bytes, write_json
+from swingctl.deploy import (
+    PAPER_TABLE3_MEAN_DEG,
+    TARGETS_DEG,
+    deploy_seed,
+    load_predictor,
+    result_dict,
+    swing_up,
+)
+from swingctl.errors import UserError
+from swingctl.recipe import Recipe
+from swingctl.recording import Recorder
+
+ENSEMBLE_DIR = "combined-unseen-ensemble"
+
+
+def methods(runs: Path) -> list[tuple[str, str, Path]]:
+    """(label, strategy, run path) for every method whose models are in RUNS."""
+    found = [
+        ("combined", "closest", runs / "combined-unseen"),
+        ("none", "closest", runs / "none-unseen"),
+        ("combined", "confident", runs / ENSEMBLE_DIR),
+    ]
+    found = [m for m in found if m[2].exists()]
+    if not any(m[0] == "combined" and m[1] == "closest" for m in found):
+        raise UserError(f"{runs}: no combined-unseen run (train it: swingctl train ... --variant combined --split unseen)")
+    return found
+
+
+def run_table3(
+    r: Recipe,
+    runs: Path,
+    *,
+    trials_per_target: int = 5,
+    targets: tuple[float, ...] = TARGETS_DEG,
+    recorder: Recorder | None = None,
+    on_swing: Callable[[], None] = lambda: None,
+) -> list[dict[str, Any]]:
+    objects = [r.object(o) for o in r.splits.unseen_test_objects]
+    if not objects:
+        raise UserError(f"recipe {r.name!r} names no unseen test objects")
+    backend = make_backend(r)
+    rows: list[dict[str, Any]] = []
+    trial = 0
+    try:
+        for label, strategy, path in methods(runs):
+            predictor = load_predictor(path)
+            settings = r.deploy.model_copy(update={"strategy": strategy})
+            k = 0  # the same seeds for every method: they face the same objects and noise
+            for obj in objects:
+                for target in targets:
+                    for _ in range(trials_per_target):
+                        up = swing_up(backend, r, obj, deploy_seed(r, k), target, predictor, settings)
+                        row = result_dict(up, obj, strategy) | {"method": f"{label}/{strategy}"}
+                        rows.append(row)
+                        if recorder is not None:
+                            row_log = {"trial_id": trial, "object_id": obj.object_id, "outcome": up.outcome,
+                                       "width_mm": up.decision.width_mm, "final_angle_deg": up.achieved_deg}
+                            recorder.log_trial(row_log, up.stages)
+                        k += 1
+                        trial += 1
+                        on_swing()
+    finally:
+        backend.close()
+    return rows
+
+
+def summarise(rows: list[dict[str, Any]], table1_unseen: dict[str, float] | None = None) -> dict[str, Any]:
+    """Mean error per method and object (swings that ended in hand), drops, and the checks."""
+    out: dict[str, Any] = {"paper_mean_deg": PAPER_TABLE3_MEAN_DEG, "methods": {}}
+    for method in dict.fromkeys(r["method"] for r in rows):
+        mine = [r for r in rows if r["method"] == method]
+        per_object = {}
+        for obj in dict.fromkeys(r["object_id"] for r in mine):
+            errs = [r["error_deg"] for r in mine if r["object_id"] == obj and r["outcome"] == "ok"]
+            per_object[obj] = float(np.mean(errs)) if errs else float("nan")
+        ok = [r["error_deg"] for r in mine if r["outcome"] == "ok"]
+        per_target = {
+            str(int(t)): float(np.mean([r["error_deg"] for r in mine if r["target_deg"] == t and r["outcome"] == "ok"] or [np.nan]))
+            for t in dict.fromkeys(r["target_deg"] for r in mine)
+        }
+        out["methods"][method] = {
+            "mean_error_deg": float(np.mean(ok)) if ok else float("nan"),
+            "per_object": per_object,
+            "per_target": per_target,
+            "swings": len(mine),
+            "dropped": sum(r["outcome"] != "ok" for r in mine),
+            "unreachable": sum(not r["reachable"] for r in mine),
+        }
+    m = out["methods"]
+    checks = {}
+    if "combined/closest" in m and "none/closest" in m:
+        c, n = m["combined/closest"]["mean_error_deg"], m["none/closest"]["mean_error_deg"]
+        checks["combined <= half of none"] = bool(c <= 0.5 * n)
+    if table1_unseen and "combined" in table1_unseen and "combined/closest" in m:
+        t1 = table1_unseen["combined"]
+        checks["combined <= 1.3x its Table I unseen error"] = bool(m["combined/closest"]["mean_error_deg"] <= 1.3 * t1)
+        out["table1_unseen_combined_deg"] = t1
+    if "combined/confident" in m and "combined/closest" in m:
+        checks["confident beats closest"] = bool(
+            m["combined/confident"]["mean_error_deg"] < m["combined/closest"]["mean_error_deg"]
+        )
+    out["checks"] = checks
+    return out
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    methods_ = list(summary["methods"])
+    objects = list(next(iter(summary["methods"].values()))["per_object"])
+    lines = ["# Table III: swing-up error on unseen objects (deg)", ""]
+    lines.append("| object | " + " | ".join(methods_) + " |")
+    lines.append("|---|" + "---|" * len(methods_))
+    for i, obj in enumerate(objects, 1):
+        vals = [f"{summary['methods'][m]['per_object'][obj]:.1f}" for m in methods_]
+        lines.append(f"| {i}: {obj} | " + " | ".join(vals) + " |")
+    means = [f"**{summary['methods'][m]['mean_error_deg']:.1f}**" for m in methods_]
+    lines.append("| mean | " + " | ".join(means) + " |")
+    drops = [str(summary["methods"][m]["dropped"]) for m in methods_]
+    lines.append("| dropped swings | " + " | ".join(drops) + " |")
+    lines += ["", f"Paper (combined, real robot): {summary['paper_mean_deg']} deg.", ""]
+    lines.append("Errors are means over swings that ended in hand; dropped swings are counted apart.")
+    lines += ["", "## Checks", ""]
+    lines += [f"- {k}: {'holds' if v else 'does NOT hold'}" for k, v in summary["checks"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.Table.from_pylist(rows), sink)
+    atomic_write_bytes(out / "swings.parquet", sink.getvalue().to_pybytes())
+    write_json(out / "table3.json", summary)
+    atomic_write_bytes(out / "table3.md", markdown(summary).encode())
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["method", "object_id", "mean_error_deg"])
+    for m, s in summary["methods"].items():
+        for obj, e in s["per_object"].items():
+            w.writerow([m, obj, f"{e:.3f}"])
+        w.writerow([m, "mean", f"{s['mean_error_deg']:.3f}"])
+    atomic_write_bytes(out / "table3.csv", buf.getvalue().encode())
+
+
+def table1_unseen(report: Path) -> dict[str, float] | None:
+    """Table I's unseen column from an eval report, if there is one."""
+    path = report / "report.json"
+    if not path.is_file():
+        return None
+    unseen = json.loads(path.read_text()).get("table1", {}).get("unseen", {})
+    return {k: float(v) for k, v in unseen.items() if isinstance(v, int | float)}
