@@ -95,16 +95,36 @@ def main() -> None:
     print(f"raw replay, mj_step per step  {raw_rate:10.0f} steps/s  ({raw_steps} steps)")
     print(f"raw replay, mj_step(nstep)    {c_rate:10.0f} steps/s")
     print(f"pipeline, no recording      {rate:10.0f} steps/s   {rate / raw_rate:.2f}x raw")
-    print(f"pipeline, recording         {steps / wall_rec:10.0f} steps/s   +{(wall_rec / wall - 1) * 100:.0f}% time")
-    print(f"per trial                   {wall / len(trials) * 1000:.1f} ms, recorded {size / len(trials) / 1e3:.0f} kB")
+    print(
+        f"pipeline, recording         {steps / wall_rec:10.0f} steps/s"
+        f"   +{(wall_rec / wall - 1) * 100:.0f}% time"
+    )
+    print(
+        f"per trial                   {wall / len(trials) * 1000:.1f} ms,"
+        f" recorded {size / len(trials) / 1e3:.0f} kB"
+    )
     print(f"paper scale, estimated      {wall / len(trials) * 1650 / 2:.0f} s on 2 workers")
     if args.paper:
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "swingctl", "collect", str(ROOT / "recipes" / "paper.toml"),
-                   "--out", f"{tmp}/paper", "--workers", "2", "--no-record", "--json"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "swingctl",
+                "collect",
+                str(ROOT / "recipes" / "paper.toml"),
+                "--out",
+                f"{tmp}/paper",
+                "--workers",
+                "2",
+                "--no-record",
+                "--json",
+            ]
             t0 = time.perf_counter()
             subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-            print(f"paper dataset (1650 trials) {time.perf_counter() - t0:.1f} s wall, 2 workers, no recording")
+            print(
+                f"paper dataset (1650 trials) {time.perf_counter() - t0:.1f} s wall,"
+                " 2 workers, no recording"
+            )
 
 
 if __name__ == "__main__":

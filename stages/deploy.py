@@ -144,5 +144,10 @@ def run(
         outcome=sw.outcome,
         tilt=t.fields,
         shake=s.fields,
-        stages={"grasp": held.measured, "tilt": t.measured, "shake": s.measured, "swing": sw.measured},
+        stages={
+            "grasp": held.measured,
+            "tilt": t.measured,
+            "shake": s.measured,
+            "swing": sw.measured,
+        },
     )

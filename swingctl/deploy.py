@@ -16,7 +16,8 @@ import numpy as np
 
 from backends.base import ObjectSpec
 from stages import deploy
-from swingctl import checkpoint, recipe as recipes
+from swingctl import checkpoint
+from swingctl import recipe as recipes
 from swingctl.errors import UserError
 from swingctl.pipeline import trial_seed
 from swingctl.recipe import Recipe
@@ -88,7 +89,9 @@ def swing_up(
 ) -> deploy.SwingUp:
     frames = predictor.config["inputs"]["shake"][0]
     if frames != r.shake.frames:
-        raise UserError(f"the model expects {frames} shake frames, the recipe makes {r.shake.frames}")
+        raise UserError(
+            f"the model expects {frames} shake frames, the recipe makes {r.shake.frames}"
+        )
     return deploy.run(
         backend,
         obj,
@@ -131,11 +134,22 @@ def log_decision(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
     curve = np.stack([up.widths_mm, up.predictions_deg], axis=1)
     rec.log("deploy/prediction", rr.LineStrips2D([curve], labels=["predicted angle"]))
     if up.spread_deg is not None:
-        band = [np.stack([up.widths_mm, up.predictions_deg + k * up.spread_deg], 1) for k in (-1, 1)]
+        band = [
+            np.stack([up.widths_mm, up.predictions_deg + k * up.spread_deg], 1) for k in (-1, 1)
+        ]
         rec.log("deploy/spread", rr.LineStrips2D(band, colors=[[150, 150, 150]]))
-    rec.log("deploy/target", rr.LineStrips2D([[[up.widths_mm[0], up.target_deg], [up.widths_mm[-1], up.target_deg]]]))
-    rec.log("deploy/chosen", rr.Points2D([[d.width_mm, d.predicted_angle_deg]], radii=0.08, labels=["chosen"]))
-    rec.log("deploy/achieved", rr.Points2D([[d.width_mm, up.achieved_deg]], radii=0.08, labels=["achieved"]))
+    rec.log(
+        "deploy/target",
+        rr.LineStrips2D([[[up.widths_mm[0], up.target_deg], [up.widths_mm[-1], up.target_deg]]]),
+    )
+    rec.log(
+        "deploy/chosen",
+        rr.Points2D([[d.width_mm, d.predicted_angle_deg]], radii=0.08, labels=["chosen"]),
+    )
+    rec.log(
+        "deploy/achieved",
+        rr.Points2D([[d.width_mm, up.achieved_deg]], radii=0.08, labels=["achieved"]),
+    )
     for name, value in (
         ("deploy/chosen_width", d.width_mm),
         ("deploy/predicted_angle", d.predicted_angle_deg),

@@ -41,7 +41,10 @@ def methods(runs: Path) -> list[tuple[str, str, Path]]:
     ]
     found = [m for m in found if m[2].exists()]
     if not any(m[0] == "combined" and m[1] == "closest" for m in found):
-        raise UserError(f"{runs}: no combined-unseen run (train it: swingctl train ... --variant combined --split unseen)")
+        raise UserError(
+            f"{runs}: no combined-unseen run"
+            " (train it: swingctl train ... --variant combined --split unseen)"
+        )
     return found
 
 
@@ -68,12 +71,19 @@ def run_table3(
             for obj in objects:
                 for target in targets:
                     for _ in range(trials_per_target):
-                        up = swing_up(backend, r, obj, deploy_seed(r, k), target, predictor, settings)
+                        up = swing_up(
+                            backend, r, obj, deploy_seed(r, k), target, predictor, settings
+                        )
                         row = result_dict(up, obj, strategy) | {"method": f"{label}/{strategy}"}
                         rows.append(row)
                         if recorder is not None:
-                            row_log = {"trial_id": trial, "object_id": obj.object_id, "outcome": up.outcome,
-                                       "width_mm": up.decision.width_mm, "final_angle_deg": up.achieved_deg}
+                            row_log = {
+                                "trial_id": trial,
+                                "object_id": obj.object_id,
+                                "outcome": up.outcome,
+                                "width_mm": up.decision.width_mm,
+                                "final_angle_deg": up.achieved_deg,
+                            }
                             recorder.log_trial(row_log, up.stages)
                         k += 1
                         trial += 1
@@ -83,7 +93,9 @@ def run_table3(
     return rows
 
 
-def summarise(rows: list[dict[str, Any]], table1_unseen: dict[str, float] | None = None) -> dict[str, Any]:
+def summarise(
+    rows: list[dict[str, Any]], table1_unseen: dict[str, float] | None = None
+) -> dict[str, Any]:
     """Mean error per method and object (swings that ended in hand), drops, and the checks."""
     out: dict[str, Any] = {"paper_mean_deg": PAPER_TABLE3_MEAN_DEG, "methods": {}}
     for method in dict.fromkeys(r["method"] for r in rows):
@@ -94,7 +106,12 @@ def summarise(rows: list[dict[str, Any]], table1_unseen: dict[str, float] | None
             per_object[obj] = float(np.mean(errs)) if errs else float("nan")
         ok = [r["error_deg"] for r in mine if r["outcome"] == "ok"]
         per_target = {
-            str(int(t)): float(np.mean([r["error_deg"] for r in mine if r["target_deg"] == t and r["outcome"] == "ok"] or [np.nan]))
+            str(int(t)): float(
+                np.mean(
+                    [r["error_deg"] for r in mine if r["target_deg"] == t and r["outcome"] == "ok"]
+                    or [np.nan]
+                )
+            )
             for t in dict.fromkeys(r["target_deg"] for r in mine)
         }
         out["methods"][method] = {
@@ -112,7 +129,9 @@ def summarise(rows: list[dict[str, Any]], table1_unseen: dict[str, float] | None
         checks["combined <= half of none"] = bool(c <= 0.5 * n)
     if table1_unseen and "combined" in table1_unseen and "combined/closest" in m:
         t1 = table1_unseen["combined"]
-        checks["combined <= 1.3x its Table I unseen error"] = bool(m["combined/closest"]["mean_error_deg"] <= 1.3 * t1)
+        checks["combined <= 1.3x its Table I unseen error"] = bool(
+            m["combined/closest"]["mean_error_deg"] <= 1.3 * t1
+        )
         out["table1_unseen_combined_deg"] = t1
     if "combined/confident" in m and "combined/closest" in m:
         checks["confident beats closest"] = bool(
@@ -136,7 +155,9 @@ def markdown(summary: dict[str, Any]) -> str:
     drops = [str(summary["methods"][m]["dropped"]) for m in methods_]
     lines.append("| dropped swings | " + " | ".join(drops) + " |")
     lines += ["", f"Paper (combined, real robot): {summary['paper_mean_deg']} deg.", ""]
-    lines.append("Errors are means over swings that ended in hand; dropped swings are counted apart.")
+    lines.append(
+        "Errors are means over swings that ended in hand; dropped swings are counted apart."
+    )
     lines += ["", "## Checks", ""]
     lines += [f"- {k}: {'holds' if v else 'does NOT hold'}" for k, v in summary["checks"].items()]
     return "\n".join(lines) + "\n"

@@ -18,10 +18,18 @@ def register(app: typer.Typer) -> None:
 
 
 def swing_command(
-    run: Annotated[Path, typer.Option("--run", help="Run folder (or a folder of runs: an ensemble)")],
+    run: Annotated[
+        Path, typer.Option("--run", help="Run folder (or a folder of runs: an ensemble)")
+    ],
     target: Annotated[float, typer.Option("--target", help="Goal in-hand angle, deg (0-200)")],
-    object_id: Annotated[str | None, typer.Option("--object", help="Object id (default: the first unseen test object)")] = None,
-    recipe: Annotated[Path | None, typer.Option("--recipe", help="Recipe (default: the one that collected the run's data)")] = None,
+    object_id: Annotated[
+        str | None,
+        typer.Option("--object", help="Object id (default: the first unseen test object)"),
+    ] = None,
+    recipe: Annotated[
+        Path | None,
+        typer.Option("--recipe", help="Recipe (default: the one that collected the run's data)"),
+    ] = None,
     variant: Annotated[str | None, typer.Option(help="Refuse a run of another variant")] = None,
     strategy: Annotated[str | None, typer.Option(help="closest (the paper) or confident")] = None,
     seed: Annotated[int, typer.Option(help="Trial seed")] = 0,
@@ -33,19 +41,37 @@ def swing_command(
 ) -> None:
     """Explore an object, choose the width whose predicted angle is closest to TARGET, swing."""
     from swingctl.backend_factory import make_backend
-    from swingctl.deploy import check_target, load_predictor, log_decision, recipe_of, result_dict, swing_up
+    from swingctl.deploy import (
+        check_target,
+        load_predictor,
+        log_decision,
+        recipe_of,
+        result_dict,
+        swing_up,
+    )
 
     check_target(target)
     predictor = load_predictor(run, variant)
     r = recipe_of(predictor, recipe)
-    obj = r.object(object_id) if object_id else r.object((r.splits.unseen_test_objects or [r.object_specs()[0].object_id])[0])
+    obj = (
+        r.object(object_id)
+        if object_id
+        else r.object((r.splits.unseen_test_objects or [r.object_specs()[0].object_id])[0])
+    )
     settings = r.deploy
     if strategy is not None:
         if strategy not in ("closest", "confident"):
             raise UserError(f"--strategy must be closest or confident, not {strategy!r}")
         settings = settings.model_copy(update={"strategy": strategy})
-    rec = open_recorder("swing", f"{r.name}-{obj.object_id}-{target:g}", recording=recording,
-                        no_record=no_record, connect=connect, recipe_name=r.name, seed=seed)
+    rec = open_recorder(
+        "swing",
+        f"{r.name}-{obj.object_id}-{target:g}",
+        recording=recording,
+        no_record=no_record,
+        connect=connect,
+        recipe_name=r.name,
+        seed=seed,
+    )
     robot = make_backend(r, backend)
     try:
         up = swing_up(robot, r, obj, seed, target, predictor, settings)
@@ -53,12 +79,22 @@ def swing_command(
         robot.close()
     result = result_dict(up, obj, settings.strategy) | {"variant": predictor.variant, "seed": seed}
     with rec:
-        rec.log_trial({"trial_id": 0, "object_id": obj.object_id, "outcome": up.outcome,
-                       "width_mm": up.decision.width_mm, "final_angle_deg": up.achieved_deg}, up.stages)
+        rec.log_trial(
+            {
+                "trial_id": 0,
+                "object_id": obj.object_id,
+                "outcome": up.outcome,
+                "width_mm": up.decision.width_mm,
+                "final_angle_deg": up.achieved_deg,
+            },
+            up.stages,
+        )
         log_decision(rec, up, 0)
     if not up.decision.reachable:
-        console.err.print(f"[yellow]target {target:g} deg looks unreachable for {obj.object_id}: "
-                          f"the closest prediction is {up.decision.predicted_angle_deg:.1f} deg[/]")
+        console.err.print(
+            f"[yellow]target {target:g} deg looks unreachable for {obj.object_id}: "
+            f"the closest prediction is {up.decision.predicted_angle_deg:.1f} deg[/]"
+        )
     if json:
         console.print_json(result)
     else:
@@ -67,8 +103,12 @@ def swing_command(
 
 def eval_swing_command(
     recipe: Annotated[Path, typer.Argument(help="Recipe TOML (its unseen test objects)")],
-    runs: Annotated[Path, typer.Option("--run", "--runs", help="Runs folder with combined-unseen, none-unseen")],
-    out: Annotated[Path | None, typer.Option("--out", help="Report folder (default: RUNS/../report)")] = None,
+    runs: Annotated[
+        Path, typer.Option("--run", "--runs", help="Runs folder with combined-unseen, none-unseen")
+    ],
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Report folder (default: RUNS/../report)")
+    ] = None,
     trials: Annotated[int, typer.Option(min=1, help="Trials per object and target")] = 5,
     recording: RecordingOpt = None,
     no_record: NoRecordOpt = False,
@@ -83,11 +123,21 @@ def eval_swing_command(
     found = methods(runs)
     report = out or runs.parent / "report"
     total = len(found) * len(r.splits.unseen_test_objects) * 4 * trials
-    rec = open_recorder("eval-swing", r.name, recording=recording, no_record=no_record,
-                        connect=connect, recipe_name=r.name, recipe_text=recipe.read_text(), seed=r.seed)
+    rec = open_recorder(
+        "eval-swing",
+        r.name,
+        recording=recording,
+        no_record=no_record,
+        connect=connect,
+        recipe_name=r.name,
+        recipe_text=recipe.read_text(),
+        seed=r.seed,
+    )
     with rec, console.progress(not json) as bar:
         task = bar.add_task("swing-up (Table III)", total=total)
-        rows = run_table3(r, runs, trials_per_target=trials, recorder=rec, on_swing=lambda: bar.advance(task))
+        rows = run_table3(
+            r, runs, trials_per_target=trials, recorder=rec, on_swing=lambda: bar.advance(task)
+        )
     summary = summarise(rows, table1_unseen(report))
     write_report(report, rows, summary)
     if json:

@@ -25,7 +25,9 @@ def reproduce_command(
     recipe: Annotated[Path, typer.Argument(help="Recipe TOML file")],
     out: Annotated[Path, typer.Option("--out", help="Experiment folder")] = Path("runs/experiment"),
     workers: Annotated[int, typer.Option(min=1, max=64, help="Collection workers")] = 2,
-    swing_trials: Annotated[int, typer.Option(min=1, help="Table III trials per object and target")] = 5,
+    swing_trials: Annotated[
+        int, typer.Option(min=1, help="Table III trials per object and target")
+    ] = 5,
     no_record: NoRecordOpt = False,
     json: JsonOpt = False,
 ) -> None:
@@ -57,8 +59,13 @@ def reproduce_command(
         if not reuse:
             task = bar.add_task(f"collect {r.name}", total=len(trials))
             rec_path = None if recordings is None else _fresh(recordings / "collect.rrd")
-            rec = Recorder("collect", path=rec_path, recipe_name=r.name,
-                           recipe_text=recipe.read_text(), seed=r.seed)
+            rec = Recorder(
+                "collect",
+                path=rec_path,
+                recipe_name=r.name,
+                recipe_text=recipe.read_text(),
+                seed=r.seed,
+            )
             req.keep_stages = rec.enabled
             with rec:
                 collect(req, rec, on_trials=lambda n: bar.advance(task, n))
@@ -74,11 +81,20 @@ def reproduce_command(
         t = time.perf_counter()
         n_swings = 3 * len(r.splits.unseen_test_objects) * 4 * swing_trials
         task = bar.add_task("swing-up (Table III)", total=n_swings)
-        swing_rec = Recorder("eval-swing", path=None if recordings is None else _fresh(recordings / "eval-swing.rrd"),
-                             recipe_name=r.name, seed=r.seed)
+        swing_rec = Recorder(
+            "eval-swing",
+            path=None if recordings is None else _fresh(recordings / "eval-swing.rrd"),
+            recipe_name=r.name,
+            seed=r.seed,
+        )
         with swing_rec:
-            rows = run_table3(r, runs, trials_per_target=swing_trials, recorder=swing_rec,
-                              on_swing=lambda: bar.advance(task))
+            rows = run_table3(
+                r,
+                runs,
+                trials_per_target=swing_trials,
+                recorder=swing_rec,
+                on_swing=lambda: bar.advance(task),
+            )
         table3 = summarise(rows, table1_unseen(report))
         write_report(report, rows, table3)
         timings["swing_s"] = time.perf_counter() - t
@@ -90,13 +106,17 @@ def reproduce_command(
         "findings": payload.get("findings"),
         "table3": {m: s["mean_error_deg"] for m, s in table3["methods"].items()},
         "table3_checks": table3["checks"],
-        "seconds": {k: round(v, 1) for k, v in timings.items()} | {"total": round(time.perf_counter() - t0, 1)},
+        "seconds": {k: round(v, 1) for k, v in timings.items()}
+        | {"total": round(time.perf_counter() - t0, 1)},
     }
     (out / "reproduce.json").write_text(jsonlib.dumps(result, indent=2, default=float) + "\n")
     if json:
         console.print_json(result)
         return
-    rows_ = {f"Table I unseen {k}": v for k, v in (payload.get("table1", {}).get("unseen", {}) or {}).items()}
+    rows_ = {
+        f"Table I unseen {k}": v
+        for k, v in (payload.get("table1", {}).get("unseen", {}) or {}).items()
+    }
     rows_ |= {f"Table III {k}": v for k, v in result["table3"].items()}
     rows_ |= {k: v for k, v in result["seconds"].items()}
     console.out.print(console.summary_table(f"reproduce {r.name} -> {out}", rows_))
