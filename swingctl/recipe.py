@@ -77,6 +77,19 @@ class HardwareSettings(Settings):
     angle_camera: str | None = Field(None, description="the camera that sees the ArUco tags")
 
 
+COLLECTION_FIELDS = {
+    "seed",
+    "backend",
+    "trials_per_object",
+    "objects",
+    "sim",
+    "grasp",
+    "tilt",
+    "shake",
+    "swing",
+}
+
+
 class Recipe(Settings):
     name: str = "recipe"
     seed: int = 0
@@ -115,9 +128,12 @@ class Recipe(Settings):
         return self.model_dump(mode="json")
 
     def digest(self) -> str:
-        """A hash of the validated recipe: equal recipes collect equal datasets."""
-        text = json.dumps(self.as_dict(), sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        """A hash of what shapes the collected data: equal digests collect equal datasets.
+
+        Learning, deploy and sweep settings are left out, so that tuning them (or a new
+        setting with a default) never orphans a dataset."""
+        data = self.model_dump(mode="json", include=COLLECTION_FIELDS)
+        return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _describe(err: ValidationError, source: str) -> str:
