@@ -24,6 +24,7 @@ from stages.swing import SwingSettings
 from stages.tilt import TiltSettings
 from stages.train import TrainSettings
 from swingctl.errors import UserError
+from swingctl.sweep_space import SweepSettings
 
 
 class ObjectSet(Settings):
@@ -105,7 +106,7 @@ class Recipe(Settings):
     swing: SwingSettings = Field(default_factory=SwingSettings)
     train: TrainSettings = Field(default_factory=TrainSettings)
     deploy: DeploySettings = Field(default_factory=DeploySettings)
-    sweep: dict[str, Any] = Field(default_factory=dict, description="see swingctl.sweep")
+    sweep: SweepSettings = Field(default_factory=SweepSettings)
 
     @model_validator(mode="after")
     def _splits(self) -> Recipe:
