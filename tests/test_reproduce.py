@@ -1,0 +1,46 @@
+"""`swingctl reproduce`: the whole experiment in one command, on a tiny recipe."""
+
+from __future__ import annotations
+
+import json
+
+from tests.conftest import run_cli
+
+
+def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp_path, home):
+    recipe = tmp_path / "repro.toml"
+    text = (
+        tiny_recipe_file.read_text()
+        .replace("epochs = 6", "epochs = 1")
+        .replace("head_epochs = 60", "head_epochs = 5")
+    )
+    recipe.write_text(text.replace("candidates = 200", "candidates = 50\nensemble = 2"))
+    out = tmp_path / "exp"
+    res = run_cli(
+        ["reproduce", recipe, "--out", out, "--swing-trials", "1", "--json"], home, timeout=900
+    )
+    assert res.returncode == 0, res.stderr
+    result = json.loads(res.stdout)
+    assert not result["reused_dataset"]
+    assert set(result["table1"]["unseen"]) >= {"none", "pp", "tilt", "shake", "combined"}
+    assert set(result["table3"]) == {"combined/closest", "none/closest", "combined/confident"}
+    for name in (
+        "report.md",
+        "report.json",
+        "table3.md",
+        "table3.json",
+        "swings.parquet",
+        "predictions.parquet",
+    ):
+        assert (out / "report" / name).is_file(), name
+    assert len(list((out / "runs" / "combined-unseen-ensemble").iterdir())) == 2
+    assert (out / "recordings" / "collect.rrd").is_file()
+    again = run_cli(
+        ["reproduce", recipe, "--out", out, "--swing-trials", "1", "--json", "--no-record"],
+        home,
+        timeout=900,
+    )
+    assert again.returncode == 0, again.stderr
+    second = json.loads(again.stdout)
+    assert second["reused_dataset"] and second["runs_trained"] == 0
+    assert second["table1"] == result["table1"]  # same data, same runs, same numbers
