@@ -1,0 +1,100 @@
+"""`swingctl sweep`: Optuna over the model and the width sampling (see swingctl.sweep)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.table import Table
+
+from swingctl import console
+from swingctl.commands.options import JsonOpt, NoRecordOpt
+
+
+def register(app: typer.Typer) -> None:
+    app.command("sweep")(sweep_command)
+
+
+def sweep_command(
+    recipe: Annotated[Path, typer.Argument(help="Recipe TOML file (its [sweep] is the space)")],
+    study: Annotated[str, typer.Option("--study", help="Study name (workers join it by name)")],
+    trials: Annotated[
+        int, typer.Option("--trials", min=1, help="Finished trials the STUDY should hold")
+    ],
+    storage: Annotated[
+        str | None,
+        typer.Option(help="Study storage URL, e.g. postgresql://USER@HOST/DB (default: OUT/sweep.db)"),
+    ] = None,
+    space: Annotated[str, typer.Option(help="What to tune: model, sampling or both")] = "model",
+    out: Annotated[Path | None, typer.Option(help="Output folder (default runs/sweep-STUDY)")] = None,
+    dataset: Annotated[
+        Path | None, typer.Option(help="Dataset folder (default data/<recipe name>)")
+    ] = None,
+    heartbeat: Annotated[
+        str | None, typer.Option(hidden=True, help="INTERVAL,GRACE seconds (tests)")
+    ] = None,
+    no_record: NoRecordOpt = False,
+    json: JsonOpt = False,
+) -> None:
+    """Tune by cross-validation over the training objects; write best.toml and plots."""
+    from swingctl import sweep as sw
+
+    req = sw.SweepRequest(
+        recipe_path=recipe,
+        study=study,
+        trials=trials,
+        dataset=dataset,
+        storage=storage,
+        space=space,
+        out=out or Path("runs") / f"sweep-{study}",
+        record=not no_record,
+        heartbeat=heartbeat,
+    )
+    with console.progress(not json) as bar:
+        overall = bar.add_task(f"sweep {study}", total=trials)
+        fold = bar.add_task("trial", total=1, visible=False)
+
+        def on_progress(done: int, total: int) -> None:
+            bar.update(overall, completed=min(done, total))
+
+        def on_epoch(label: str, epoch: int, total: int) -> None:
+            bar.update(fold, description=label, completed=epoch, total=total, visible=True)
+
+        result = sw.run(req, sw.Hooks(on_progress=on_progress, on_epoch=on_epoch))
+        bar.update(fold, visible=False)
+    if json:
+        console.print_json(result)
+        return
+    console.out.print(_table(result))
+    console.out.print(
+        console.summary_table(
+            f"sweep {study} ({result['space']}: {result['objective']})",
+            {
+                "storage": result["storage"],
+                **{f"trials {k}": v for k, v in result["states"].items() if v},
+                "run here": result["trials_run_here"],
+                **{k: v for k, v in result["files"].items() if v},
+                "seconds": result["seconds"],
+            },
+        )
+    )
+
+
+def _table(result: dict[str, Any]) -> Table:
+    t = Table(title=f"best trials ({result['objective']}, lower is better)", title_justify="left")
+    t.add_column("trial", justify="right")
+    t.add_column("value", justify="right")
+    keys = sorted({k for row in result["top"] for k in row["params"]})
+    for k in keys:
+        t.add_column(k.split(".", 1)[1], justify="right")
+    for row in result["top"]:
+        cells = [_cell(row["params"].get(k)) for k in keys]
+        t.add_row(str(row["number"]), f"{row['value']:.3f}", *cells)
+    return t
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.3g}" if isinstance(v, float) else str(v)
