@@ -8,10 +8,12 @@ from swingctl.errors import UserError
 from swingctl.recipe import Recipe
 
 
-def sim_config(recipe: Recipe, *, record_poses: bool = False) -> SimConfig:
+def sim_config(
+    recipe: Recipe, *, record_poses: bool = False, render_frames: bool = False
+) -> SimConfig:
     return SimConfig(
         noise=SimNoise().scaled(recipe.sim.noise_scale),
-        render_frames=recipe.sim.render_frames,
+        render_frames=recipe.sim.render_frames or render_frames,
         record_poses=record_poses,
     )
 
@@ -19,7 +21,13 @@ def sim_config(recipe: Recipe, *, record_poses: bool = False) -> SimConfig:
 def make_backend(recipe: Recipe, name: str | None = None, **options) -> Backend:
     name = name or recipe.backend
     if name == "sim":
-        return SimBackend(sim_config(recipe, record_poses=options.get("record_poses", False)))
+        return SimBackend(
+            sim_config(
+                recipe,
+                record_poses=options.get("record_poses", False),
+                render_frames=options.get("render_frames", False),
+            )
+        )
     if name == "hardware":
         try:
             from backends.hardware.backend import HardwareBackend, HardwareConfig
@@ -27,7 +35,11 @@ def make_backend(recipe: Recipe, name: str | None = None, **options) -> Backend:
             raise UserError(f"hardware backend unavailable ({exc})") from None
         return HardwareBackend(
             HardwareConfig(
-                **{k: v for k, v in options.items() if v is not None and k != "record_poses"}
+                **{
+                    k: v
+                    for k, v in options.items()
+                    if v is not None and k not in ("record_poses", "render_frames")
+                }
             )
         )
     raise UserError(f"unknown backend {name!r} (sim or hardware)")

@@ -32,6 +32,8 @@ class CollectRequest:
     resume: bool = False
     backend: str = "sim"
     keep_stages: bool = False  # send stage signals back for the recording
+    record_poses: bool = False  # body poses for the 3D scene (recording level full)
+    render_frames: bool = False  # tactile images (recording level full)
 
 
 @dataclass
@@ -112,9 +114,12 @@ def check_output(req: CollectRequest) -> set[int]:
 _worker: dict[str, Any] = {}
 
 
-def _init_worker(recipe: dict, backend: str, keep_stages: bool) -> None:
+def _init_worker(
+    recipe: dict, backend: str, keep_stages: bool, poses: bool = False, frames: bool = False
+) -> None:
     r = from_dict(recipe)
-    _worker.update(recipe=r, backend=make_backend(r, backend), keep=keep_stages)
+    robot = make_backend(r, backend, record_poses=poses, render_frames=frames)
+    _worker.update(recipe=r, backend=robot, keep=keep_stages)
 
 
 def _run_chunk(job: tuple[int, list[TrialSpec]]) -> tuple[int, list[TrialResult]]:
@@ -131,7 +136,13 @@ def _run_chunk(job: tuple[int, list[TrialSpec]]) -> tuple[int, list[TrialResult]
 def _results(
     req: CollectRequest, jobs: list[tuple[int, list[TrialSpec]]]
 ) -> Iterator[tuple[int, list[TrialResult]]]:
-    args = (req.recipe.as_dict(), req.backend, req.keep_stages)
+    args = (
+        req.recipe.as_dict(),
+        req.backend,
+        req.keep_stages,
+        req.record_poses,
+        req.render_frames,
+    )
     if req.workers <= 1:
         _init_worker(*args)
         try:

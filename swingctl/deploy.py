@@ -124,31 +124,31 @@ def result_dict(up: deploy.SwingUp, obj: ObjectSpec, strategy: str) -> dict[str,
 
 
 def log_decision(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
-    """deploy/prediction: predicted angle over the candidate widths; the choice; the result."""
+    """deploy/plot: predicted angle over the candidate widths (and the ensemble's spread), the
+    target, the choice and the result, as a chart; deploy/... scalars per trial."""
     if not rec.enabled:
         return
-    import rerun as rr
+    from swingctl.recording import log_xy_plot
 
     d = up.decision
     rec.set_time("trial", sequence=trial_id)
-    curve = np.stack([up.widths_mm, up.predictions_deg], axis=1)
-    rec.log("deploy/prediction", rr.LineStrips2D([curve], labels=["predicted angle"]))
+    w = np.asarray(up.widths_mm, float)
+    lines = {"predicted": (w, up.predictions_deg), "target": (w[[0, -1]], [up.target_deg] * 2)}
     if up.spread_deg is not None:
-        band = [
-            np.stack([up.widths_mm, up.predictions_deg + k * up.spread_deg], 1) for k in (-1, 1)
-        ]
-        rec.log("deploy/spread", rr.LineStrips2D(band, colors=[[150, 150, 150]]))
-    rec.log(
-        "deploy/target",
-        rr.LineStrips2D([[[up.widths_mm[0], up.target_deg], [up.widths_mm[-1], up.target_deg]]]),
-    )
-    rec.log(
-        "deploy/chosen",
-        rr.Points2D([[d.width_mm, d.predicted_angle_deg]], radii=0.08, labels=["chosen"]),
-    )
-    rec.log(
-        "deploy/achieved",
-        rr.Points2D([[d.width_mm, up.achieved_deg]], radii=0.08, labels=["achieved"]),
+        lines["predicted-1sd"] = (w, up.predictions_deg - up.spread_deg)
+        lines["predicted+1sd"] = (w, up.predictions_deg + up.spread_deg)
+    log_xy_plot(
+        rec,
+        "deploy/plot",
+        x_range=(float(w.min()), float(w.max())),
+        y_range=(0.0, 200.0),
+        lines=lines,
+        points={
+            "chosen": (d.width_mm, d.predicted_angle_deg),
+            "achieved": (d.width_mm, up.achieved_deg),
+        },
+        x_unit="mm",
+        y_unit="deg",
     )
     for name, value in (
         ("deploy/chosen_width", d.width_mm),

@@ -54,6 +54,24 @@ class SimConfig:
     record_poses: bool = False  # keep body poses per sample (for 3D recordings)
 
 
+FRAME_HW = (240, 280)  # px: 20 px per marker pitch both ways, the gel face's 21 x 18 mm
+
+
+def render_frame(field: np.ndarray, size_hw: tuple[int, int] = FRAME_HW) -> np.ndarray:
+    """The tactile frame of a field: dots on the gel at their displaced positions (BGR).
+
+    Marker (row, col) rests at ((col + 0.5) W/14, (row + 0.5) H/12) px and moves by the field
+    (pitches, right and down), the layout that swingctl.recording.frame_grid_px draws over.
+    No image noise: it would take numbers from the trial's generator and change its data."""
+    from backends.hardware.tactile_image import render_markers
+
+    h, w = size_hw
+    rows, cols = np.mgrid[0 : field.shape[0], 0 : field.shape[1]]
+    pitch = np.array([w / field.shape[1], h / field.shape[0]])
+    positions = (np.stack([cols, rows], -1) + 0.5 + field) * pitch
+    return render_markers(positions, size_hw=size_hw)
+
+
 def in_hand_angles(qpos: np.ndarray) -> np.ndarray:
     """In-hand angle (rad) of the object about the grasp axis, from rows of qpos."""
     w, x, y, z = (qpos[..., 7 + i] for i in range(4))
@@ -274,7 +292,11 @@ class SimBackend:
     def _fields(self, snapshots: np.ndarray, t0: float) -> list[TactileReading]:
         times = snapshots[:, 0]
         fields = self.markers.read(gel_loads(snapshots), times, self.rng)
-        return [TactileReading(field=f, time_s=t - t0) for f, t in zip(fields, times, strict=True)]
+        reads = [TactileReading(field=f, time_s=t - t0) for f, t in zip(fields, times, strict=True)]
+        if self.config.render_frames:
+            for r in reads:
+                r.frame = render_frame(r.field)
+        return reads
 
     def read_tactile(self) -> TactileReading:
         return self._fields(self._gel_snapshot()[None], self.data.time)[0]

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from swingctl.recording import LEVELS, Recorder, default_path
+from swingctl.recording import LEVEL_HELP, LEVELS, Recorder, default_path
 
 RecordingOpt = Annotated[
     Path | None, typer.Option("--recording", help="Rerun file to write (default: recordings/...)")
@@ -21,7 +21,11 @@ ConnectOpt = Annotated[
     ),
 ]
 LevelOpt = Annotated[
-    str, typer.Option("--record-level", help=f"What to record: {', '.join(LEVELS)}")
+    str,
+    typer.Option(
+        "--record-level",
+        help="What to record: " + "; ".join(f"{k}: {v}" for k, v in LEVEL_HELP.items()),
+    ),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the results as JSON")]
 
@@ -37,20 +41,35 @@ def open_recorder(
     recipe_text: str = "",
     seed: int | None = None,
     level: str = "frames",
+    backend: str = "sim",
 ) -> Recorder:
+    """The command's recorder: a file unless --no-record, a live stream with --connect
+    (both at once if both are given); `sim_time` on the sim, `hw_time` on the robot."""
     from swingctl.errors import UserError
 
     if level not in LEVELS:
         raise UserError(f"--record-level must be one of {', '.join(LEVELS)}, not {level!r}")
+    if recording is not None and no_record:
+        raise UserError("--recording and --no-record contradict each other")
     if recording is not None and recording.exists():
         raise UserError(f"{recording}: exists; choose another --recording file (never overwritten)")
+    if connect is not None and not connect.startswith(
+        ("rerun://", "rerun+http://", "rerun+https://")
+    ):
+        raise UserError(
+            f"--connect {connect!r}: expected a viewer URL like rerun+http://127.0.0.1:9876/proxy"
+        )
     path = None if no_record else (recording or default_path(command, name))
-    return Recorder(
-        command,
-        path=path,
-        connect=connect,
-        recipe_name=recipe_name,
-        recipe_text=recipe_text,
-        seed=seed,
-        level=level,  # type: ignore[arg-type]
-    )
+    try:
+        return Recorder(
+            command,
+            path=path,
+            connect=connect,
+            recipe_name=recipe_name,
+            recipe_text=recipe_text,
+            seed=seed,
+            level=level,  # type: ignore[arg-type]
+            time_name="hw_time" if backend == "hardware" else "sim_time",
+        )
+    except RuntimeError as exc:  # the SDK's refusal of a URL or a file
+        raise UserError(f"cannot record: {exc}") from None

@@ -80,8 +80,10 @@ def collect_command(
         recipe_text=recipe.read_text(),
         seed=r.seed,
         level=record_level,
+        backend=backend,
     )
     req.keep_stages = rec.enabled
+    req.record_poses = req.render_frames = rec.enabled and rec.level == "full"
     with rec, console.progress(not json) as bar:
         task = bar.add_task(f"collect {r.name}", total=len(trials))
         summary = collect(req, rec, on_trials=lambda n: bar.advance(task, n))
@@ -118,6 +120,7 @@ def stage_command(
     recording: RecordingOpt = None,
     no_record: NoRecordOpt = False,
     connect: ConnectOpt = None,
+    record_level: LevelOpt = "frames",
     json: JsonOpt = False,
 ) -> None:
     """Run one stage alone on one object (after the grasp it needs), or write the scene."""
@@ -134,7 +137,6 @@ def stage_command(
     w = (lo + hi) / 2 if width is None else width
     if name == "swing" and not lo <= w <= hi:
         raise UserError(f"--width {w:g} mm is outside the recipe's range {lo:g}-{hi:g} mm")
-    backend = make_backend(r, record_poses=False)
     rec = open_recorder(
         f"stage-{name}",
         f"{r.name}-{object_id}",
@@ -144,7 +146,10 @@ def stage_command(
         recipe_name=r.name,
         recipe_text=recipe.read_text(),
         seed=seed,
+        level=record_level,
     )
+    full = rec.enabled and rec.level == "full"
+    backend = make_backend(r, record_poses=full, render_frames=full)
     g = r.grasp
     try:
         backend.prepare(spec, seed)
