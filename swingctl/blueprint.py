@@ -37,7 +37,16 @@ def trial_blueprint(
     top: list = [tactile]
     if level == "full":
         top.append(rrb.Spatial2DView(origin="tactile/frame", name="Tactile frame + markers"))
-        top.append(rrb.Spatial3DView(origin="scene", name="Rig (3D)"))
+        top.append(
+            rrb.Spatial3DView(
+                origin="scene",
+                name="Rig (3D)",
+                # face-on to the swing plane (x-z), from the GelSight pad's side
+                eye_controls=rrb.EyeControls3D(
+                    position=[0.12, -0.55, 0.38], look_target=[0.0, 0.0, 0.27], eye_up=[0, 0, 1]
+                ),
+            )
+        )
     if deploy:
         top.append(rrb.Spatial2DView(origin="deploy/plot", name="Predicted angle over width"))
     rows: list = [rrb.Horizontal(*top)]
