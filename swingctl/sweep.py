@@ -94,6 +94,16 @@ def heartbeat_of(text: str | None) -> tuple[int, int]:
     return interval, grace
 
 
+def with_driver(url: str) -> str:
+    """A plain postgresql:// URL with the driver that is installed (SQLAlchemy 2.1 defaults to
+    psycopg 3; the project's `postgres` extra installs psycopg2)."""
+    import importlib.util
+
+    if importlib.util.find_spec("psycopg") is None and importlib.util.find_spec("psycopg2"):
+        return "postgresql+psycopg2://" + url.split("://", 1)[1]
+    return url
+
+
 def open_storage(url: str, heartbeat: tuple[int, int]) -> RDBStorage:
     """An RDB storage with heartbeats and retries of stale trials; bad URLs get one line."""
     scheme = url.split("://", 1)[0] if "://" in url else ""
@@ -103,6 +113,8 @@ def open_storage(url: str, heartbeat: tuple[int, int]) -> RDBStorage:
         )
     if scheme.startswith("postgresql"):
         kwargs: dict[str, Any] = {"connect_args": {"connect_timeout": 10}, "pool_pre_ping": True}
+        if scheme == "postgresql":
+            url = with_driver(url)
     else:
         kwargs = {"connect_args": {"timeout": 60}}  # workers sharing one file wait their turn
     try:

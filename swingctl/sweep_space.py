@@ -171,7 +171,7 @@ def search_space(settings: SweepSettings, space: str) -> dict[str, BaseDistribut
 def space_signature(dists: dict[str, BaseDistribution], **extra: Any) -> str:
     """A canonical JSON text of the space (stored on the study, compared when joining it)."""
     body = {k: optuna.distributions.distribution_to_json(v) for k, v in sorted(dists.items())}
-    return json.dumps({"space": body, **extra}, sort_keys=True)
+    return json.dumps({"distributions": body, **extra}, sort_keys=True)
 
 
 def fixed_values(settings: SweepSettings, space: str) -> dict[str, Any]:

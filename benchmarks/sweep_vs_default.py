@@ -1,0 +1,114 @@
+"""Does a short sweep's recipe do at least as well on the unseen objects as the default one?
+
+    .venv/bin/python benchmarks/sweep_vs_default.py [--dataset data/paper] [--trials 10]
+        [--recipe recipes/paper.toml] [--out runs/bench-sweep] [--threads 1]
+
+1. A short model sweep (`--trials`, epochs 5-12, 3 object folds) on the recipe's CV objects:
+   the unseen test objects are dropped before the sweep sees the dataset.
+2. Only after it: the default recipe's [train] and the tuned OUT/best.toml's [train] each train
+   `combined` on the unseen split (27 training objects, early stopping on whole objects) and
+   are scored on the 6 unseen test objects. Both MAEs are printed, and written to OUT/result.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from stages.evaluate import mae  # noqa: E402
+from stages.train import TrainSettings, fit, predict_angles  # noqa: E402
+from swingctl import recipe as recipes  # noqa: E402
+from swingctl import sweep as sw  # noqa: E402
+from swingctl.commands.learn import load_dataset, to_arrays  # noqa: E402
+from swingctl.splits import make_split  # noqa: E402
+
+SHORT = """
+[sweep]
+folds = 3
+
+[sweep.model]
+epochs = {low = 5, high = 12}
+"""
+
+
+def unseen_mae(dataset: Path, settings: TrainSettings, variant: str) -> tuple[float, dict]:
+    data = load_dataset(dataset)
+    split = make_split(data, "unseen", settings.val_fraction)
+    a = to_arrays(data)
+    t = time.perf_counter()
+    result = fit(variant, a.take(split.train), a.take(split.val), settings)
+    test = a.take(split.test)
+    err = mae(predict_angles(result.model, result.stats, test), test.angle_deg)
+    info = {
+        "epochs": len(result.history),
+        "best_epoch": result.best_epoch,
+        "seconds": round(time.perf_counter() - t, 1),
+        "test_trials": len(split.test),
+    }
+    return err, info
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", type=Path, default=Path("data/paper"))
+    ap.add_argument("--recipe", type=Path, default=Path("recipes/paper.toml"))
+    ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--out", type=Path, default=Path("runs/bench-sweep"))
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--study", default=f"bench-{int(time.time())}")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    args.out.mkdir(parents=True, exist_ok=True)
+    sweep_recipe = args.out / "sweep-recipe.toml"
+    sweep_recipe.write_text(args.recipe.read_text() + SHORT)
+    base = recipes.load(sweep_recipe)
+
+    t0 = time.perf_counter()
+
+    def log_progress(done: int, total: int) -> None:
+        print(f"[{time.perf_counter() - t0:7.0f} s] sweep: {done}/{total} finished", flush=True)
+
+    req = sw.SweepRequest(
+        recipe_path=sweep_recipe,
+        study=args.study,
+        trials=args.trials,
+        dataset=args.dataset,
+        space="model",
+        out=args.out,
+        record=False,
+    )
+    result = sw.run(req, sw.Hooks(on_progress=log_progress))
+    sweep_s = time.perf_counter() - t0
+    print(json.dumps({k: result[k] for k in ("states", "best", "top")}, indent=2), flush=True)
+    tuned = recipes.load(args.out / "best.toml")
+    variant = base.sweep.variant
+
+    # The sweep is over: from here on the unseen test objects are used, for scoring only.
+    rows = {}
+    for name, settings in (("default", base.train), ("tuned", tuned.train)):
+        err, info = unseen_mae(args.dataset, settings, variant)
+        rows[name] = {"unseen_test_mae_deg": round(err, 2), **info}
+        print(f"{name:8s} unseen test MAE {err:6.2f} deg  {info}", flush=True)
+    payload = {
+        "variant": variant,
+        "trials": args.trials,
+        "sweep_seconds": round(sweep_s, 1),
+        "best_cv_angle_mae_deg": result["best"]["value"] if result["best"] else None,
+        "best_params": result["best"]["params"] if result["best"] else None,
+        **rows,
+        "tuned_not_worse": rows["tuned"]["unseen_test_mae_deg"]
+        <= rows["default"]["unseen_test_mae_deg"],
+    }
+    (args.out / "result.json").write_text(json.dumps(payload, indent=2) + "\n")
+    print(json.dumps(payload, indent=2))
+
+
+if __name__ == "__main__":
+    main()

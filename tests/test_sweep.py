@@ -1,0 +1,223 @@
+"""Sweeps on the embedded SQLite storage: the space, the objective, the CLI and its results."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pytest
+import torch
+from sweep_support import UNSEEN, make_dataset, recipe_text, run_sweep_cli
+
+from stages.deploy import DeploySettings
+from swingctl import recipe as recipes
+from swingctl import sweep as sw
+from swingctl.commands.learn import load_dataset
+from swingctl.errors import UserError
+from swingctl.sweep_objective import CrossValidation, Oracle, excluded_objects
+from swingctl.sweep_space import search_space, to_toml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def _one_thread() -> None:
+    torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("sweep")
+    recipe = root / "tiny.toml"
+    recipe.write_text(recipe_text())
+    return make_dataset(root / "data"), recipe
+
+
+# --- space and recipe -------------------------------------------------------------------------
+
+
+def test_default_space_and_best_recipe_round_trip(tmp_path):
+    paper = recipes.load(ROOT / "recipes" / "paper.toml")
+    space = search_space(paper.sweep, "both")
+    assert {"model.lr", "model.epochs", "sampling.candidates", "sampling.strategy"} <= set(space)
+    assert isinstance(space["model.epochs"], optuna.distributions.IntDistribution)
+    assert space["model.lr"].log
+    best = optuna.trial.create_trial(
+        params={"model.lr": 0.004, "model.epochs": 12, "model.tilt_dim": 24,
+                "sampling.candidates": 77, "sampling.strategy": "closest",
+                "sampling.width_trim_low": 0.1, "sampling.width_trim_high": 0.0},
+        distributions={k: space[k] for k in ("model.lr", "model.epochs", "model.tilt_dim",
+                                             "sampling.candidates", "sampling.strategy",
+                                             "sampling.width_trim_low",
+                                             "sampling.width_trim_high")},
+        value=12.5,
+    )
+    tuned = sw.best_recipe(paper, "both", best)
+    sw.write_best(tmp_path / "best.toml", tuned, "s", best)
+    back = recipes.load(tmp_path / "best.toml")
+    assert back == tuned
+    assert (back.train.lr, back.train.epochs, back.train.tilt_dim) == (0.004, 12, 24)
+    assert back.deploy.candidates == 77
+    assert back.deploy.width_range_mm == pytest.approx((5.0 + 0.1 * 4.7, 9.7))
+    # everything else is the paper recipe's
+    assert back.model_copy(update={"train": paper.train, "deploy": paper.deploy}) == paper
+    assert tomllib.loads(to_toml(paper.as_dict())) is not None
+
+
+def test_empty_space_is_refused():
+    fixed = recipes.from_dict(
+        {
+            **tomllib.loads(recipe_text()),
+            "sweep": {"sampling": {"candidates": 100, "sampling": "uniform",
+                                   "strategy": "closest", "risk": 1.0,
+                                   "width_trim_low": 0.0, "width_trim_high": 0.0}},
+        }
+    )
+    with pytest.raises(UserError, match="search space is empty"):
+        search_space(fixed.sweep, "sampling")
+    assert search_space(fixed.sweep, "model")  # the model space is still the default one
+
+
+# --- the objective ----------------------------------------------------------------------------
+
+
+def test_oracle_follows_a_noisy_curve():
+    rng = np.random.default_rng(1)
+    w = rng.uniform(5, 9.7, 50)
+    true = lambda x: 20 + 170 / (1 + np.exp(-(x - 7) / 0.5))  # noqa: E731
+    oracle = Oracle.fit(w, true(w) + rng.normal(0, 6, 50))
+    grid = np.linspace(5.5, 9.2, 30)
+    assert np.mean(np.abs(oracle(grid) - true(grid))) < 5.0  # well under the 6 deg noise
+
+
+def test_folds_hold_out_every_training_object_once_and_never_a_test_object(tiny):
+    data_dir, recipe_path = tiny
+    r = recipes.load(recipe_path)
+    data = load_dataset(data_dir)
+    cv = CrossValidation(data, excluded_objects(data, UNSEEN), 3, 0.1, 0)
+    held = [o for f in cv.folds for o in f.held_objects]
+    assert sorted(held) == sorted(set(data["object_id"].tolist()) - set(UNSEEN))
+    assert not set(cv.data["object_id"].tolist()) & set(UNSEEN)
+    for f in cv.folds:
+        trained = set(cv.objects[f.train]) | set(cv.objects[f.val])
+        assert not trained & set(f.held_objects)
+        assert set(cv.objects[f.val]) and not set(cv.objects[f.val]) & set(cv.objects[f.train])
+    # The selection error sees the width rule: a range that only reaches the top angles
+    # (9.2-9.7 mm swings to about 190 deg) costs far more than the full range.
+    settings = r.train.model_copy(update={"epochs": 20, "patience": 20, "lr": 0.01})
+    fits = [cv.fit(f, "combined", settings, None) for f in cv.folds]
+
+    def error(rule: DeploySettings) -> float:
+        return float(
+            np.concatenate(
+                [cv.selection_errors(f, [m], rule, (5.0, 9.7), [45, 90, 135])
+                 for f, m in zip(cv.folds, fits, strict=True)]
+            ).mean()
+        )
+
+    full, high = error(DeploySettings(candidates=100)), error(DeploySettings(width_range_mm=(9.2, 9.7)))
+    assert full < 50 and high > full + 30, (full, high)
+    held_mae = np.concatenate([cv.angle_errors(f, m) for f, m in zip(cv.folds, fits, strict=True)])
+    assert held_mae.mean() < 45  # 20 epochs learn the width and the object (spread: 20-190 deg)
+
+
+def test_sweep_values_do_not_depend_on_the_test_objects(tmp_path, tiny):
+    """The same sweep on a dataset whose test objects are scrambled gives identical values."""
+    _, recipe_path = tiny
+    seeded = tmp_path / "seeded.toml"
+    seeded.write_text(recipe_text().replace("[sweep]\n", "[sweep]\nseed = 3\n"))
+    values = []
+    for k, scramble in enumerate((set(), set(UNSEEN))):
+        data = make_dataset(tmp_path / f"data{k}", scramble=scramble)
+        req = sw.SweepRequest(seeded, "s", 2, dataset=data, space="both",
+                              out=tmp_path / f"out{k}", record=False)
+        res = sw.run(req)
+        values.append([(t["number"], t["value"], t["params"]) for t in res["top"]])
+        assert res["excluded_objects"] == sorted(UNSEEN)
+    assert values[0] == values[1] and len(values[0]) == 2
+
+
+# --- the command ------------------------------------------------------------------------------
+
+
+def test_cli_sqlite_sweep_results_and_resume(tmp_path, tiny, home):
+    data_dir, recipe_path = tiny
+    out = tmp_path / "out"
+    args = ["sweep", recipe_path, "--study", "laptop", "--dataset", data_dir, "--out", out,
+            "--space", "both"]
+    res = run_sweep_cli(*args, "--trials", 4, "--json", home=home)
+    assert res.returncode == 0, res.stderr
+    first = json.loads(res.stdout)
+    assert first["states"]["complete"] + first["states"]["pruned"] == 4
+    assert first["trials_run_here"] == 4 and first["states"]["running"] == 0
+    for name in ("history", "importance"):
+        assert Path(first["files"][name]).read_bytes()[:4] == b"\x89PNG"
+    assert (out / "sweep.db").is_file() and (out / "sweep.rrd").stat().st_size > 0
+    best = recipes.load(out / "best.toml")
+    p = first["best"]["params"]
+    assert best.train.lr == pytest.approx(p["model.lr"])
+    assert best.train.tilt_dim == p["model.tilt_dim"]
+    assert best.deploy.candidates == p["sampling.candidates"]
+    assert best.deploy.strategy == p["sampling.strategy"]
+    assert first["best"]["value"] == min(t["value"] for t in first["top"])
+
+    # The same study asked for 6 runs only the 2 missing; the first recording is kept.
+    res = run_sweep_cli(*args, "--trials", 6, "--json", home=home)
+    assert res.returncode == 0, res.stderr
+    second = json.loads(res.stdout)
+    assert second["trials_run_here"] == 2
+    assert second["states"]["complete"] + second["states"]["pruned"] == 6
+    assert (out / "sweep-1.rrd").is_file()
+    # a table, not JSON, without --json
+    res = run_sweep_cli(*args, "--trials", 6, "--no-record", home=home)
+    assert res.returncode == 0 and "best trials" in res.stdout, res.stderr
+
+
+def _one_error_line(res) -> str:
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    lines = [ln for ln in res.stderr.splitlines() if ln.startswith("swingctl: error:")]
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    ("storage", "expect"),
+    [
+        ("not-a-url", "want sqlite"),
+        ("postgresql://postgres@127.0.0.1:1/nowhere", "cannot open the study storage"),
+        ("sqlite:////nonexistent-dir/x/sweep.db", "cannot open the study storage"),
+    ],
+)
+def test_bad_storage_gets_one_line(tmp_path, tiny, home, storage, expect):
+    data_dir, recipe_path = tiny
+    res = run_sweep_cli("sweep", recipe_path, "--study", "x", "--trials", 1, "--dataset",
+                        data_dir, "--out", tmp_path, "--storage", storage, home=home)
+    assert expect in _one_error_line(res)
+
+
+def test_study_with_another_space_and_empty_space_are_refused(tmp_path, tiny, home):
+    data_dir, recipe_path = tiny
+    base = ["sweep", recipe_path, "--study", "s", "--trials", 1, "--dataset", data_dir,
+            "--out", tmp_path, "--no-record"]
+    assert run_sweep_cli(*base, "--space", "model", home=home).returncode == 0
+    line = _one_error_line(run_sweep_cli(*base, "--space", "sampling", home=home))
+    assert "exists with another search space" in line
+    narrowed = tmp_path / "narrow.toml"
+    narrowed.write_text(recipe_text().replace("lr = {low = 0.001", "lr = {low = 0.002"))
+    line = _one_error_line(run_sweep_cli(*base[:1], narrowed, *base[2:], home=home))
+    assert "another search space" in line and "distributions" in line
+    empty = tmp_path / "empty.toml"
+    empty.write_text(
+        recipe_text(
+            extra='\n[sweep.sampling]\ncandidates = 100\nsampling = "uniform"\n'
+            'strategy = "closest"\nrisk = 1.0\nwidth_trim_low = 0.0\nwidth_trim_high = 0.0\n',
+            sweep="",
+        )
+    )
+    line = _one_error_line(
+        run_sweep_cli(*base[:1], empty, *base[2:], "--space", "sampling", home=home)
+    )
+    assert "search space is empty" in line
