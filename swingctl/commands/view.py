@@ -119,6 +119,10 @@ def start_web(path: Path, *, web_port: int = 0, grpc_port: int = 0) -> tuple[sub
 
 
 def _wait(proc: subprocess.Popen) -> int:
+    # the viewer runs in a session of its own: whoever stops us (SIGTERM, a closed terminal)
+    # must stop it too, so those signals unwind through the `finally` below
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, lambda signum, frame: sys.exit(128 + signum))
     try:
         return proc.wait()
     except KeyboardInterrupt:
