@@ -10,7 +10,7 @@ import typer
 
 from backends.base import BackendError
 from swingctl import __version__
-from swingctl.commands import deploy, hw, learn, reproduce, rig
+from swingctl.commands import deploy, hw, learn, reproduce, rig, sweep, view
 from swingctl.console import error_line
 from swingctl.errors import UserError
 
@@ -42,6 +42,8 @@ rig.register(app)
 learn.register(app)
 deploy.register(app)
 reproduce.register(app)
+sweep.register(app)
+view.register(app)
 app.add_typer(hw.app, name="hw")
 
 
