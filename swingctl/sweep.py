@@ -90,7 +90,8 @@ def heartbeat_of(text: str | None) -> tuple[int, int]:
         if interval < 1 or grace <= interval:
             raise ValueError
     except ValueError:
-        raise UserError(f"heartbeat {text!r}: want 'INTERVAL,GRACE' seconds, GRACE > INTERVAL")
+        msg = f"heartbeat {text!r}: want 'INTERVAL,GRACE' seconds, GRACE > INTERVAL"
+        raise UserError(msg) from None
     return interval, grace
 
 
@@ -137,9 +138,7 @@ def open_study(
     storage: RDBStorage, name: str, identity: dict[str, Any], settings: Any
 ) -> optuna.Study:
     """Create or join the study; refuse one made for another space, objective or dataset."""
-    sampler = optuna.samplers.TPESampler(
-        seed=settings.seed, n_startup_trials=5, constant_liar=True
-    )
+    sampler = optuna.samplers.TPESampler(seed=settings.seed, n_startup_trials=5, constant_liar=True)
     pruner = optuna.pruners.MedianPruner(
         n_startup_trials=settings.pruner_startup_trials,
         n_warmup_steps=settings.pruner_warmup_steps,
@@ -331,9 +330,7 @@ def write_plots(study: optuna.Study, out: Path) -> dict[str, str]:
 
 def summarise(study: optuna.Study, top: int = 5) -> dict[str, Any]:
     trials = study.get_trials(deepcopy=False)
-    complete = sorted(
-        (t for t in trials if t.state == TrialState.COMPLETE), key=lambda t: t.value
-    )
+    complete = sorted((t for t in trials if t.state == TrialState.COMPLETE), key=lambda t: t.value)
     return {
         "states": {st.name.lower(): sum(t.state == st for t in trials) for st in TrialState},
         "top": [{"number": t.number, "value": t.value, "params": t.params} for t in complete[:top]],
@@ -391,9 +388,11 @@ def run(req: SweepRequest, hooks: Hooks | None = None) -> dict[str, Any]:
             fixed=fixed,
             objective="angle_mae_deg" if req.space == "model" else "selection_error_deg",
             sweep={k: v for k, v in s.model_dump(mode="json").items() if k not in SKIP_ID},
-            base={"train": recipe.train.model_dump(mode="json"),
-                  "deploy": recipe.deploy.model_dump(mode="json"),
-                  "swing_range_mm": list(recipe.swing.width_range_mm)},
+            base={
+                "train": recipe.train.model_dump(mode="json"),
+                "deploy": recipe.deploy.model_dump(mode="json"),
+                "swing_range_mm": list(recipe.swing.width_range_mm),
+            },
             dataset=checkpoint.dataset_fingerprint(cv.data),
         )
     )
@@ -407,7 +406,14 @@ def run(req: SweepRequest, hooks: Hooks | None = None) -> dict[str, Any]:
         )
         with recorder:
             worker = Worker(
-                recipe, req.space, cv, dists, fixed, recorder, hooks, req.trials,
+                recipe,
+                req.space,
+                cv,
+                dists,
+                fixed,
+                recorder,
+                hooks,
+                req.trials,
                 epoch_span=int(epochs.high) if epochs is not None else 0,
             )
             ran = worker.run(study, poll_s=min(2.0, heartbeat[0]))

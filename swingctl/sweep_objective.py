@@ -59,9 +59,7 @@ def _rng(seed: int, key: str) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(key.encode())])
 
 
-def make_folds(
-    objects: np.ndarray, k: int, val_fraction: float, seed: int
-) -> list[Fold]:
+def make_folds(objects: np.ndarray, k: int, val_fraction: float, seed: int) -> list[Fold]:
     """Object-level folds over the rows' `objects` (already free of test objects)."""
     names = sorted(set(objects.tolist()))
     if len(names) - -(-len(names) // k) < 2:  # what the largest fold leaves to train + validate
@@ -181,8 +179,10 @@ class CrossValidation:
         preds = np.stack([predict_grid(r, held, widths) for r in results])  # (M, n, K)
         mean = preds.mean(0)
         spread = preds.std(0) if len(results) > 1 else None
-        oracles = {o: Oracle.fit(held.width_mm[objects == o], held.angle_deg[objects == o])
-                   for o in fold.held_objects}
+        oracles = {
+            o: Oracle.fit(held.width_mm[objects == o], held.angle_deg[objects == o])
+            for o in fold.held_objects
+        }
         errors = []
         for i, obj in enumerate(objects):
             for target in targets_deg:

@@ -113,10 +113,20 @@ def make_dataset(root: Path, trials: int = 12, seed: int = 0, scramble: set[str]
                     shake = noise.normal(0, 1, shake.shape)
                 rows.append(
                     {
-                        "trial_id": tid, "object_id": oid, "seed": tid, "friction": material,
-                        "mu": 0.5, "mass_kg": mass, "com_m": com, "moi_kgm2": mass * com**2,
-                        "width_mm": width, "final_angle_deg": float(angle), "outcome": "ok",
-                        "grasp_offset_mm": 0.0, "steps": 100, "tilt": tilt,
+                        "trial_id": tid,
+                        "object_id": oid,
+                        "seed": tid,
+                        "friction": material,
+                        "mu": 0.5,
+                        "mass_kg": mass,
+                        "com_m": com,
+                        "moi_kgm2": mass * com**2,
+                        "width_mm": width,
+                        "final_angle_deg": float(angle),
+                        "outcome": "ok",
+                        "grasp_offset_mm": 0.0,
+                        "steps": 100,
+                        "tilt": tilt,
                         "shake": shake.astype(np.float32),
                     }
                 )
@@ -160,7 +170,11 @@ def cli_env(home: Path, **extra: str) -> dict[str, str]:
 
 def run_sweep_cli(*args: object, home: Path, timeout: float = 120, **env: str):
     return subprocess.run(
-        cli_args(*args), cwd=ROOT, env=cli_env(home, **env), capture_output=True, text=True,
+        cli_args(*args),
+        cwd=ROOT,
+        env=cli_env(home, **env),
+        capture_output=True,
+        text=True,
         timeout=timeout,
     )
 

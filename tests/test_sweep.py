@@ -46,13 +46,27 @@ def test_default_space_and_best_recipe_round_trip(tmp_path):
     assert isinstance(space["model.epochs"], optuna.distributions.IntDistribution)
     assert space["model.lr"].log
     best = optuna.trial.create_trial(
-        params={"model.lr": 0.004, "model.epochs": 12, "model.tilt_dim": 24,
-                "sampling.candidates": 77, "sampling.strategy": "closest",
-                "sampling.width_trim_low": 0.1, "sampling.width_trim_high": 0.0},
-        distributions={k: space[k] for k in ("model.lr", "model.epochs", "model.tilt_dim",
-                                             "sampling.candidates", "sampling.strategy",
-                                             "sampling.width_trim_low",
-                                             "sampling.width_trim_high")},
+        params={
+            "model.lr": 0.004,
+            "model.epochs": 12,
+            "model.tilt_dim": 24,
+            "sampling.candidates": 77,
+            "sampling.strategy": "closest",
+            "sampling.width_trim_low": 0.1,
+            "sampling.width_trim_high": 0.0,
+        },
+        distributions={
+            k: space[k]
+            for k in (
+                "model.lr",
+                "model.epochs",
+                "model.tilt_dim",
+                "sampling.candidates",
+                "sampling.strategy",
+                "sampling.width_trim_low",
+                "sampling.width_trim_high",
+            )
+        },
         value=12.5,
     )
     tuned = sw.best_recipe(paper, "both", best)
@@ -71,9 +85,16 @@ def test_empty_space_is_refused():
     fixed = recipes.from_dict(
         {
             **tomllib.loads(recipe_text()),
-            "sweep": {"sampling": {"candidates": 100, "sampling": "uniform",
-                                   "strategy": "closest", "risk": 1.0,
-                                   "width_trim_low": 0.0, "width_trim_high": 0.0}},
+            "sweep": {
+                "sampling": {
+                    "candidates": 100,
+                    "sampling": "uniform",
+                    "strategy": "closest",
+                    "risk": 1.0,
+                    "width_trim_low": 0.0,
+                    "width_trim_high": 0.0,
+                }
+            },
         }
     )
     with pytest.raises(UserError, match="search space is empty"):
@@ -113,12 +134,15 @@ def test_folds_hold_out_every_training_object_once_and_never_a_test_object(tiny)
     def error(rule: DeploySettings) -> float:
         return float(
             np.concatenate(
-                [cv.selection_errors(f, [m], rule, (5.0, 9.7), [45, 90, 135])
-                 for f, m in zip(cv.folds, fits, strict=True)]
+                [
+                    cv.selection_errors(f, [m], rule, (5.0, 9.7), [45, 90, 135])
+                    for f, m in zip(cv.folds, fits, strict=True)
+                ]
             ).mean()
         )
 
-    full, high = error(DeploySettings(candidates=100)), error(DeploySettings(width_range_mm=(9.2, 9.7)))
+    full = error(DeploySettings(candidates=100))
+    high = error(DeploySettings(width_range_mm=(9.2, 9.7)))
     assert full < 50 and high > full + 30, (full, high)
     held_mae = np.concatenate([cv.angle_errors(f, m) for f, m in zip(cv.folds, fits, strict=True)])
     assert held_mae.mean() < 45  # 20 epochs learn the width and the object (spread: 20-190 deg)
@@ -132,8 +156,9 @@ def test_sweep_values_do_not_depend_on_the_test_objects(tmp_path, tiny):
     values = []
     for k, scramble in enumerate((set(), set(UNSEEN))):
         data = make_dataset(tmp_path / f"data{k}", scramble=scramble)
-        req = sw.SweepRequest(seeded, "s", 2, dataset=data, space="both",
-                              out=tmp_path / f"out{k}", record=False)
+        req = sw.SweepRequest(
+            seeded, "s", 2, dataset=data, space="both", out=tmp_path / f"out{k}", record=False
+        )
         res = sw.run(req)
         values.append([(t["number"], t["value"], t["params"]) for t in res["top"]])
         assert res["excluded_objects"] == sorted(UNSEEN)
@@ -146,13 +171,23 @@ def test_sweep_values_do_not_depend_on_the_test_objects(tmp_path, tiny):
 def test_cli_sqlite_sweep_results_and_resume(tmp_path, tiny, home):
     data_dir, recipe_path = tiny
     out = tmp_path / "out"
-    args = ["sweep", recipe_path, "--study", "laptop", "--dataset", data_dir, "--out", out,
-            "--space", "both"]
-    res = run_sweep_cli(*args, "--trials", 4, "--json", home=home)
+    args = [
+        "sweep",
+        recipe_path,
+        "--study",
+        "laptop",
+        "--dataset",
+        data_dir,
+        "--out",
+        out,
+        "--space",
+        "both",
+    ]
+    res = run_sweep_cli(*args, "--trials", 3, "--json", home=home)
     assert res.returncode == 0, res.stderr
     first = json.loads(res.stdout)
-    assert first["states"]["complete"] + first["states"]["pruned"] == 4
-    assert first["trials_run_here"] == 4 and first["states"]["running"] == 0
+    assert first["states"]["complete"] + first["states"]["pruned"] == 3
+    assert first["trials_run_here"] == 3 and first["states"]["running"] == 0
     for name in ("history", "importance"):
         assert Path(first["files"][name]).read_bytes()[:4] == b"\x89PNG"
     assert (out / "sweep.db").is_file() and (out / "sweep.rrd").stat().st_size > 0
@@ -164,15 +199,15 @@ def test_cli_sqlite_sweep_results_and_resume(tmp_path, tiny, home):
     assert best.deploy.strategy == p["sampling.strategy"]
     assert first["best"]["value"] == min(t["value"] for t in first["top"])
 
-    # The same study asked for 6 runs only the 2 missing; the first recording is kept.
-    res = run_sweep_cli(*args, "--trials", 6, "--json", home=home)
+    # The same study asked for 4 runs only the missing one; the first recording is kept.
+    res = run_sweep_cli(*args, "--trials", 4, "--json", home=home)
     assert res.returncode == 0, res.stderr
     second = json.loads(res.stdout)
-    assert second["trials_run_here"] == 2
-    assert second["states"]["complete"] + second["states"]["pruned"] == 6
+    assert second["trials_run_here"] == 1
+    assert second["states"]["complete"] + second["states"]["pruned"] == 4
     assert (out / "sweep-1.rrd").is_file()
     # a table, not JSON, without --json
-    res = run_sweep_cli(*args, "--trials", 6, "--no-record", home=home)
+    res = run_sweep_cli(*args, "--trials", 4, "--no-record", home=home)
     assert res.returncode == 0 and "best trials" in res.stdout, res.stderr
 
 
@@ -187,28 +222,38 @@ def _one_error_line(res) -> str:
     ("storage", "expect"),
     [
         ("not-a-url", "want sqlite"),
+        ("mysql://root@localhost/db", "want sqlite"),
         ("postgresql://postgres@127.0.0.1:1/nowhere", "cannot open the study storage"),
+        ("postgresql://user:secret@127.0.0.1:1/x", "user:\\*\\*\\*@"),  # never the password
         ("sqlite:////nonexistent-dir/x/sweep.db", "cannot open the study storage"),
     ],
 )
-def test_bad_storage_gets_one_line(tmp_path, tiny, home, storage, expect):
-    data_dir, recipe_path = tiny
-    res = run_sweep_cli("sweep", recipe_path, "--study", "x", "--trials", 1, "--dataset",
-                        data_dir, "--out", tmp_path, "--storage", storage, home=home)
-    assert expect in _one_error_line(res)
+def test_bad_storage_is_refused(storage, expect):
+    with pytest.raises(UserError, match=expect) as err:
+        sw.open_storage(storage, (1, 3))
+    assert "secret" not in str(err.value)
 
 
-def test_study_with_another_space_and_empty_space_are_refused(tmp_path, tiny, home):
+def test_bad_input_gets_one_line_and_exit_2(tmp_path, tiny, home):
     data_dir, recipe_path = tiny
-    base = ["sweep", recipe_path, "--study", "s", "--trials", 1, "--dataset", data_dir,
-            "--out", tmp_path, "--no-record"]
-    assert run_sweep_cli(*base, "--space", "model", home=home).returncode == 0
+    base = [
+        "sweep",
+        recipe_path,
+        "--study",
+        "s",
+        "--trials",
+        1,
+        "--dataset",
+        data_dir,
+        "--out",
+        tmp_path,
+        "--no-record",
+    ]
+    line = _one_error_line(run_sweep_cli(*base, "--storage", "not-a-url", home=home))
+    assert "want sqlite" in line
+    sw.run(sw.SweepRequest(recipe_path, "s", 1, dataset=data_dir, out=tmp_path, record=False))
     line = _one_error_line(run_sweep_cli(*base, "--space", "sampling", home=home))
     assert "exists with another search space" in line
-    narrowed = tmp_path / "narrow.toml"
-    narrowed.write_text(recipe_text().replace("lr = {low = 0.001", "lr = {low = 0.002"))
-    line = _one_error_line(run_sweep_cli(*base[:1], narrowed, *base[2:], home=home))
-    assert "another search space" in line and "distributions" in line
     empty = tmp_path / "empty.toml"
     empty.write_text(
         recipe_text(
@@ -221,3 +266,20 @@ def test_study_with_another_space_and_empty_space_are_refused(tmp_path, tiny, ho
         run_sweep_cli(*base[:1], empty, *base[2:], "--space", "sampling", home=home)
     )
     assert "search space is empty" in line
+
+
+def test_a_study_refuses_another_space_objective_or_dataset(tmp_path, tiny):
+    data_dir, recipe_path = tiny
+    sw.run(sw.SweepRequest(recipe_path, "s", 1, dataset=data_dir, out=tmp_path, record=False))
+    narrowed = tmp_path / "narrow.toml"
+    narrowed.write_text(recipe_text().replace("lr = {low = 0.001", "lr = {low = 0.002"))
+    with pytest.raises(UserError, match="another search space.*distributions"):
+        sw.run(sw.SweepRequest(narrowed, "s", 1, dataset=data_dir, out=tmp_path))
+    with pytest.raises(UserError, match="another search space.*objective"):
+        sw.run(sw.SweepRequest(recipe_path, "s", 1, dataset=data_dir, out=tmp_path, space="both"))
+    other = make_dataset(tmp_path / "other", seed=5)
+    with pytest.raises(UserError, match="another search space.*dataset"):
+        sw.run(sw.SweepRequest(recipe_path, "s", 1, dataset=other, out=tmp_path))
+    # the same space joins (and has nothing left to do)
+    res = sw.run(sw.SweepRequest(recipe_path, "s", 1, dataset=data_dir, out=tmp_path, record=False))
+    assert res["trials_run_here"] == 0

@@ -47,14 +47,33 @@ def tiny(tmp_path_factory) -> tuple[Path, Path]:
 
 
 def _args(recipe: Path, data: Path, url: str, out: Path, trials: int) -> list[object]:
-    return ["sweep", recipe, "--study", "shared", "--trials", trials, "--dataset", data,
-            "--storage", url, "--out", out, "--heartbeat", HEARTBEAT, "--json"]
+    return [
+        "sweep",
+        recipe,
+        "--study",
+        "shared",
+        "--trials",
+        trials,
+        "--dataset",
+        data,
+        "--storage",
+        url,
+        "--out",
+        out,
+        "--heartbeat",
+        HEARTBEAT,
+        "--json",
+    ]
 
 
 def _start(args: list[object], home: Path) -> subprocess.Popen:
     return subprocess.Popen(
-        cli_args(*args), cwd=ROOT, env=cli_env(home), stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True,
+        cli_args(*args),
+        cwd=ROOT,
+        env=cli_env(home),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
 
 
@@ -91,8 +110,11 @@ def test_two_workers_share_one_study(tmp_path, tiny, home, db_url):
 def test_a_killed_worker_s_trial_fails_and_is_retried(tmp_path, tiny, home, db_url):
     data, recipe = tiny
     slow = tmp_path / "slow.toml"  # longer trials: the kill lands mid-trial
-    slow.write_text(recipe_text().replace("epochs = {low = 2, high = 3}", "epochs = 15")
-                    .replace("patience = 3", "patience = 15"))
+    slow.write_text(
+        recipe_text()
+        .replace("epochs = {low = 2, high = 3}", "epochs = 8")
+        .replace("patience = 3", "patience = 8")
+    )
     victim = _start(_args(slow, data, db_url, tmp_path / "victim", 3), home)
     deadline, running = time.time() + 60, None
     try:

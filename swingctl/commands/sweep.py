@@ -24,10 +24,10 @@ def sweep_command(
     ],
     storage: Annotated[
         str | None,
-        typer.Option(help="Study storage URL, e.g. postgresql://USER@HOST/DB (default: OUT/sweep.db)"),
+        typer.Option(help="Study storage URL: postgresql://USER@HOST/DB (default: OUT/sweep.db)"),
     ] = None,
     space: Annotated[str, typer.Option(help="What to tune: model, sampling or both")] = "model",
-    out: Annotated[Path | None, typer.Option(help="Output folder (default runs/sweep-STUDY)")] = None,
+    out: Annotated[Path | None, typer.Option(help="Output folder (runs/sweep-STUDY)")] = None,
     dataset: Annotated[
         Path | None, typer.Option(help="Dataset folder (default data/<recipe name>)")
     ] = None,
