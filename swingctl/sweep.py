@@ -204,7 +204,8 @@ class Worker:
             for j, seed in enumerate(seeds):
                 cb = self._epoch_cb(trial, fold.index, f"{tag}/fold-{fold.index}", label, train)
                 one = train.model_copy(update={"seed": seed})
-                fits.append(self.cv.fit(fold, s.variant, one, cb if j == 0 else None))
+                keep = self.space == "sampling"
+                fits.append(self.cv.fit(fold, s.variant, one, cb if j == 0 else None, keep))
             if self.space == "model":
                 errors.append(self.cv.angle_errors(fold, fits[0]))
             else:

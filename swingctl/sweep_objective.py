@@ -142,14 +142,22 @@ class CrossValidation:
         self._fits: dict[tuple[int, str, str], FitResult] = {}
 
     def fit(
-        self, fold: Fold, variant: str, settings: TrainSettings, on_epoch: EpochCallback | None
+        self,
+        fold: Fold,
+        variant: str,
+        settings: TrainSettings,
+        on_epoch: EpochCallback | None,
+        keep: bool = False,
     ) -> FitResult:
-        """The fold's model; an identical earlier fit (sampling space) is reused."""
+        """The fold's model; with `keep` (sampling space: the model repeats) it is reused."""
         key = (fold.index, variant, json.dumps(settings.model_dump(mode="json"), sort_keys=True))
-        if key not in self._fits:
-            a = self.arrays
-            self._fits[key] = fit(variant, a.take(fold.train), a.take(fold.val), settings, on_epoch)
-        return self._fits[key]
+        if key in self._fits:
+            return self._fits[key]
+        a = self.arrays
+        result = fit(variant, a.take(fold.train), a.take(fold.val), settings, on_epoch)
+        if keep:
+            self._fits[key] = result
+        return result
 
     def angle_errors(self, fold: Fold, result: FitResult) -> np.ndarray:
         """|predicted - recorded| final angle (deg) of every held-out trial at its own width."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import subprocess
 import tomllib
 from pathlib import Path
 
@@ -10,6 +11,7 @@ import numpy as np
 import optuna
 import pytest
 import torch
+from conftest import rerun_cli
 from sweep_support import UNSEEN, make_dataset, recipe_text, run_sweep_cli
 
 from stages.deploy import DeploySettings
@@ -191,6 +193,12 @@ def test_cli_sqlite_sweep_results_and_resume(tmp_path, tiny, home):
     for name in ("history", "importance"):
         assert Path(first["files"][name]).read_bytes()[:4] == b"\x89PNG"
     assert (out / "sweep.db").is_file() and (out / "sweep.rrd").stat().st_size > 0
+    printed = subprocess.run(
+        [*rerun_cli(), "rrd", "print", out / "sweep.rrd"], capture_output=True, text=True
+    ).stdout
+    for t in first["top"]:  # a complete trial has the curves of every fold, under its number
+        for part in ("train", "val"):
+            assert f"sweep/trial-{t['number']:03d}/fold-2/{part}/loss" in printed
     best = recipes.load(out / "best.toml")
     p = first["best"]["params"]
     assert best.train.lr == pytest.approx(p["model.lr"])
@@ -283,3 +291,25 @@ def test_a_study_refuses_another_space_objective_or_dataset(tmp_path, tiny):
     # the same space joins (and has nothing left to do)
     res = sw.run(sw.SweepRequest(recipe_path, "s", 1, dataset=data_dir, out=tmp_path, record=False))
     assert res["trials_run_here"] == 0
+
+
+def test_sampling_space_trains_each_fold_model_once(tmp_path, tiny, monkeypatch):
+    """Only the deploy rule changes between sampling trials: fold models are trained once."""
+    import swingctl.sweep_objective as objective
+
+    data_dir, recipe_path = tiny
+    calls: list[int] = []
+    real_fit = objective.fit
+    monkeypatch.setattr(objective, "fit", lambda *a, **k: calls.append(1) or real_fit(*a, **k))
+    req = sw.SweepRequest(
+        recipe_path, "s", 4, dataset=data_dir, space="sampling", out=tmp_path, record=False
+    )
+    res = sw.run(req)
+    assert res["states"]["complete"] + res["states"]["pruned"] == 4
+    assert res["objective"] == "selection_error_deg"
+    assert set(res["best"]["params"]) <= {
+        f"sampling.{k}"
+        for k in ("candidates", "sampling", "strategy", "risk", "width_trim_low", "width_trim_high")
+    }
+    assert len(calls) <= 3 * 2  # folds x confident seeds, however many trials
+    assert 0 < res["best"]["value"] < 90
