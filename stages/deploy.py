@@ -29,7 +29,7 @@ class DeploySettings(Settings):
     )
     strategy: Literal["closest", "confident"] = "closest"
     risk: float = Field(1.0, ge=0, description="weight of the ensemble spread (confident)")
-    ensemble: int = Field(5, ge=1, le=32, description="models trained for the spread")
+    ensemble: int = Field(3, ge=1, le=32, description="models trained for the spread")
 
     @model_validator(mode="after")
     def _range(self) -> DeploySettings:
