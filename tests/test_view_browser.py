@@ -170,9 +170,9 @@ def test_web_viewer_shows_a_collect_recording(tiny_dataset, home, tmp_path) -> N
 
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
-            # a smaller page draws faster in the software rasterizer, and the viewer
-            # ingests between frames: it loads in half the time of 1400 x 900
-            page = browser.new_page(viewport={"width": 1000, "height": 640})
+            # the viewer ingests between frames, and the software rasterizer draws a small
+            # page fast: at 400 x 300 it loads in a third of the time it takes at 1400 x 900
+            page = browser.new_page(viewport={"width": 400, "height": 300})
             page.route("**/*", only_loopback)
             t1 = time.monotonic()
             page.goto(url)
@@ -196,8 +196,11 @@ def test_web_viewer_shows_a_collect_recording(tiny_dataset, home, tmp_path) -> N
             assert not page.evaluate("() => window._handle.has_panicked()")
             saved_bp = base64.b64decode(page.evaluate(SAVE_JS, "blueprint"))
             blueprint, _ = _read_bytes(saved_bp, "blueprint")
-            time.sleep(1.0)  # one more frame drawn with everything in
-            shot = np.frombuffer(page.screenshot(), np.uint8)
+            page.set_viewport_size({"width": 1000, "height": 640})
+            time.sleep(2.0)  # redrawn at full size, with everything in
+            png = page.screenshot()
+            Path(tmp_path / "viewer.png").write_bytes(png)
+            shot = np.frombuffer(png, np.uint8)
             browser.close()
         print(
             f"\nviewer served in {served_s:.1f} s, page handle after {handle_s:.1f} s, "
