@@ -3,8 +3,12 @@
     .venv/bin/python benchmarks/sweep_vs_default.py [--dataset data/paper] [--trials 10]
         [--recipe recipes/paper.toml] [--out runs/bench-sweep] [--threads 1]
 
-1. A short model sweep (`--trials`, epochs 5-12, 3 object folds) on the recipe's CV objects:
-   the unseen test objects are dropped before the sweep sees the dataset.
+1. A short model sweep (`--trials`, 3 object folds) on the recipe's CV objects: the unseen
+   test objects are dropped before the sweep sees the dataset. The epochs stay the recipe's
+   (early stopping decides), unless `--epochs LOW,HIGH` searches them: a cheap sweep, but an
+   unfair one. Measured (10 trials, epochs 5-12, 1 thread, 20 min): the tuned recipe stopped
+   at 6 epochs and scored 29.9 deg on the unseen objects against 8.2 for the default's 40, so
+   a sweep budget below the default's epochs picks settings that are good only at that budget.
 2. Only after it: the default recipe's [train] and the tuned OUT/best.toml's [train] each train
    `combined` on the unseen split (27 training objects, early stopping on whole objects) and
    are scored on the 6 unseen test objects. Both MAEs are printed, and written to OUT/result.json.
@@ -34,7 +38,7 @@ SHORT = """
 folds = 3
 
 [sweep.model]
-epochs = {low = 5, high = 12}
+epochs = {epochs}
 """
 
 
@@ -59,15 +63,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", type=Path, default=Path("data/paper"))
     ap.add_argument("--recipe", type=Path, default=Path("recipes/paper.toml"))
-    ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--trials", type=int, default=8)
     ap.add_argument("--out", type=Path, default=Path("runs/bench-sweep"))
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--study", default=f"bench-{int(time.time())}")
+    ap.add_argument("--epochs", default=None, help="LOW,HIGH: search the epochs (cheaper)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
     sweep_recipe = args.out / "sweep-recipe.toml"
-    sweep_recipe.write_text(args.recipe.read_text() + SHORT)
+    epochs = str(recipes.load(args.recipe).train.epochs)
+    if args.epochs:
+        low, high = args.epochs.split(",")
+        epochs = f"{{low = {int(low)}, high = {int(high)}}}"
+    sweep_recipe.write_text(args.recipe.read_text() + SHORT.format(epochs=epochs))
     base = recipes.load(sweep_recipe)
 
     t0 = time.perf_counter()
