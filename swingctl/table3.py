@@ -22,6 +22,7 @@ from swingctl.deploy import (
     TARGETS_DEG,
     deploy_seed,
     load_predictor,
+    log_decision,
     result_dict,
     swing_up,
 )
@@ -85,6 +86,7 @@ def run_table3(
                                 "final_angle_deg": up.achieved_deg,
                             }
                             recorder.log_trial(row_log, up.stages)
+                            log_decision(recorder, up, trial)
                         k += 1
                         trial += 1
                         on_swing()

@@ -71,6 +71,7 @@ def swing_command(
         connect=connect,
         recipe_name=r.name,
         seed=seed,
+        backend=backend,
     )
     robot = make_backend(r, backend)
     try:

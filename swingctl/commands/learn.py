@@ -40,7 +40,7 @@ from stages.train import embed as embed_tensors
 from swingctl import checkpoint
 from swingctl.dataset import Dataset, atomic_write_bytes, load
 from swingctl.errors import UserError
-from swingctl.recording import Recorder
+from swingctl.recording import Recorder, log_embeddings
 from swingctl.splits import SPLITS, Split, make_split
 
 EpochCallback = Callable[[int, float, float], None]
@@ -465,6 +465,7 @@ def _figure(model: Any, stats: Stats, test: Arrays, objects: np.ndarray, out: Pa
     emb = embed_tensors(model, to_tensors(test, stats, "combined"))
     scores, explained = metrics.pca(emb, 2)
     report.figure6(out / "fig6.png", scores, objects, test.width_mm, test.angle_deg, explained)
+    log_embeddings(out / "fig6.rrd", emb, objects, scores)  # the same points, in Rerun
     return "fig6.png"
 
 
