@@ -7,6 +7,8 @@ fixed-point `shift`), so a dot's intensity centroid lies where it was asked to b
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -24,6 +26,17 @@ def reference_grid(
     return np.stack([gx, gy], axis=-1)
 
 
+@functools.lru_cache(maxsize=8)
+def _lit_gel(h: int, w: int) -> np.ndarray:
+    """The LEDs light the gel unevenly: a gentle gradient, as in real frames (cached: it is
+    the same for every frame of a size, and recomputing it was most of a frame's cost)."""
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    base = np.stack([150 + 40 * xx / w, 150 + 30 * yy / h, 110 + 30 * (1 - xx / w)], axis=-1)
+    base = base.astype(np.float32)
+    base.setflags(write=False)
+    return base
+
+
 def render_markers(
     positions_px: np.ndarray,
     size_hw: tuple[int, int] = (240, 320),
@@ -36,11 +49,7 @@ def render_markers(
     a little sensor noise (sigma 2 grey levels) is added. NaN positions are not drawn.
     """
     h, w = size_hw
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    # the LEDs light the gel unevenly: a gentle gradient, as in real frames
-    base = np.stack(
-        [150 + 40 * xx / w, 150 + 30 * yy / h, 110 + 30 * (1 - xx / w)], axis=-1
-    ).astype(np.float32)
+    base = _lit_gel(h, w)
     mask = np.zeros((h, w), np.uint8)
     scale = 1 << _SHIFT
     # draw the mask at 255 anti-aliased, then blend: a dot darkens the gel by its coverage
