@@ -112,26 +112,34 @@ def open_storage(url: str, heartbeat: tuple[int, int]) -> RDBStorage:
         raise UserError(
             f"storage {redact(url)!r}: want sqlite:///PATH or postgresql://USER@HOST:PORT/DB"
         )
+    target = url
     if scheme.startswith("postgresql"):
         kwargs: dict[str, Any] = {"connect_args": {"connect_timeout": 10}, "pool_pre_ping": True}
         if scheme == "postgresql":
-            url = with_driver(url)
+            target = with_driver(url)
     else:
         kwargs = {"connect_args": {"timeout": 60}}  # workers sharing one file wait their turn
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            return RDBStorage(
-                url,
-                engine_kwargs=kwargs,
-                heartbeat_interval=heartbeat[0],
-                grace_period=heartbeat[1],
-                # Optuna 5's name for RetryFailedTrialCallback / failed_trial_callback.
-                heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3),
-            )
-    except Exception as exc:  # sqlalchemy: bad URL, refused connection, auth, missing driver
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        raise UserError(f"cannot open the study storage {redact(url)}: {first}") from None
+    for attempt in range(5):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return RDBStorage(
+                    target,
+                    engine_kwargs=kwargs,
+                    heartbeat_interval=heartbeat[0],
+                    grace_period=heartbeat[1],
+                    # Optuna 5's name for RetryFailedTrialCallback / failed_trial_callback.
+                    heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3),
+                )
+        except Exception as exc:  # sqlalchemy: bad URL, refused connection, auth, no driver
+            # Workers that start together on a fresh database race to create its tables.
+            racing = "IntegrityError" in type(exc).__name__ or "duplicate key" in str(exc)
+            if racing and attempt < 4:
+                time.sleep(0.5 * (attempt + 1))
+                continue
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise UserError(f"cannot open the study storage {redact(url)}: {first}") from None
+    raise AssertionError("unreachable")
 
 
 def open_study(
