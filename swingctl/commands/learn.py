@@ -38,6 +38,7 @@ from stages.train import (
 )
 from stages.train import embed as embed_tensors
 from swingctl import checkpoint
+from swingctl import recipe as recipes
 from swingctl.dataset import Dataset, atomic_write_bytes, load
 from swingctl.errors import UserError
 from swingctl.recording import Recorder, log_embeddings
@@ -521,6 +522,10 @@ def train_command(
     out: Annotated[Path, typer.Option(help="run folder to write")],
     seed: Annotated[int | None, typer.Option(help="training seed (default: recipe)")] = None,
     epochs: Annotated[int | None, typer.Option(help="at most this many epochs")] = None,
+    recipe: Annotated[
+        Path | None,
+        typer.Option(help="take the train settings from this recipe (e.g. a sweep's best.toml)"),
+    ] = None,
     recording: Annotated[Path | None, typer.Option(help="Rerun .rrd file to write")] = None,
     no_record: Annotated[bool, typer.Option("--no-record", help="write no recording")] = False,
     force: Annotated[bool, typer.Option("--force", help="replace another run in --out")] = False,
@@ -533,8 +538,9 @@ def train_command(
             raise UserError(f"{variant!r} is a baseline with nothing to train")
         if recording is not None and no_record:
             raise UserError("--recording and --no-record contradict each other")
+        base = recipes.load(recipe).train if recipe is not None else None
         data = load_dataset(dataset)
-        settings = settings_for(data, seed=seed, epochs=epochs)
+        settings = settings_for(data, seed=seed, epochs=epochs, base=base)
         sp = make_split(data, split, settings.val_fraction)
         path = None if no_record else recording or Path(f"recordings/train-{variant}-{split}.rrd")
         pcon, tcon = _consoles(as_json)

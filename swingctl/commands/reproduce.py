@@ -72,8 +72,17 @@ def reproduce_command(
             bar.update(task, completed=len(trials))
         timings["collect_s"] = time.perf_counter() - t0
         t = time.perf_counter()
-        summaries = train_all(data_dir, runs, progress=bar, recordings_dir=recordings)
-        train_ensemble(data_dir, runs / ENSEMBLE_DIR, seeds=range(r.deploy.ensemble), progress=bar)
+        # the recipe's [train], not the dataset's: a tuned best.toml reuses the same data
+        summaries = train_all(
+            data_dir, runs, settings=r.train, progress=bar, recordings_dir=recordings
+        )
+        train_ensemble(
+            data_dir,
+            runs / ENSEMBLE_DIR,
+            seeds=range(r.deploy.ensemble),
+            settings=r.train,
+            progress=bar,
+        )
         timings["train_s"] = time.perf_counter() - t
         t = time.perf_counter()
         payload = evaluate(data_dir, runs, report, progress=bar)
