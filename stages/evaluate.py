@@ -48,11 +48,17 @@ def random_properties(
 BANDWIDTHS = (0.02, 0.035, 0.05, 0.08, 0.12, 0.2, 0.35, 0.6, 1.0)
 
 
-def _loo_local_linear(w: np.ndarray, y: np.ndarray, h: float) -> np.ndarray:
-    """Leave-one-out local-linear (Gaussian kernel) estimate of y at every w."""
-    d = w[None, :] - w[:, None]  # d[i, j] = w_j - w_i
+def local_linear(
+    w: np.ndarray, y: np.ndarray, h: float, at: np.ndarray | None = None
+) -> np.ndarray:
+    """Local-linear (Gaussian kernel) estimate of y at `at`; with `at` None, leave-one-out
+    at every w (trial i is left out of its own estimate)."""
+    loo = at is None
+    at = w if at is None else at
+    d = w[None, :] - at[:, None]  # d[i, j] = w_j - at_i
     k = np.exp(-0.5 * (d / h) ** 2)
-    np.fill_diagonal(k, 0.0)  # leave trial i out of its own estimate
+    if loo:
+        np.fill_diagonal(k, 0.0)
     s0, s1, s2 = k.sum(1), (k * d).sum(1), (k * d * d).sum(1)
     t0, t1 = k @ y, (k * d) @ y
     det = s0 * s2 - s1 * s1
@@ -69,7 +75,7 @@ def object_curve_loo(w: np.ndarray, y: np.ndarray) -> np.ndarray:
     span = np.ptp(w)
     if span == 0:
         return (y.sum() - y) / (len(y) - 1)
-    fits = [_loo_local_linear(w, y, f * span) for f in BANDWIDTHS]
+    fits = [local_linear(w, y, f * span) for f in BANDWIDTHS]
     return min(fits, key=lambda p: float(np.mean(np.abs(p - y))))
 
 

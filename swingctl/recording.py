@@ -542,11 +542,15 @@ def tensor_column(
     return rr.ComponentColumn(_TENSOR_DESCRIPTOR, _ArrowBatch(array, _TENSOR_DESCRIPTOR))
 
 
+def fresh_path(path: Path) -> Path:
+    """`path`, or a numbered sibling if it exists: a recording is never overwritten."""
+    k, p = 1, path
+    while p.exists():
+        p = path.with_name(f"{path.stem}-{k}{path.suffix}")
+        k += 1
+    return p
+
+
 def default_path(kind: str, name: str, folder: Path = Path("recordings")) -> Path:
     """`recordings/<kind>-<name>.rrd`, numbered so that an existing file is never overwritten."""
-    path = folder / f"{kind}-{name}.rrd"
-    k = 1
-    while path.exists():
-        path = folder / f"{kind}-{name}-{k}.rrd"
-        k += 1
-    return path
+    return fresh_path(folder / f"{kind}-{name}.rrd")

@@ -36,7 +36,7 @@ from swingctl import recipe as recipes
 from swingctl.commands.learn import load_dataset
 from swingctl.errors import UserError
 from swingctl.recipe import Recipe
-from swingctl.recording import Recorder
+from swingctl.recording import Recorder, fresh_path
 from swingctl.sweep_objective import CrossValidation, excluded_objects
 from swingctl.sweep_space import apply, fixed_values, search_space, space_signature, suggest
 from swingctl.sweep_space import to_toml as to_toml
@@ -282,14 +282,6 @@ class Worker:
 # --- results ----------------------------------------------------------------------------------
 
 
-def _fresh(path: Path) -> Path:
-    k, p = 1, path
-    while p.exists():
-        p = path.with_name(f"{path.stem}-{k}{path.suffix}")
-        k += 1
-    return p
-
-
 def best_recipe(recipe: Recipe, space: str, best: optuna.trial.FrozenTrial) -> Recipe:
     """The recipe with the best trial's (and the fixed) values in [train] and [deploy]."""
     values = {**fixed_values(recipe.sweep, space), **best.params}
@@ -406,7 +398,7 @@ def run(req: SweepRequest, hooks: Hooks | None = None) -> dict[str, Any]:
         )
     )
     start = time.perf_counter()
-    rec_path = _fresh(req.out / "sweep.rrd") if req.record else None
+    rec_path = fresh_path(req.out / "sweep.rrd") if req.record else None
     epochs = dists.get("model.epochs")
     with _quiet_optuna():
         study = open_study(storage, req.study, identity, s)

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from stages import deploy
-from stages.evaluate import BANDWIDTHS
+from stages.evaluate import BANDWIDTHS, local_linear
 from stages.train import Arrays, FitResult, TrainSettings, embed, fit, to_tensors
 from swingctl.commands.learn import to_arrays
 from swingctl.dataset import Dataset
@@ -89,19 +89,6 @@ def make_folds(objects: np.ndarray, k: int, val_fraction: float, seed: int) -> l
 # --- the oracle: an object's own smoothed angle-vs-width curve ------------------------------
 
 
-def _local_linear(w: np.ndarray, y: np.ndarray, h: float, at: np.ndarray, loo: bool) -> np.ndarray:
-    d = w[None, :] - at[:, None]
-    k = np.exp(-0.5 * (d / h) ** 2)
-    if loo:
-        np.fill_diagonal(k, 0.0)
-    s0, s1, s2 = k.sum(1), (k * d).sum(1), (k * d * d).sum(1)
-    t0, t1 = k @ y, (k * d) @ y
-    det = s0 * s2 - s1 * s1
-    safe = det > 1e-9 * np.maximum(s0 * s2, 1e-300)
-    nw = np.divide(t0, s0, out=np.full_like(t0, y.mean()), where=s0 > 1e-300)
-    return np.where(safe, (s2 * t0 - s1 * t1) / np.where(safe, det, 1.0), nw)
-
-
 @dataclass(frozen=True)
 class Oracle:
     """The mean final angle of one object as a function of the width (within its trials)."""
@@ -116,12 +103,12 @@ class Oracle:
         span = float(np.ptp(w)) or 1.0
         if len(w) < 3:
             return cls(w, y, span)
-        errs = [np.mean(np.abs(_local_linear(w, y, f * span, w, True) - y)) for f in BANDWIDTHS]
+        errs = [np.mean(np.abs(local_linear(w, y, f * span) - y)) for f in BANDWIDTHS]
         return cls(w, y, BANDWIDTHS[int(np.argmin(errs))] * span)
 
     def __call__(self, at: np.ndarray) -> np.ndarray:
         at = np.clip(np.asarray(at, np.float64), self.widths.min(), self.widths.max())
-        return _local_linear(self.widths, self.angles, self.bandwidth, at.reshape(-1), False)
+        return local_linear(self.widths, self.angles, self.bandwidth, at.reshape(-1))
 
 
 # --- cross-validation -------------------------------------------------------------------------

@@ -36,7 +36,7 @@ def reproduce_command(
     from swingctl.collect import CollectRequest, check_output, collect, selected_trials
     from swingctl.commands.learn import evaluate, train_all, train_ensemble
     from swingctl.commands.rig import load_recipe
-    from swingctl.recording import Recorder
+    from swingctl.recording import Recorder, fresh_path
     from swingctl.table3 import ENSEMBLE_DIR, run_table3, summarise, table1_unseen, write_report
 
     r = load_recipe(recipe)
@@ -58,7 +58,7 @@ def reproduce_command(
     with console.progress(not json) as bar:
         if not reuse:
             task = bar.add_task(f"collect {r.name}", total=len(trials))
-            rec_path = None if recordings is None else _fresh(recordings / "collect.rrd")
+            rec_path = None if recordings is None else fresh_path(recordings / "collect.rrd")
             rec = Recorder(
                 "collect",
                 path=rec_path,
@@ -92,7 +92,7 @@ def reproduce_command(
         task = bar.add_task("swing-up (Table III)", total=n_swings)
         swing_rec = Recorder(
             "eval-swing",
-            path=None if recordings is None else _fresh(recordings / "eval-swing.rrd"),
+            path=None if recordings is None else fresh_path(recordings / "eval-swing.rrd"),
             recipe_name=r.name,
             seed=r.seed,
         )
@@ -130,12 +130,3 @@ def reproduce_command(
     rows_ |= {k: v for k, v in result["seconds"].items()}
     console.out.print(console.summary_table(f"reproduce {r.name} -> {out}", rows_))
     console.out.print(f"report: {report / 'report.md'} and {report / 'table3.md'}")
-
-
-def _fresh(path: Path) -> Path:
-    """`path`, or a numbered sibling if it exists: a recording is never overwritten."""
-    k, p = 1, path
-    while p.exists():
-        p = path.with_name(f"{path.stem}-{k}{path.suffix}")
-        k += 1
-    return p
