@@ -18,7 +18,6 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import typer
-from conftest import clean_env, rerun_cli, run_cli
 from typer.testing import CliRunner
 
 from swingctl.commands import deploy as deploy_commands
@@ -31,6 +30,7 @@ from swingctl.recording import (
     frame_grid_px,
     log_embeddings,
 )
+from tests.conftest import clean_env, rerun_cli, run_cli
 
 runner = CliRunner()
 SHAKE_FRAMES = 65

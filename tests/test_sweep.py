@@ -11,8 +11,6 @@ import numpy as np
 import optuna
 import pytest
 import torch
-from conftest import rerun_cli
-from sweep_support import UNSEEN, make_dataset, recipe_text, run_sweep_cli
 
 from stages.deploy import DeploySettings
 from swingctl import recipe as recipes
@@ -21,6 +19,8 @@ from swingctl.commands.learn import load_dataset
 from swingctl.errors import UserError
 from swingctl.sweep_objective import CrossValidation, Oracle, excluded_objects
 from swingctl.sweep_space import search_space, to_toml
+from tests.conftest import rerun_cli
+from tests.sweep_support import UNSEEN, make_dataset, recipe_text, run_sweep_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 

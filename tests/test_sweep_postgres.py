@@ -15,7 +15,9 @@ from pathlib import Path
 import optuna
 import pytest
 from optuna.trial import TrialState
-from sweep_support import (
+
+from swingctl.sweep import with_driver
+from tests.sweep_support import (
     ROOT,
     cli_args,
     cli_env,
@@ -25,8 +27,6 @@ from sweep_support import (
     require_postgres,
     run_sweep_cli,
 )
-
-from swingctl.sweep import with_driver
 
 pytestmark = pytest.mark.postgres
 HEARTBEAT = "1,3"

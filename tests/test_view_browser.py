@@ -22,7 +22,8 @@ from urllib.parse import urlparse
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from conftest import ROOT, SWINGCTL, clean_env, rerun_cli
+
+from tests.conftest import ROOT, SWINGCTL, clean_env, rerun_cli
 
 CHROMIUM = Path("/usr/lib/chromium/chromium")
 ARGS = [

@@ -10,11 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 import typer
-from conftest import make_dataset
 from typer.testing import CliRunner
 
 from stages.evaluate import mae
 from swingctl.commands.learn import register, train_all
+from tests.learning.conftest import make_dataset
 
 runner = CliRunner()
 

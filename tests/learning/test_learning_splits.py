@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import make_dataset
 
 from swingctl.commands.learn import load_dataset
 from swingctl.errors import UserError
 from swingctl.splits import make_split
+from tests.learning.conftest import make_dataset
 
 
 def test_seen_split_takes_ten_percent_of_every_object(small_dataset: Path) -> None:
