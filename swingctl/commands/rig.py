@@ -117,6 +117,7 @@ def stage_command(
     seed: Annotated[int, typer.Option(help="Trial seed")] = 0,
     width: Annotated[float | None, typer.Option(help="Swing width, mm")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="scene: MJCF file to write")] = None,
+    backend_name: Annotated[str, typer.Option("--backend", help="sim or hardware")] = "sim",
     recording: RecordingOpt = None,
     no_record: NoRecordOpt = False,
     connect: ConnectOpt = None,
@@ -147,9 +148,10 @@ def stage_command(
         recipe_text=recipe.read_text(),
         seed=seed,
         level=record_level,
+        backend=backend_name,
     )
     full = rec.enabled and rec.level == "full"
-    backend = make_backend(r, record_poses=full, render_frames=full)
+    backend = make_backend(r, backend_name, record_poses=full, render_frames=full)
     g = r.grasp
     try:
         backend.prepare(spec, seed)
