@@ -163,7 +163,3 @@ def load(path: Path | str) -> Recipe:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise UserError(f"{path}: not a valid TOML recipe ({exc})") from None
     return from_dict(data, str(path))
-
-
-def text_of(path: Path | str) -> str:
-    return Path(path).read_text()
