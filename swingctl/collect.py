@@ -178,7 +178,7 @@ def collect(
         steps_run += sum(r.row["steps"] for r in results)
         on_trials(len(results))
     wall = time.perf_counter() - t0
-    table = dataset.read_table(req.out) if trials else None
+    table = dataset.read_table(req.out, columns=["outcome", "steps"]) if trials else None
     outcomes = dict(Counter(table.column("outcome").to_pylist())) if table is not None else {}
     steps = int(sum(table.column("steps").to_pylist())) if table is not None else 0
     written = table.num_rows if table is not None else 0

@@ -155,12 +155,15 @@ class Dataset:
         )
 
 
-def read_table(root: Path) -> pa.Table:
+def read_table(root: Path, columns: list[str] | None = None) -> pa.Table:
+    """Every shard as one table sorted by trial id (`columns`: just those, e.g. no tensors)."""
     files = sorted((Path(root) / SHARDS).glob("shard-*.parquet"))
     if not files:
         raise UserError(f"{root}: the dataset holds no trials yet")
+    if columns is not None and "trial_id" not in columns:
+        columns = ["trial_id", *columns]
     try:
-        tables = [pq.read_table(f) for f in files]
+        tables = [pq.read_table(f, columns=columns) for f in files]
         return pa.concat_tables(tables).sort_by("trial_id")
     except (OSError, pa.ArrowException) as exc:
         raise UserError(f"{root}: corrupt shard ({exc})") from None
