@@ -56,4 +56,8 @@ def progress(enabled: bool = True) -> Iterator[Progress]:
         transient=False,
     )
     with bar:
-        yield bar
+        try:
+            yield bar
+        except BaseException:
+            bar.live.transient = True  # an error leaves its one line, not a half-done bar
+            raise
