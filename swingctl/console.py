@@ -44,7 +44,7 @@ def summary_table(title: str, rows: Mapping[str, Any]) -> Table:
 
 @contextmanager
 def progress(enabled: bool = True) -> Iterator[Progress]:
-    """A progress view on stderr (so that --json stdout stays clean)."""
+    """A progress view on stderr (so that --json stdout stays clean), on a terminal."""
     bar = Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -52,7 +52,8 @@ def progress(enabled: bool = True) -> Iterator[Progress]:
         TimeElapsedColumn(),
         TimeRemainingColumn(),
         console=err,
-        disable=not enabled,
+        # only on a terminal: a log or a pipe gets the closing summary, not bar frames
+        disable=not enabled or not err.is_terminal,
         transient=False,
     )
     with bar:
