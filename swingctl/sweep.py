@@ -38,7 +38,14 @@ from swingctl.errors import UserError
 from swingctl.recipe import Recipe
 from swingctl.recording import Recorder, fresh_path
 from swingctl.sweep_objective import CrossValidation, excluded_objects
-from swingctl.sweep_space import apply, fixed_values, search_space, space_signature, suggest
+from swingctl.sweep_space import (
+    apply,
+    baseline,
+    fixed_values,
+    search_space,
+    space_signature,
+    suggest,
+)
 from swingctl.sweep_space import to_toml as to_toml
 
 SPACE_ATTR = "swingctl_sweep"
@@ -257,6 +264,17 @@ class Worker:
         if len(ahead) >= self.total:
             trial.set_user_attr("surplus", True)
             raise _Surplus(f"the study already has {self.total} trials")
+        # two workers that open a new study at once may both enqueue the recipe's baseline
+        trials = study.get_trials(deepcopy=False)
+        mine = next(t for t in trials if t.number == trial.number)
+        fixed = mine.system_attrs.get("fixed_params")
+        if fixed and any(
+            t.system_attrs.get("fixed_params") == fixed and t.state != TrialState.FAIL
+            for t in trials
+            if t.number < trial.number
+        ):
+            trial.set_user_attr("surplus", True)
+            raise _Surplus("the same enqueued parameters are already taken")
 
     def run(self, study: optuna.Study, poll_s: float) -> int:
         """Run trials until the study holds `total` finished ones; returns how many ran here."""
@@ -402,6 +420,8 @@ def run(req: SweepRequest, hooks: Hooks | None = None) -> dict[str, Any]:
     epochs = dists.get("model.epochs")
     with _quiet_optuna():
         study = open_study(storage, req.study, identity, s)
+        if not study.trials:  # a new study starts from the recipe's own settings
+            study.enqueue_trial(baseline(dists, recipe.train, recipe.deploy), skip_if_exists=True)
         recorder = Recorder(
             "sweep", path=rec_path, recipe_name=recipe.name, recipe_text=req.recipe_path.read_text()
         )

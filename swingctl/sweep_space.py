@@ -186,6 +186,27 @@ def fixed_values(settings: SweepSettings, space: str) -> dict[str, Any]:
     return out
 
 
+def baseline(
+    dists: dict[str, BaseDistribution], train: TrainSettings, deploy: DeploySettings
+) -> dict[str, Any]:
+    """The recipe's own values of the searched parameters, where they lie in the space: the
+    first trial of a new study, so that a sweep never reports worse than where it started."""
+    current = {f"model.{k}": v for k, v in train.model_dump().items()}
+    current |= {f"sampling.{k}": v for k, v in deploy.model_dump().items()}
+    current |= {f"sampling.{name}": 0.0 for name in _TRIMS}  # untrimmed: the full range
+    out: dict[str, Any] = {}
+    for key, dist in dists.items():
+        value = current.get(key)
+        if value is None:
+            continue
+        if isinstance(dist, CategoricalDistribution):
+            if value in dist.choices:
+                out[key] = value
+        elif dist.low <= value <= dist.high:
+            out[key] = value
+    return out
+
+
 def suggest(trial: optuna.Trial, dists: dict[str, BaseDistribution]) -> dict[str, Any]:
     """Ask the trial for every parameter; `risk` only matters (and is asked) when confident."""
     params: dict[str, Any] = {}
