@@ -9,6 +9,10 @@
    unfair one. Measured (10 trials, epochs 5-12, 1 thread, 20 min): the tuned recipe stopped
    at 6 epochs and scored 29.9 deg on the unseen objects against 8.2 for the default's 40, so
    a sweep budget below the default's epochs picks settings that are good only at that budget.
+   Measured again with the recipe's epochs (5 trials, the first being the recipe's own settings,
+   2 threads, runs/paper/dataset): CV 28.1 deg for the recipe's settings, 25.7 for the best
+   trial, whose unseen-object MAE was 13.2 deg against the default's 8.4: 3-fold CV over 27
+   objects (18 per fold's training) ranks settings too noisily for 5 trials to help.
 2. Only after it: the default recipe's [train] and the tuned OUT/best.toml's [train] each train
    `combined` on the unseen split (27 training objects, early stopping on whole objects) and
    are scored on the 6 unseen test objects. Both MAEs are printed, and written to OUT/result.json.
