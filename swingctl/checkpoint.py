@@ -29,7 +29,7 @@ from pydantic import ValidationError
 
 from stages.models import FIELD_HW, VARIANTS, PropertyNet, SwingNet, build_model
 from stages.train import FitResult, Stats, TrainSettings, predict_widths
-from swingctl.dataset import Dataset
+from swingctl.dataset import Dataset, read_json
 from swingctl.errors import UserError
 
 FORMAT = "swingctl-run"
@@ -99,12 +99,7 @@ def identity(config: dict[str, Any]) -> tuple:
 
 def read_config(run_dir: Path) -> dict[str, Any]:
     path = Path(run_dir) / CONFIG
-    if not path.is_file():
-        raise UserError(f"{run_dir}: not a swingctl run folder (no {CONFIG})")
-    try:
-        config = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise UserError(f"{path}: unreadable run config ({exc})") from None
+    config = read_json(path, "run config", f"{run_dir}: not a swingctl run folder (no {CONFIG})")
     if not isinstance(config, dict) or config.get("format") != FORMAT:
         raise UserError(f"{path}: not a swingctl run config")
     if config.get("format_version") != FORMAT_VERSION:

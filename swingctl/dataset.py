@@ -113,14 +113,19 @@ def completed_chunks(root: Path) -> set[int]:
     return {int(p.stem.split("-")[1]) for p in folder.glob("shard-*.parquet")}
 
 
+def read_json(path: Path, what: str, missing: str) -> Any:
+    """A JSON file's content, or a UserError that says `missing` or why it is unreadable."""
+    if not path.is_file():
+        raise UserError(missing)
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: unreadable {what} ({exc})") from None
+
+
 def read_manifest(root: Path) -> dict[str, Any]:
     path = Path(root) / MANIFEST
-    if not path.is_file():
-        raise UserError(f"{root}: not a swingctl dataset (no {MANIFEST})")
-    try:
-        manifest = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise UserError(f"{path}: unreadable manifest ({exc})") from None
+    manifest = read_json(path, "manifest", f"{root}: not a swingctl dataset (no {MANIFEST})")
     if manifest.get("schema_version") != SCHEMA_VERSION:
         raise UserError(
             f"{path}: schema version {manifest.get('schema_version')!r}, "
