@@ -112,6 +112,9 @@ def with_driver(url: str) -> str:
     return url
 
 
+SCHEMA_LOCK = 0x5317_6C7C  # any fixed 64-bit key; only swingctl workers take it
+
+
 def open_storage(url: str, heartbeat: tuple[int, int]) -> RDBStorage:
     """An RDB storage with heartbeats and retries of stale trials; bad URLs get one line."""
     scheme = url.split("://", 1)[0] if "://" in url else ""
@@ -126,27 +129,55 @@ def open_storage(url: str, heartbeat: tuple[int, int]) -> RDBStorage:
             target = with_driver(url)
     else:
         kwargs = {"connect_args": {"timeout": 60}}  # workers sharing one file wait their turn
+
+    def build() -> RDBStorage:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return RDBStorage(
+                target,
+                engine_kwargs=kwargs,
+                heartbeat_interval=heartbeat[0],
+                grace_period=heartbeat[1],
+                # Optuna 5's name for RetryFailedTrialCallback / failed_trial_callback.
+                heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3),
+            )
+
     for attempt in range(5):
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                return RDBStorage(
-                    target,
-                    engine_kwargs=kwargs,
-                    heartbeat_interval=heartbeat[0],
-                    grace_period=heartbeat[1],
-                    # Optuna 5's name for RetryFailedTrialCallback / failed_trial_callback.
-                    heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3),
-                )
+            if scheme.startswith("postgresql"):
+                with _schema_lock(target, kwargs):
+                    return build()
+            return build()
         except Exception as exc:  # sqlalchemy: bad URL, refused connection, auth, no driver
-            # Workers that start together on a fresh database race to create its tables.
-            racing = "IntegrityError" in type(exc).__name__ or "duplicate key" in str(exc)
+            # SQLite workers that start together on a fresh file race to create its tables.
+            racing = "IntegrityError" in type(exc).__name__ or "already exists" in str(exc)
             if racing and attempt < 4:
                 time.sleep(0.5 * (attempt + 1))
                 continue
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
             raise UserError(f"cannot open the study storage {redact(url)}: {first}") from None
     raise AssertionError("unreachable")
+
+
+@contextlib.contextmanager
+def _schema_lock(target: str, kwargs: dict[str, Any]) -> Iterator[None]:
+    """Hold a PostgreSQL advisory lock while Optuna creates its tables: workers that start
+    together on a fresh database otherwise race in CREATE TABLE (duplicate pg_type keys,
+    "relation already exists"); with the lock one creates them and the rest find them."""
+    import sqlalchemy
+
+    engine = sqlalchemy.create_engine(target, **kwargs)
+    try:
+        with engine.connect() as conn:
+            conn.execute(sqlalchemy.text("SELECT pg_advisory_lock(:key)"), {"key": SCHEMA_LOCK})
+            try:
+                yield
+            finally:
+                conn.execute(
+                    sqlalchemy.text("SELECT pg_advisory_unlock(:key)"), {"key": SCHEMA_LOCK}
+                )
+    finally:
+        engine.dispose()
 
 
 def open_study(

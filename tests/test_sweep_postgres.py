@@ -7,6 +7,7 @@ Each test gets its own database (created and dropped here). Heartbeats are short
 from __future__ import annotations
 
 import json
+import multiprocessing
 import signal
 import subprocess
 import time
@@ -16,7 +17,7 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-from swingctl.sweep import with_driver
+from swingctl.sweep import open_storage, with_driver
 from tests.sweep_support import (
     ROOT,
     cli_args,
@@ -84,6 +85,30 @@ def _trials(url: str) -> list[optuna.trial.FrozenTrial]:
 
 def _finished(trials) -> list[optuna.trial.FrozenTrial]:
     return [t for t in trials if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
+
+
+def _open_after(barrier, url: str, results) -> None:
+    barrier.wait()
+    try:
+        open_storage(url, (60, 120))
+        results.put("ok")
+    except Exception as exc:
+        results.put(str(exc))
+
+
+@pytest.mark.parametrize("attempt", range(3))
+def test_workers_that_start_together_on_a_fresh_database_all_open_it(db_url, attempt):
+    # Without the schema lock 9 of 10 such starts failed here ("duplicate key value violates
+    # unique constraint pg_type_typname_nsp_index", or "relation studies already exists").
+    ctx = multiprocessing.get_context("fork")
+    barrier, results = ctx.Barrier(4), ctx.Queue()
+    procs = [ctx.Process(target=_open_after, args=(barrier, db_url, results)) for _ in range(4)]
+    for p in procs:
+        p.start()
+    outcomes = [results.get(timeout=60) for _ in procs]
+    for p in procs:
+        p.join(timeout=10)
+    assert outcomes == ["ok"] * 4
 
 
 def test_two_workers_share_one_study(tmp_path, tiny, home, db_url):
