@@ -1,6 +1,10 @@
 """Tilt: hold the object firmly and read the marker field at 0, 20 and 45 degrees.
 
-The fields show the object's weight (at 0°) and the gravity torque m·g·com·sin(angle)."""
+The fields show the object's weight (at 0°) and the gravity torque m·g·com·sin(angle).
+Two choices keep that torque readable. The moves are slow: a 45° turn in 0.1 s needs
+~0.4 N·m to accelerate the object, several times what the grip can hold, so it slips and the
+field shows where the slip stopped, not the gravity torque. And each angle's field is the mean
+of the frames over the end of the hold, which averages out the wrist's tracking jitter."""
 
 from __future__ import annotations
 
@@ -16,8 +20,9 @@ from stages.settings import Settings
 
 class TiltSettings(Settings):
     angles_deg: tuple[float, ...] = (0.0, 20.0, 45.0)
-    move_s: float = Field(0.1, gt=0)
-    settle_s: float = Field(0.12, gt=0, description="hold before the field is read")
+    move_s: float = Field(0.35, gt=0)
+    settle_s: float = Field(0.15, gt=0, description="hold before the field is read")
+    average_s: float = Field(0.05, ge=0, description="average the field over this end of the hold")
     rate_hz: float = Field(200.0, gt=0)
 
 
@@ -29,11 +34,13 @@ class TiltResult:
 
 def trajectory(settings: TiltSettings, width_m: float, force_n: float) -> Trajectory:
     rate = settings.rate_hz
+    frames = frames_per_angle(settings)
     angles, reads, at = [], [], 0.0
     for target in np.deg2rad(settings.angles_deg):
         angles.append(motion.segment(at, target, settings.move_s, rate))
-        angles.append(motion.hold(target, settings.settle_s, rate))
-        reads.append(sum(map(len, angles)) - 1)
+        angles.append(motion.hold(target, settings.settle_s + settings.average_s, rate))
+        end = sum(map(len, angles))
+        reads.extend(range(end - frames, end))
         at = target
     angles.append(motion.segment(at, 0.0, settings.move_s, rate))
     angle = np.concatenate(angles)
@@ -48,6 +55,12 @@ def trajectory(settings: TiltSettings, width_m: float, force_n: float) -> Trajec
     )
 
 
+def frames_per_angle(settings: TiltSettings) -> int:
+    return max(1, round(settings.average_s * settings.rate_hz))
+
+
 def run(backend: Backend, settings: TiltSettings, width_m: float, force_n: float) -> TiltResult:
     measured = backend.execute(trajectory(settings, width_m, force_n))
-    return TiltResult(np.stack([r.field for r in measured.tactile]), measured)
+    frames = np.stack([r.field for r in measured.tactile])
+    per_angle = frames.reshape(len(settings.angles_deg), -1, *frames.shape[1:])
+    return TiltResult(per_angle.mean(axis=1, dtype=np.float64).astype(np.float32), measured)

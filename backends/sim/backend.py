@@ -37,12 +37,15 @@ class SimNoise:
     rate_std: float = 0.02  # relative speed error of a trajectory
     gripper_lag_std_s: float = 0.003  # gripper channel offset against the wrist
     amplitude_std: float = 0.02  # relative gain error of the wrist motion
-    servo_std_deg: float = 0.2  # white noise on each wrist-angle sample
+    servo_std_deg: float = 0.2  # wrist-angle tracking error, wandering slowly (below)
+    servo_noise_s: float = 0.05  # its correlation time: a servo's error is not white
     grasp_offset_mm: float = 1.5  # std of where the handle sits between the pads (z, x)
     grasp_angle_deg: float = 2.0  # std of the handle's initial in-hand angle
 
     def scaled(self, factor: float) -> SimNoise:
-        return SimNoise(**{k: v * factor for k, v in self.__dict__.items()})
+        """Every amplitude times `factor`; the correlation time is not an amplitude."""
+        amps = {k: v * factor for k, v in self.__dict__.items() if k != "servo_noise_s"}
+        return SimNoise(**amps, servo_noise_s=self.servo_noise_s)
 
 
 @dataclass(frozen=True)
@@ -80,27 +83,36 @@ def in_hand_angles(qpos: np.ndarray) -> np.ndarray:
 
 
 def gel_loads(snapshots: np.ndarray) -> Loads:
-    """The loads on the gel face from rows of `SimBackend._gel_snapshot` (one per frame).
+    """The handle's net load on the gel face from rows of `SimBackend._gel_snapshot`.
 
     The contact sensor reports the force that the gel (geom1) exerts on the handle in the
-    contact frame; the gel feels the opposite. Points and forces go into the pad's frame,
-    whose x and z span the gel face and whose +y looks at the handle."""
+    contact frame; the gel feels the opposite. Everything goes into the pad's frame, whose x
+    and z span the gel face and whose +y looks at the handle; in-plane torques are
+    counter-clockwise in (x, z), that is about the pad's -y."""
     pad_pos = snapshots[:, 1:4]
     pad_rot = snapshots[:, 4:13].reshape(-1, 3, 3)
-    c = snapshots[:, 13:].reshape(len(snapshots), rig.GEL_CONTACTS, rig.CONTACT_FIELDS)
-    found = np.arange(rig.GEL_CONTACTS)[None, :] < c[:, :1, 0]  # (F, K)
+    handle_pos = snapshots[:, 13:16]
+    handle_rot = snapshots[:, 16:25].reshape(-1, 3, 3)
+    c = snapshots[:, 25:].reshape(len(snapshots), rig.GEL_CONTACTS, rig.CONTACT_FIELDS)
+    found = (np.arange(rig.GEL_CONTACTS)[None, :] < c[:, :1, 0]).astype(float)  # (F, K)
     normal, tangent = c[..., 10:13], c[..., 13:16]
     frame = np.stack([normal, tangent, np.cross(normal, tangent)], axis=-2)  # (F, K, 3, 3)
-    on_gel = -np.einsum("fki,fkij->fkj", c[..., 1:4], frame)
-    local_f = np.einsum("fkj,fji->fki", on_gel, pad_rot)
-    local_p = np.einsum("fkj,fji->fki", c[..., 7:10] - pad_pos[:, None], pad_rot)
-    torsion = -c[..., 4] * np.einsum("fkj,fj->fk", normal, pad_rot[:, :, 1])
-    w = found.astype(float)
+    on_gel = -np.einsum("fki,fkij->fkj", c[..., 1:4], frame) * found[..., None]
+    force = np.einsum("fkj,fji->fki", on_gel, pad_rot)[..., [0, 2]]  # (F, K, 2) on the face
+    point = np.einsum("fkj,fji->fki", c[..., 7:10] - pad_pos[:, None], pad_rot)[..., [0, 2]]
+    centre = np.einsum("fj,fji->fi", handle_pos - pad_pos, pad_rot)[:, [0, 2]]
+    arm = point - centre[:, None]
+    spin = c[..., 4] * np.einsum("fkj,fj->fk", normal, pad_rot[:, :, 1]) * found
+    torsion = (arm[..., 0] * force[..., 1] - arm[..., 1] * force[..., 0]).sum(-1) + spin.sum(-1)
+    axes = np.einsum("fji,fjk->fki", pad_rot, handle_rot)  # handle axes k in the pad frame
+    normal_force = -np.einsum("fkj,fj->fk", on_gel, pad_rot[:, :, 1]).sum(-1)
     return Loads(
-        points=local_p[..., [0, 2]],
-        tangential=local_f[..., [0, 2]] * w[..., None],
-        normal=-local_f[..., 1] * w,
-        torsion=torsion * w,
+        normal=normal_force,
+        tangential=force.sum(1),
+        torsion=torsion,
+        handle_centre=centre,
+        handle_axes=axes[:, [0, 2]][:, :, [0, 2]],
+        handle_half=(obj.HANDLE_HALF[0], obj.HANDLE_HALF[2]),
     )
 
 
@@ -172,11 +184,26 @@ class SimBackend:
         z = np.interp(ts, t, traj.wrist_z)
         a0 = traj.wrist_angle[0]
         angle = a0 + gain * (np.interp(ts, t, traj.wrist_angle) - a0)
-        angle = angle + np.deg2rad(self.rng.normal(0.0, n.servo_std_deg, traj.n_samples))
+        angle = angle + np.deg2rad(n.servo_std_deg) * self._wander(traj.n_samples, traj.rate_hz)
         width = np.interp(ts - lag, t, traj.gripper_width)
         force = np.interp(ts - lag, t, traj.gripper_force)
         ctrl = np.stack([z, angle, width / 2, width / 2], axis=1)
         return ctrl, force
+
+    def _wander(self, n: int, rate_hz: float) -> np.ndarray:
+        """Unit-variance noise correlated over `servo_noise_s` (a stationary AR(1) process).
+
+        White noise on every sample would shake the wrist at 200 Hz, and the inertial torques
+        of that shaking would drown the gravity torque the tilt is there to read."""
+        a = np.exp(-1.0 / (rate_hz * max(self.config.noise.servo_noise_s, 1e-9)))
+        kick = self.rng.normal(0.0, 1.0, n) * np.sqrt(1 - a * a)
+        kick[0] /= np.sqrt(1 - a * a)  # start in the stationary distribution
+        out = np.empty(n)
+        level = 0.0
+        for i, k in enumerate(kick):
+            level = a * level + k
+            out[i] = level
+        return out
 
     def execute(self, traj: Trajectory) -> TrajectoryResult:
         m, d = self.model, self.data
@@ -286,8 +313,9 @@ class SimBackend:
     def _gel_snapshot(self) -> np.ndarray:
         """What the marker model needs of this instant: time, the gel's pose, its contacts."""
         d = self.data
-        g = self._geom_gel
-        return np.concatenate([[d.time], d.geom_xpos[g], d.geom_xmat[g], d.sensordata])
+        g, h = self._geom_gel, self._geom_handle
+        pads = [d.geom_xpos[g], d.geom_xmat[g], d.geom_xpos[h], d.geom_xmat[h]]
+        return np.concatenate([[d.time], *pads, d.sensordata])
 
     def _fields(self, snapshots: np.ndarray, t0: float) -> list[TactileReading]:
         times = snapshots[:, 0]

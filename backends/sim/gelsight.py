@@ -1,14 +1,20 @@
-"""The GelSight marker model: contact forces between the pad and the handle -> marker field.
+"""The GelSight marker model: the handle's load on the pad -> marker field.
 
-The marker displacement at each grid point superposes, over the contact points on the gel,
-the surface solutions of an elastic half-space (Johnson, Contact Mechanics, 3.2 and 3.4):
+MuJoCo resolves a flat box-on-box contact into a few corner points whose share of the load
+jumps from step to step; a gel sees a pressure patch instead. So the model takes from the
+contacts only what is physical and robust, the net wrench (normal force, shear, and torque
+about the pad's normal), and spreads it over the part of the gel the handle covers: uniform
+pressure and shear, and a torsional shear proportional to the distance from the patch's
+centroid that carries the torque. The gel is discretised at the marker pitch, and each cell's
+load displaces the markers by the surface solutions of an elastic half-space (Johnson,
+Contact Mechanics, 3.2 and 3.4):
 - Cerruti, a tangential point load Q:  u = (1+v)/(pi E) [(1-v) Q/r + v (Q.d) d/r^3]
 - Boussinesq, a normal point load P, in-plane part: u = -(1-2v)(1+v) P/(2 pi E) d/r^2
-- a torsional contact torque T about the normal: u = T/(4 pi G) perp(d)/r^3
-with r regularised by the gel's thickness (a point load on a layer has no singularity).
-On top of the ideal solid comes what the gel itself does: a lagging (viscoelastic) response,
-saturation of large displacements, and marker-tracking noise. This is the idea of Taxim's
-marker model: superposition of (here analytic, not calibrated) kernels.
+with r regularised by the gel's thickness (a point load on a layer has no singularity). The
+kernels depend only on the grid, so a frame's field is one matrix product. On top of the
+ideal solid comes what the gel itself does: a lagging (viscoelastic) response, saturation of
+large displacements, and marker-tracking noise. This is the idea of Taxim's marker model:
+superposition of (here analytic, not calibrated) kernels.
 """
 
 from __future__ import annotations
@@ -22,12 +28,14 @@ from backends.base import FIELD_COLS, FIELD_ROWS
 
 @dataclass(frozen=True)
 class Loads:
-    """Point loads on the gel face, per frame F and contact K (absent contacts carry zero)."""
+    """The handle's net load on the gel per frame F, in the pad's frame (x, z span the face)."""
 
-    points: np.ndarray  # (F, K, 2) x, z on the gel face, m
-    tangential: np.ndarray  # (F, K, 2) N, on the gel
-    normal: np.ndarray  # (F, K) N, > 0 presses into the gel
-    torsion: np.ndarray  # (F, K) N m about the gel's normal
+    normal: np.ndarray  # (F,) N, > 0 presses into the gel
+    tangential: np.ndarray  # (F, 2) N, on the gel
+    torsion: np.ndarray  # (F,) N m about the pad's normal, taken at the handle's centre
+    handle_centre: np.ndarray  # (F, 2) m, on the gel face
+    handle_axes: np.ndarray  # (F, 2, 2) rows: the handle's width and length axes on the face
+    handle_half: tuple[float, float]  # m: the handle face's half width and half length
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,8 @@ class MarkerModel:
         xs = -half_x + self.pitch_x * (np.arange(FIELD_COLS) + 0.5)
         zs = half_z - self.pitch_z * (np.arange(FIELD_ROWS) + 0.5)
         self.marker_x, self.marker_z = np.meshgrid(xs, zs)  # (H, W)
+        self.cells = np.stack([self.marker_x.ravel(), self.marker_z.ravel()], axis=-1)  # (N, 2)
+        self.kernel_q, self.kernel_p = self._kernels()
         self.state = np.zeros((FIELD_ROWS, FIELD_COLS, 2))
         self.time = 0.0
 
@@ -58,25 +68,59 @@ class MarkerModel:
         self.state[:] = 0.0
         self.time = time
 
-    def elastic_field(self, loads: Loads) -> np.ndarray:
-        """Instantaneous displacement (m), (F, H, W, 2), of the gel face under `loads`."""
+    def _kernels(self) -> tuple[np.ndarray, np.ndarray]:
+        """Displacement (m) of every marker per unit load on every cell: (N, 2, N, 2) for a
+        tangential load (marker, u axis, cell, load axis) and (N, 2, N) for a normal one."""
         s = self.settings
         e, nu = s.young_modulus_pa, s.poisson
-        g = e / (2 * (1 + nu))
-        p, q = loads.points[:, None, None], loads.tangential[:, None, None]  # (F, 1, 1, K, 2)
-        dx = self.marker_x[None, ..., None] - p[..., 0]  # (F, H, W, K)
-        dz = self.marker_z[None, ..., None] - p[..., 1]
-        r2 = dx * dx + dz * dz + s.thickness_m**2
-        r3 = r2 * np.sqrt(r2)
-        qx, qz = q[..., 0], q[..., 1]
-        qd = qx * dx + qz * dz
-        c = (1 + nu) / (np.pi * e)
+        d = self.cells[:, None, :] - self.cells[None, :, :]  # (marker, cell, 2)
+        r2 = (d * d).sum(-1) + s.thickness_m**2
         r = np.sqrt(r2)
-        b = -(1 - 2 * nu) * (1 + nu) * loads.normal[:, None, None] / (2 * np.pi * e) / r2
-        t = loads.torsion[:, None, None] / (4 * np.pi * g) / r3
-        ux = c * ((1 - nu) * qx / r + nu * qd * dx / r3) + b * dx - t * dz
-        uz = c * ((1 - nu) * qz / r + nu * qd * dz / r3) + b * dz + t * dx
-        return np.stack([ux.sum(-1), uz.sum(-1)], axis=-1)
+        c = (1 + nu) / (np.pi * e)
+        eye = np.eye(2)[None, None]
+        cerruti = c * (
+            (1 - nu) * eye / r[..., None, None]
+            + nu * d[..., :, None] * d[..., None, :] / (r2 * r)[..., None, None]
+        )
+        boussinesq = -(1 - 2 * nu) * (1 + nu) / (2 * np.pi * e) * d / r2[..., None]
+        return cerruti.transpose(0, 2, 1, 3), boussinesq.transpose(0, 2, 1)
+
+    def coverage(self, loads: Loads) -> np.ndarray:
+        """(F, N) share of each gel cell under the handle's face, with soft edges one pitch
+        wide, so the patch moves smoothly with the grasp offset and the in-hand angle."""
+        d = self.cells[None] - loads.handle_centre[:, None]  # (F, N, 2)
+        local = np.abs(np.einsum("fnj,fkj->fnk", d, loads.handle_axes))  # (F, N, 2)
+        half = np.asarray(loads.handle_half)
+        pitch = np.array([self.pitch_x, self.pitch_z])
+        return np.prod(np.clip((half - local) / pitch + 0.5, 0.0, 1.0), axis=-1)
+
+    def cell_loads(self, loads: Loads) -> tuple[np.ndarray, np.ndarray]:
+        """The net wrench spread over the covered cells: (F, N, 2) shear and (F, N) pressure."""
+        w = self.coverage(loads)
+        total = np.maximum(w.sum(-1, keepdims=True), 1e-12)
+        share = w / total
+        centroid = np.einsum("fn,nj->fj", share, self.cells)
+        rel = self.cells[None] - centroid[:, None]  # (F, N, 2)
+        # torque about the centroid: the net shear acts at the handle's centre
+        arm = loads.handle_centre - centroid
+        torque = (
+            loads.torsion + arm[:, 0] * loads.tangential[:, 1] - arm[:, 1] * loads.tangential[:, 0]
+        )
+        polar = np.maximum(np.einsum("fn,fn->f", w, (rel * rel).sum(-1)), 1e-12)
+        perp = np.stack([-rel[..., 1], rel[..., 0]], axis=-1)
+        shear = (
+            share[..., None] * loads.tangential[:, None]
+            + (w * (torque / polar)[:, None])[..., None] * perp
+        )
+        return shear, share * loads.normal[:, None]
+
+    def elastic_field(self, loads: Loads) -> np.ndarray:
+        """Instantaneous displacement (m), (F, H, W, 2), of the gel face under `loads`."""
+        shear, pressure = self.cell_loads(loads)
+        u = np.einsum("mink,fnk->fmi", self.kernel_q, shear) + np.einsum(
+            "min,fn->fmi", self.kernel_p, pressure
+        )
+        return u.reshape(len(u), FIELD_ROWS, FIELD_COLS, 2)
 
     def read(self, loads: Loads, times: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """The fields the camera sees at `times` (float32, F x H x W x 2, marker pitches).
