@@ -43,9 +43,12 @@ class TrainSettings(BaseModel):
     seed: int = 0
     lr: float = Field(1e-3, gt=0)
     weight_decay: float = Field(1e-4, ge=0)
-    epochs: int = Field(40, ge=1)
+    # The unseen split validates on a few whole objects, so its loss is noisy: in the paper
+    # reproduce with 40 epochs and patience 8, `combined` was still improving at epoch 40 and
+    # `shake` stopped at 11 on a dip at epoch 3 (validation curves only, no test numbers).
+    epochs: int = Field(60, ge=1)
     batch_size: int = Field(64, ge=1)
-    patience: int = Field(8, ge=1, description="epochs without a better val loss before stopping")
+    patience: int = Field(15, ge=1, description="epochs without a better val loss before stopping")
     lr_patience: int = Field(3, ge=1, description="epochs on a plateau before halving the lr")
     val_fraction: float = Field(0.1, gt=0, lt=1)
     loss: Literal["huber", "mse", "l1"] = "huber"

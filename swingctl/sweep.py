@@ -49,6 +49,8 @@ from swingctl.sweep_space import (
 from swingctl.sweep_space import to_toml as to_toml
 
 SPACE_ATTR = "swingctl_sweep"
+BASELINE = "recipe_baseline"  # user attr of the enqueued trial that runs the recipe's settings
+OBJECT_ERRORS = "object_errors"  # user attr: held-out object -> its mean error (deg)
 HEARTBEAT_ENV = "SWINGCTL_SWEEP_HEARTBEAT"  # "interval,grace" in seconds
 DEFAULT_HEARTBEAT = (30, 120)
 FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
@@ -265,9 +267,17 @@ class Worker:
                 if trial.should_prune():
                     raise optuna.TrialPruned(f"fold {fold.index}")
         value = float(np.concatenate(errors).mean())
+        trial.set_user_attr(OBJECT_ERRORS, self._per_object(errors, len(s.targets_deg)))
         self.recorder.set_time("trial", sequence=trial.number)
         self.recorder.scalar("sweep/objective", value)
         return value
+
+    def _per_object(self, errors: list[np.ndarray], targets: int) -> dict[str, float]:
+        """Each held-out object's mean error: the unit in which trials are compared."""
+        per_row = 1 if self.space == "model" else targets
+        names = np.concatenate([np.repeat(self.cv.objects[f.held], per_row) for f in self.cv.folds])
+        errs = np.concatenate(errors)
+        return {str(o): float(errs[names == o].mean()) for o in np.unique(names)}
 
     def _epoch_cb(self, trial: optuna.Trial, k: int, entity: str, label: str, train: Any):
         span = self.epoch_span or train.epochs
@@ -331,6 +341,40 @@ class Worker:
 # --- results ----------------------------------------------------------------------------------
 
 
+def choose(study: optuna.Study) -> tuple[optuna.trial.FrozenTrial, str]:
+    """The trial whose settings go into best.toml, and why.
+
+    A few trials on a few object folds rank settings noisily: the lowest CV error is often luck
+    (measured on the paper recipe: a best trial 2.4 deg better in CV was 4.8 deg worse on the
+    unseen objects). So the recipe's own settings (the study's enqueued baseline) stay unless
+    the best trial beats them by more than one standard error of the paired per-object
+    difference, the one-standard-error rule of model selection (Hastie et al., ESL 7.10)."""
+    best = study.best_trial
+    base = next(
+        (
+            t
+            for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+            if t.user_attrs.get(BASELINE)
+        ),
+        None,
+    )
+    if base is None or base.number == best.number:
+        return best, "the lowest CV error" + ("" if base is None else " (the recipe's own)")
+    a, b = best.user_attrs.get(OBJECT_ERRORS, {}), base.user_attrs.get(OBJECT_ERRORS, {})
+    common = sorted(set(a) & set(b))
+    if len(common) < 2:
+        return best, "the lowest CV error (no per-object errors to compare)"
+    diff = np.array([a[o] - b[o] for o in common])
+    se = float(diff.std(ddof=1) / np.sqrt(len(diff)))
+    gain = -float(diff.mean())
+    if gain > se:
+        return best, f"beats the recipe's settings by {gain:.2f} > 1 SE ({se:.2f}) per object"
+    return base, (
+        f"the recipe's own: trial {best.number} is better by {gain:.2f}, within 1 SE "
+        f"({se:.2f}) of the paired per-object difference"
+    )
+
+
 def best_recipe(recipe: Recipe, space: str, best: optuna.trial.FrozenTrial) -> Recipe:
     """The recipe with the best trial's (and the fixed) values in [train] and [deploy]."""
     values = {**fixed_values(recipe.sweep, space), **best.params}
@@ -340,10 +384,12 @@ def best_recipe(recipe: Recipe, space: str, best: optuna.trial.FrozenTrial) -> R
     return recipes.from_dict(d, "best recipe")
 
 
-def write_best(path: Path, recipe: Recipe, study: str, best: optuna.trial.FrozenTrial) -> None:
+def write_best(
+    path: Path, recipe: Recipe, study: str, best: optuna.trial.FrozenTrial, why: str
+) -> None:
     header = (
         f"{recipe.name}, tuned by `swingctl sweep --study {study}`: trial {best.number}, "
-        f"objective {best.value:.4g}"
+        f"objective {best.value:.4g}, chosen as {why}"
     )
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(to_toml(recipe.as_dict(), header))
@@ -452,7 +498,11 @@ def run(req: SweepRequest, hooks: Hooks | None = None) -> dict[str, Any]:
     with _quiet_optuna():
         study = open_study(storage, req.study, identity, s)
         if not study.trials:  # a new study starts from the recipe's own settings
-            study.enqueue_trial(baseline(dists, recipe.train, recipe.deploy), skip_if_exists=True)
+            study.enqueue_trial(
+                baseline(dists, recipe.train, recipe.deploy),
+                user_attrs={BASELINE: True},
+                skip_if_exists=True,
+            )
         recorder = Recorder(
             "sweep", path=rec_path, recipe_name=recipe.name, recipe_text=req.recipe_path.read_text()
         )
@@ -474,11 +524,11 @@ def run(req: SweepRequest, hooks: Hooks | None = None) -> dict[str, Any]:
         files |= write_plots(study, req.out)
         best = None
         if summary["top"]:
-            bt = study.best_trial
+            bt, why = choose(study)
             best_path = req.out / "best.toml"
-            write_best(best_path, best_recipe(recipe, req.space, bt), req.study, bt)
+            write_best(best_path, best_recipe(recipe, req.space, bt), req.study, bt, why)
             files["best_recipe"] = str(best_path)
-            best = {"number": bt.number, "value": bt.value, "params": bt.params}
+            best = {"number": bt.number, "value": bt.value, "params": bt.params, "why": why}
     if req.storage is None:
         files["storage"] = str(req.out / "sweep.db")
     return {

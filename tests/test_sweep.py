@@ -116,6 +116,34 @@ def test_oracle_follows_a_noisy_curve():
     assert np.mean(np.abs(oracle(grid) - true(grid))) < 5.0  # well under the 6 deg noise
 
 
+def _finished_trial(value: float, per_object: dict[str, float], baseline: bool = False):
+    attrs = {sw.OBJECT_ERRORS: per_object, **({sw.BASELINE: True} if baseline else {})}
+    dist = {"model.lr": optuna.distributions.FloatDistribution(1e-4, 1e-2, log=True)}
+    return optuna.trial.create_trial(
+        params={"model.lr": 1e-3}, distributions=dist, value=value, user_attrs=attrs
+    )
+
+
+@pytest.mark.parametrize(
+    ("offsets", "adopted"),
+    [
+        ([-3.0, -2.5, -3.5, -2.8, -3.1, -2.9], True),  # better on every object: adopted
+        ([-9.0, 4.0, -6.0, 5.0, -4.0, 3.0], False),  # better on average, within 1 SE: not
+        ([1.0, 0.5, 1.2, 0.8, 1.1, 0.9], False),  # the recipe's own is the lowest
+    ],
+)
+def test_best_toml_keeps_the_recipe_unless_a_trial_is_clearly_better(offsets, adopted):
+    objects = [f"obj{i}" for i in range(len(offsets))]
+    base = {o: 20.0 + i for i, o in enumerate(objects)}
+    other = {o: base[o] + d for o, d in zip(objects, offsets, strict=True)}
+    study = optuna.create_study()
+    study.add_trial(_finished_trial(float(np.mean(list(base.values()))), base, baseline=True))
+    study.add_trial(_finished_trial(float(np.mean(list(other.values()))), other))
+    chosen, why = sw.choose(study)
+    assert chosen.number == (1 if adopted else 0), why
+    assert ("SE" in why) == (chosen.number != study.best_trial.number or adopted)
+
+
 def test_folds_hold_out_every_training_object_once_and_never_a_test_object(tiny):
     data_dir, recipe_path = tiny
     r = recipes.load(recipe_path)
@@ -205,7 +233,16 @@ def test_cli_sqlite_sweep_results_and_resume(tmp_path, tiny, home):
     assert best.train.tilt_dim == p["model.tilt_dim"]
     assert best.deploy.candidates == p["sampling.candidates"]
     assert best.deploy.strategy == p["sampling.strategy"]
-    assert first["best"]["value"] == min(t["value"] for t in first["top"])
+    lowest = min(first["top"], key=lambda t: t["value"])
+    chosen = first["best"]
+    assert chosen["number"] == lowest["number"] or "the recipe's own" in chosen["why"]
+    study = optuna.load_study(study_name="laptop", storage=f"sqlite:///{out / 'sweep.db'}")
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    cv_objects = set(load_dataset(data_dir)["object_id"].tolist()) - set(UNSEEN)
+    for t in done:  # the per-object errors that `choose` compares average to the objective
+        per_object = t.user_attrs[sw.OBJECT_ERRORS]
+        assert set(per_object) <= cv_objects and len(per_object) >= 2
+    assert sum(t.user_attrs.get(sw.BASELINE, False) for t in study.trials) == 1
 
     # The same study asked for 4 runs only the missing one; the first recording is kept.
     res = run_sweep_cli(*args, "--trials", 4, "--json", home=home)

@@ -74,6 +74,7 @@ def sweep_command(
                 "storage": result["storage"],
                 **{f"trials {k}": v for k, v in result["states"].items() if v},
                 "run here": result["trials_run_here"],
+                **({"best.toml": _chosen(result["best"])} if result["best"] else {}),
                 **{k: v for k, v in result["files"].items() if v},
                 "seconds": result["seconds"],
             },
@@ -92,6 +93,10 @@ def _table(result: dict[str, Any]) -> Table:
         cells = [_cell(row["params"].get(k)) for k in keys]
         t.add_row(str(row["number"]), f"{row['value']:.3f}", *cells)
     return t
+
+
+def _chosen(best: dict[str, Any]) -> str:
+    return f"trial {best['number']}: {best['why']}"
 
 
 def _cell(v: Any) -> str:
