@@ -26,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+import optuna
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -102,19 +103,29 @@ def main() -> None:
     print(json.dumps({k: result[k] for k in ("states", "best", "top")}, indent=2), flush=True)
     tuned = recipes.load(args.out / "best.toml")
     variant = base.sweep.variant
+    lowest = optuna.load_study(study_name=args.study, storage=result["storage"]).best_trial
+    candidates = {
+        "default": base.train,
+        "tuned": tuned.train,  # best.toml: the one-SE rule's choice
+        "lowest_cv": sw.best_recipe(base, "model", lowest).train,  # for comparison only
+    }
 
     # The sweep is over: from here on the unseen test objects are used, for scoring only.
-    rows = {}
-    for name, settings in (("default", base.train), ("tuned", tuned.train)):
-        err, info = unseen_mae(args.dataset, settings, variant)
-        rows[name] = {"unseen_test_mae_deg": round(err, 2), **info}
-        print(f"{name:8s} unseen test MAE {err:6.2f} deg  {info}", flush=True)
+    rows: dict[str, dict] = {}
+    scored: dict[str, dict] = {}
+    for name, settings in candidates.items():
+        key = settings.model_dump_json()
+        if key not in scored:  # the same settings train the same model: score them once
+            err, info = unseen_mae(args.dataset, settings, variant)
+            scored[key] = {"unseen_test_mae_deg": round(err, 2), **info}
+        rows[name] = scored[key]
+        print(f"{name:9s} unseen test MAE {rows[name]['unseen_test_mae_deg']:6.2f} deg", flush=True)
     payload = {
         "variant": variant,
         "trials": args.trials,
         "sweep_seconds": round(sweep_s, 1),
-        "best_cv_angle_mae_deg": result["best"]["value"] if result["best"] else None,
-        "best_params": result["best"]["params"] if result["best"] else None,
+        "chosen": result["best"],
+        "lowest_cv": {"number": lowest.number, "value": lowest.value, "params": lowest.params},
         **rows,
         "tuned_not_worse": rows["tuned"]["unseen_test_mae_deg"]
         <= rows["default"]["unseen_test_mae_deg"],

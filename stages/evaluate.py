@@ -101,6 +101,25 @@ def noise_floor(
     return mae(oracle[test], angles[test]), oracle[test]
 
 
+def offset_share(
+    object_ids: np.ndarray, widths: np.ndarray, angles: np.ndarray, offsets: np.ndarray
+) -> float:
+    """How much of the trials' scatter about their object's mean curve the grasp offset explains.
+
+    The scatter is what the noise floor leaves; per-trial state such as the grasp offset is the
+    only part of it that touch could see and the true properties (pp) cannot. Returns the R² of
+    a linear fit of the leave-one-out residuals on the offset (NaN without offsets)."""
+    ok = np.isfinite(offsets) & np.isfinite(angles)
+    ids, w, y, g = object_ids[ok], widths[ok], angles[ok], offsets[ok]
+    resid = np.empty(len(y))
+    for obj in set(ids.tolist()):
+        rows = np.flatnonzero(ids == obj)
+        resid[rows] = y[rows] - object_curve_loo(w[rows], y[rows])
+    if len(y) < 3 or np.ptp(g) == 0:
+        return float("nan")
+    return float(np.corrcoef(resid, g)[0, 1] ** 2)
+
+
 def pca(x: np.ndarray, k: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Project rows of `x` on their first `k` principal axes: (scores (N, k), explained ratio)."""
     x = np.asarray(x, np.float64)

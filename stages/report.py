@@ -64,6 +64,7 @@ class Results:
     table1: dict[str, dict[str, float]] = field(default_factory=dict)  # split -> row -> MAE
     table2: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     split_sizes: dict[str, dict[str, int]] = field(default_factory=dict)
+    diagnostics: dict[str, float] = field(default_factory=dict)  # what explains a finding
     notes: list[str] = field(default_factory=list)
 
 
@@ -75,8 +76,47 @@ def _get(d: dict, *keys: str) -> float | None:
     return d
 
 
-def _claim(text: str, holds: bool | None, evidence: str) -> dict[str, Any]:
-    return {"claim": text, "holds": holds, "evidence": evidence}
+def _claim(text: str, holds: bool | None, evidence: str, why: str = "") -> dict[str, Any]:
+    """One of the paper's claims; `why` says, where it fails, what in the numbers explains it."""
+    return {"claim": text, "holds": holds, "evidence": evidence, "why": why if not holds else ""}
+
+
+def _why_pp(r: Results) -> str:
+    share = r.diagnostics.get("grasp_offset_share")
+    if share is None or not np.isfinite(share):
+        return ""
+    return (
+        "pp is given each object's exact properties; touch can only beat it with per-trial "
+        f"state, and here the grasp offset explains {share:.1%} of the trials' scatter about "
+        "their object's mean curve (most of it is actuation noise during the swing, which no "
+        "exploration before it sees); on the robot the paper's pp also missed the gel and "
+        "everything its four numbers do not model"
+    )
+
+
+def _why_floor(r: Results) -> str:
+    u = r.table1.get("unseen", {})
+    pp, floor = u.get("pp"), u.get("noise-floor")
+    if pp is None or not floor:
+        return ""
+    return (
+        f"even pp, with the exact properties, is {pp / floor:.2f}x the floor on unseen objects: "
+        "the floor knows each test object's own curve, the models interpolate between 27 "
+        "training objects, and combined must also infer the properties by touch"
+    )
+
+
+def _why_tilt(r: Results) -> str:
+    u = r.table1.get("unseen", {})
+    tilt, none = u.get("tilt"), u.get("none")
+    if tilt is None or none is None:
+        return ""
+    return (
+        f"the tilt model, trained for the final angle, learns little of it (unseen {tilt:.1f} "
+        f"vs none {none:.1f} deg): in this sim the angle's dependence on mass and centre of "
+        "mass goes through the handle friction, which tilting cannot see, so the frozen "
+        "embedding keeps little of the mass it shows"
+    )
 
 
 def findings(r: Results) -> list[dict[str, Any]]:
@@ -96,12 +136,19 @@ def findings(r: Results) -> list[dict[str, Any]]:
                 "Combined has the lowest unseen error",
                 best == "combined",
                 f"lowest is {best} at {learned[best]:.1f} deg; combined {comb:.1f}",
+                _why_pp(r) if best == "pp" else "",
             )
         )
-    for text, other, factor, key in (
-        ("Combined unseen error is at most half of None's", "none", 0.5, "none"),
-        ("Combined beats PP (true properties) on unseen objects", "pp", 1.0, "pp"),
-        ("Combined unseen error is within 1.5x the noise floor", "noise-floor", 1.5, "noise-floor"),
+    for text, other, factor, key, why in (
+        ("Combined unseen error is at most half of None's", "none", 0.5, "none", ""),
+        ("Combined beats PP (true properties) on unseen objects", "pp", 1.0, "pp", _why_pp(r)),
+        (
+            "Combined unseen error is within 1.5x the noise floor",
+            "noise-floor",
+            1.5,
+            "noise-floor",
+            _why_floor(r),
+        ),
     ):
         ref = u.get(key)
         if comb is None or ref is None:
@@ -113,6 +160,7 @@ def findings(r: Results) -> list[dict[str, Any]]:
                 text,
                 bool(holds),
                 f"combined {comb:.1f} vs {factor:g} x {other} {ref:.1f} = {factor * ref:.1f} deg",
+                why,
             )
         )
     t2 = r.table2.get("unseen", {})
@@ -128,6 +176,7 @@ def findings(r: Results) -> list[dict[str, Any]]:
                 bool(holds),
                 f"mass {tilt['mass_kg']:.3f} vs {shake['mass_kg']:.3f}, "
                 f"com {tilt['com_m']:.3f} vs {shake['com_m']:.3f} (tilt vs shake, 0-1 error)",
+                _why_tilt(r),
             )
         )
         out.append(
@@ -201,6 +250,8 @@ def markdown(r: Results, figure: str | None) -> str:
     for f in findings(r):
         mark = {True: "holds", False: "does NOT hold", None: "not tested"}[f["holds"]]
         lines.append(f"- {f['claim']}: **{mark}** ({f['evidence']})")
+        if f["why"]:
+            lines.append(f"  - why, in this simulation: {f['why']}")
     if r.split_sizes:
         lines += ["", "## Splits", ""]
         for s, sizes in r.split_sizes.items():

@@ -403,6 +403,12 @@ def _evaluate_split(
         "test": len(split.test),
         "test_objects": len(set(data["object_id"][split.test])),
     }
+    if split_name == "unseen":  # on the training objects only, like everything that explains
+        known = np.setdiff1d(np.arange(len(data)), split.test)
+        res.diagnostics["grasp_offset_share"] = metrics.offset_share(
+            *(data[c][known] for c in ("object_id", "width_mm", "final_angle_deg")),
+            data["grasp_offset_mm"][known],
+        )
     t1, t2 = res.table1.setdefault(split_name, {}), res.table2.setdefault(split_name, {})
     objects = data["object_id"][split.test]
     preds = {

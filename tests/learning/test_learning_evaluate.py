@@ -99,3 +99,31 @@ def test_findings_follow_the_numbers() -> None:
     r.table1["unseen"]["pp"] = 11.0
     assert [f["holds"] for f in findings(r)][:3] == [False, True, False]
     assert all(f["holds"] is None for f in findings(Results()))
+
+
+def test_a_failed_finding_says_why_with_the_measured_numbers() -> None:
+    r = Results(
+        table1={"unseen": {"none": 30.0, "pp": 8.0, "tilt": 31.0, "combined": 11.0}},
+        diagnostics={"grasp_offset_share": 0.017},
+    )
+    r.table1["unseen"]["noise-floor"] = 5.0
+    why = {f["claim"]: f["why"] for f in findings(r)}
+    assert "1.7%" in why["Combined beats PP (true properties) on unseen objects"]
+    assert "1.60x the floor" in why["Combined unseen error is within 1.5x the noise floor"]
+    assert why["Combined unseen error is at most half of None's"] == ""  # it holds
+    r.table1["unseen"]["combined"] = 7.0  # now below pp and within 1.5x the floor: no why
+    assert all(f["why"] == "" for f in findings(r) if f["holds"])
+
+
+def test_offset_share_finds_the_part_of_the_scatter_an_offset_explains() -> None:
+    rng = np.random.default_rng(3)
+    ids = np.repeat(np.array(["a", "b", "c"]), 80)
+    w = rng.uniform(5, 10, len(ids))
+    offset = rng.normal(0, 1.5, len(ids))
+    curve = 20 * w + np.where(ids == "b", 30.0, 0.0)
+    noise = rng.normal(0, 3.0, len(ids))
+    # the offset moves the angle by 2 deg/mm: var 9 of 9 + 9 from the offset, the rest noise
+    share = m.offset_share(ids, w, curve + 2 * offset + noise, offset)
+    assert 0.4 < share < 0.6
+    assert m.offset_share(ids, w, curve + noise, offset) < 0.03
+    assert np.isnan(m.offset_share(ids, w, curve, np.full(len(ids), np.nan)))
