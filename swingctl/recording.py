@@ -19,7 +19,8 @@ Timelines
 Ids
     application id  swingctl-<command>, recording id  <command>-<recipe>-seed<seed>-<random>
 Levels (each includes the one before)
-    summary   per trial: stage marks, the tilt fields, outcome, width, final angle
+    summary   per trial: stage marks, the tilt fields (as the dataset keeps them), outcome, width,
+              final angle
     frames    + every tactile field (tilt and shake) and the robot/object series of each stage
     full      + the 3D scene and the tactile frame images with their markers
 """
@@ -365,12 +366,17 @@ class Recorder:
                 self.log_trajectory(measured, tid, start)
             if full:
                 self.log_poses(measured, tid, start)
-            reads = measured.tactile if self.level != "summary" or name == "tilt" else []
+            reads = measured.tactile if self.level != "summary" else []
             if reads:
                 times = np.array([start + r.time_s for r in reads])
                 self.log_fields(times, np.stack([r.field for r in reads]), tid)
                 if full:
                     self.log_frames(times, reads, tid)
+            elif name == "tilt" and measured.tactile:  # summary: the dataset's tilt fields
+                tilt = np.asarray(row["tilt"], np.float32).reshape(-1, FIELD_ROWS, FIELD_COLS, 2)
+                last = np.array([r.time_s for r in measured.tactile])
+                ends = last[len(last) // len(tilt) - 1 :: len(last) // len(tilt)]
+                self.log_fields(start + ends, tilt, tid)
             start += float(measured.time_s[-1]) if len(measured.time_s) else 0.0
         self.stream.set_time(self.time_name, duration=start)
         width, final = float(row["width_mm"]), float(row["final_angle_deg"])

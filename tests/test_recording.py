@@ -20,6 +20,8 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from stages import tilt as tilt_stage
+from swingctl import recipe as recipes
 from swingctl.commands import deploy as deploy_commands
 from swingctl.commands import learn, rig, view
 from swingctl.commands.options import open_recorder
@@ -149,14 +151,17 @@ def test_collect_recording_equals_the_dataset(tiny_dataset, tiny_recipe_file, ho
     verify(home, rec)
     table = pq.read_table(sorted((data / "shards").glob("*.parquet"))[-1]).to_pylist()
     logged = read(rec)
+    per_angle = tilt_stage.frames_per_angle(recipes.load(tiny_recipe_file).tilt)
     for row in (table[0], table[-1]):
         tid = row["trial_id"]
         fields = tensors(logged["/tactile/field"], tid)
         tilt = np.asarray(row["tilt"], np.float32).reshape(-1, 12, 14, 2)
         shake = np.asarray(row["shake"], np.float32).reshape(-1, 12, 14, 2)
-        assert fields.shape == (len(tilt) + SHAKE_FRAMES, 12, 14, 2)
-        np.testing.assert_array_equal(fields[: len(tilt)], tilt)
-        np.testing.assert_array_equal(fields[len(tilt) :], shake)
+        reads = len(tilt) * per_angle  # every read is logged; the dataset keeps each hold's mean
+        assert fields.shape == (reads + SHAKE_FRAMES, 12, 14, 2)
+        holds = fields[:reads].reshape(len(tilt), per_angle, 12, 14, 2)
+        np.testing.assert_array_equal(holds.mean(1, dtype=np.float64).astype(np.float32), tilt)
+        np.testing.assert_array_equal(fields[reads:], shake)
         assert scalars(logged["/trial/final_angle"], tid) == [row["final_angle_deg"]]
         assert scalars(logged["/trial/width"], tid) == [row["width_mm"]]
         # the arrows are the same field, drawn x8 from the marker grid
@@ -184,6 +189,7 @@ def test_levels_record_what_the_readme_says(
     app, tiny_recipe_file: Path, tmp_path: Path, quiet_home: Path
 ) -> None:
     sizes, rows = {}, {}
+    tilt_reads = 3 * tilt_stage.frames_per_angle(recipes.load(tiny_recipe_file).tilt)
     for level in ("summary", "frames", "full"):
         out, rec = tmp_path / level, tmp_path / f"{level}.rrd"
         args = ["collect", tiny_recipe_file, "--out", out, "--recording", rec, "--json"]
@@ -196,11 +202,13 @@ def test_levels_record_what_the_readme_says(
         scene = [e for e in logged if e.startswith("/scene/")]
         frames = logged.get("/tactile/frame", [])
         if level == "summary":
+            # the dataset's three tilt fields per trial (each hold's mean), nothing else
             assert n_fields == 4 * 3 and not series and not scene and not frames
         elif level == "frames":
-            assert n_fields == 4 * (3 + SHAKE_FRAMES) and series and not scene and not frames
+            every = 4 * (tilt_reads + SHAKE_FRAMES)
+            assert n_fields == every and series and not scene and not frames
         else:
-            assert n_fields == 4 * (3 + SHAKE_FRAMES) and series
+            assert n_fields == 4 * (tilt_reads + SHAKE_FRAMES) and series
             check_scene(logged)
             check_frames(logged)
             assert "Tactile frame + markers" in blueprint_text(rec)
@@ -293,8 +301,9 @@ def test_stage_streams_live_to_a_grpc_server(tiny_recipe_file: Path, tmp_path: P
     np.testing.assert_array_equal(
         tensors(got["/tactile/field"]), tensors(read(local)["/tactile/field"])
     )
-    assert len(tensors(got["/tactile/field"])) == 3
-    assert json.loads(res.stdout)["frames"] == 3
+    reads = 3 * tilt_stage.frames_per_angle(recipes.load(tiny_recipe_file).tilt)
+    assert len(tensors(got["/tactile/field"])) == reads  # every read, streamed and saved
+    assert json.loads(res.stdout)["frames"] == 3  # the stage's result: one field per angle
 
 
 # --- train, swing, eval-swing -------------------------------------------------------------

@@ -72,7 +72,7 @@ def test_default_space_and_best_recipe_round_trip(tmp_path):
         value=12.5,
     )
     tuned = sw.best_recipe(paper, "both", best)
-    sw.write_best(tmp_path / "best.toml", tuned, "s", best)
+    sw.write_best(tmp_path / "best.toml", tuned, "s", best, "the lowest CV error")
     back = recipes.load(tmp_path / "best.toml")
     assert back == tuned
     assert (back.train.lr, back.train.epochs, back.train.tilt_dim) == (0.004, 12, 24)

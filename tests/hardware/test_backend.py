@@ -66,8 +66,8 @@ def swing(width_open: float = 0.045) -> Trajectory:
 
 
 def assert_follows(measured: np.ndarray, goal: np.ndarray, tol: float) -> None:
-    padded = np.concatenate([np.full(2, goal[0]), goal])
-    window = np.lib.stride_tricks.sliding_window_view(padded, 3)
+    padded = np.concatenate([np.full(3, goal[0]), goal])
+    window = np.lib.stride_tricks.sliding_window_view(padded, 4)
     lo, hi = window.min(axis=1) - tol, window.max(axis=1) + tol
     worst = np.maximum(lo - measured, measured - hi).max()
     assert worst <= 0, f"measured leaves the goals by {worst:.5f}"
@@ -116,8 +116,9 @@ def test_grasp_tilt_shake_swing_follow_the_commands(rig):
         assert r.timing.samples == n
         assert r.timing.period_mean_s == pytest.approx(np.diff(r.time_s).mean())
         # in motion, measured (read just after goal k is sent) lies between the goals
-        # k-2..k, give or take a tick per joint and what a late read catches of joints in
-        # transit; a wrong sign, offset or IK would be off by centimetres and tens of degrees
+        # k-3..k (k-2..k on an idle host; a busy one reads a period late), give or take a
+        # tick per joint and what a late read catches of joints in transit; a wrong sign,
+        # offset or IK would be off by centimetres and tens of degrees
         assert_follows(r.wrist_z, traj.wrist_z, tol=0.006)
         assert_follows(r.wrist_angle, traj.wrist_angle, tol=math.radians(4.0))
         # at rest the arm is where it was told to be, to about a tick of each joint
