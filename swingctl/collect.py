@@ -7,7 +7,9 @@ when the chunk is done, so a run killed at any moment leaves complete shards onl
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
+import os
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
@@ -152,8 +154,30 @@ def _results(
         return
     # spawn, not fork: the parent holds Rerun's threads, which a fork would copy half-alive
     ctx = mp.get_context("spawn")
-    with ctx.Pool(req.workers, initializer=_init_worker, initargs=args) as pool:
+    with (
+        _one_blas_thread_each(),
+        ctx.Pool(req.workers, initializer=_init_worker, initargs=args) as pool,
+    ):
         yield from pool.imap_unordered(_run_chunk, jobs)
+
+
+@contextlib.contextmanager
+def _one_blas_thread_each() -> Iterator[None]:
+    """Workers started inside get single-threaded BLAS (read by numpy at import in the child).
+
+    Each worker is one process for one core; the marker model's matrix products, threaded
+    on top, would oversubscribe the cores."""
+    names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {n: os.environ.get(n) for n in names}
+    os.environ.update(dict.fromkeys(names, "1"))
+    try:
+        yield
+    finally:
+        for n, v in saved.items():
+            if v is None:
+                os.environ.pop(n, None)
+            else:
+                os.environ[n] = v
 
 
 def collect(

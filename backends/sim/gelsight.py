@@ -69,8 +69,9 @@ class MarkerModel:
         self.time = time
 
     def _kernels(self) -> tuple[np.ndarray, np.ndarray]:
-        """Displacement (m) of every marker per unit load on every cell: (N, 2, N, 2) for a
-        tangential load (marker, u axis, cell, load axis) and (N, 2, N) for a normal one."""
+        """Displacement (m) of every marker per unit load on every cell, as matrices from loads
+        to the flat field (marker, u axis): (2N, 2N) for tangential loads (cell, load axis),
+        (2N, N) for normal ones. Plain matrices, so a batch of frames is one BLAS product."""
         s = self.settings
         e, nu = s.young_modulus_pa, s.poisson
         d = self.cells[:, None, :] - self.cells[None, :, :]  # (marker, cell, 2)
@@ -83,7 +84,9 @@ class MarkerModel:
             + nu * d[..., :, None] * d[..., None, :] / (r2 * r)[..., None, None]
         )
         boussinesq = -(1 - 2 * nu) * (1 + nu) / (2 * np.pi * e) * d / r2[..., None]
-        return cerruti.transpose(0, 2, 1, 3), boussinesq.transpose(0, 2, 1)
+        n = len(self.cells)
+        q = np.ascontiguousarray(cerruti.transpose(0, 2, 1, 3).reshape(2 * n, 2 * n))
+        return q, np.ascontiguousarray(boussinesq.transpose(0, 2, 1).reshape(2 * n, n))
 
     def coverage(self, loads: Loads) -> np.ndarray:
         """(F, N) share of each gel cell under the handle's face, with soft edges one pitch
@@ -117,9 +120,7 @@ class MarkerModel:
     def elastic_field(self, loads: Loads) -> np.ndarray:
         """Instantaneous displacement (m), (F, H, W, 2), of the gel face under `loads`."""
         shear, pressure = self.cell_loads(loads)
-        u = np.einsum("mink,fnk->fmi", self.kernel_q, shear) + np.einsum(
-            "min,fn->fmi", self.kernel_p, pressure
-        )
+        u = shear.reshape(len(shear), -1) @ self.kernel_q.T + pressure @ self.kernel_p.T
         return u.reshape(len(u), FIELD_ROWS, FIELD_COLS, 2)
 
     def read(self, loads: Loads, times: np.ndarray, rng: np.random.Generator) -> np.ndarray:
