@@ -12,10 +12,15 @@
    Measured again with the recipe's epochs (5 trials, the first being the recipe's own settings,
    2 threads, runs/paper/dataset): CV 28.1 deg for the recipe's settings, 25.7 for the best
    trial, whose unseen-object MAE was 13.2 deg against the default's 8.4: 3-fold CV over 27
-   objects (18 per fold's training) ranks settings too noisily for 5 trials to help.
-2. Only after it: the default recipe's [train] and the tuned OUT/best.toml's [train] each train
-   `combined` on the unseen split (27 training objects, early stopping on whole objects) and
-   are scored on the 6 unseen test objects. Both MAEs are printed, and written to OUT/result.json.
+   objects (18 per fold's training) ranks settings too noisily for 5 trials to help. Hence
+   best.toml's one-standard-error rule (swingctl.sweep.choose). Measured with it, on the
+   current physics (6 trials, 2 threads, 27 min): CV 22.9 for the recipe's settings, 21.6 for
+   the best trial (1.30 better per object, SE 1.33): best.toml kept the recipe's settings,
+   11.1 deg on the unseen objects for both; the lowest-CV trial would have scored 8.3.
+2. Only after it: the default recipe's [train], the tuned OUT/best.toml's [train] and the
+   lowest-CV trial's each train `combined` on the unseen split (27 training objects, early
+   stopping on whole objects) and are scored on the 6 unseen test objects. The MAEs are
+   printed, and written to OUT/result.json.
 """
 
 from __future__ import annotations

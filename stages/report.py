@@ -101,7 +101,7 @@ def _why_floor(r: Results) -> str:
         return ""
     return (
         f"even pp, with the exact properties, is {pp / floor:.2f}x the floor on unseen objects: "
-        "the floor knows each test object's own curve, the models interpolate between 27 "
+        "the floor knows each test object's own curve, the models interpolate between the "
         "training objects, and combined must also infer the properties by touch"
     )
 
