@@ -53,6 +53,7 @@ BASELINE = "recipe_baseline"  # user attr of the enqueued trial that runs the re
 OBJECT_ERRORS = "object_errors"  # user attr: held-out object -> its mean error (deg)
 HEARTBEAT_ENV = "SWINGCTL_SWEEP_HEARTBEAT"  # "interval,grace" in seconds
 DEFAULT_HEARTBEAT = (30, 120)
+SCHEMA_LOCK = 0x5317_6C7C  # PostgreSQL advisory-lock key (any fixed 64-bit number)
 FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
 
 
@@ -112,9 +113,6 @@ def with_driver(url: str) -> str:
     if importlib.util.find_spec("psycopg") is None and importlib.util.find_spec("psycopg2"):
         return "postgresql+psycopg2://" + url.split("://", 1)[1]
     return url
-
-
-SCHEMA_LOCK = 0x5317_6C7C  # any fixed 64-bit key; only swingctl workers take it
 
 
 def open_storage(url: str, heartbeat: tuple[int, int]) -> RDBStorage:
