@@ -149,7 +149,8 @@ def open_storage(url: str, heartbeat: tuple[int, int]) -> RDBStorage:
                     return build()
             return build()
         except Exception as exc:  # sqlalchemy: bad URL, refused connection, auth, no driver
-            # SQLite workers that start together on a fresh file race to create its tables.
+            # Workers that start together on a fresh SQLite file race to create its tables
+            # (PostgreSQL's are created under the schema lock).
             racing = "IntegrityError" in type(exc).__name__ or "already exists" in str(exc)
             if racing and attempt < 4:
                 time.sleep(0.5 * (attempt + 1))
@@ -306,9 +307,8 @@ class Worker:
         # two workers that open a new study at once may both enqueue the recipe's baseline
         trials = study.get_trials(deepcopy=False)
         mine = next(t for t in trials if t.number == trial.number)
-        fixed = mine.system_attrs.get("fixed_params")
-        if fixed and any(
-            t.system_attrs.get("fixed_params") == fixed and t.state != TrialState.FAIL
+        if mine.user_attrs.get(BASELINE) and any(
+            t.user_attrs.get(BASELINE) and t.state != TrialState.FAIL
             for t in trials
             if t.number < trial.number
         ):
