@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import mujoco
+import threadpoolctl
 
 from backends.sim.backend import SimBackend
 from swingctl.backend_factory import make_backend
@@ -84,12 +85,13 @@ def main() -> None:
     recipe = load(ROOT / "recipes" / "paper.toml")
     n = recipe.trials_per_object
     trials = [t for t in plan(recipe) if t.trial_id % n < args.per_object]
-    wall, steps = pipeline(recipe, trials, None)
-    with tempfile.TemporaryDirectory() as tmp:
+    # one BLAS thread, as every collect worker has (swingctl.collect)
+    with threadpoolctl.threadpool_limits(1), tempfile.TemporaryDirectory() as tmp:
+        wall, steps = pipeline(recipe, trials, None)
         rec_path = Path(tmp) / "bench.rrd"
         wall_rec, _ = pipeline(recipe, trials, rec_path)
         size = rec_path.stat().st_size
-    py_s, c_s, raw_steps = raw(recipe, trials)
+        py_s, c_s, raw_steps = raw(recipe, trials)
     raw_rate, c_rate, rate = raw_steps / py_s, raw_steps / c_s, steps / wall
     print(f"trials                      {len(trials)} ({steps / len(trials):.0f} steps each)")
     print(f"raw replay, mj_step per step  {raw_rate:10.0f} steps/s  ({raw_steps} steps)")

@@ -120,6 +120,26 @@ def offset_share(
     return float(np.corrcoef(resid, g)[0, 1] ** 2)
 
 
+def com_slopes(
+    friction: np.ndarray, widths: np.ndarray, mass: np.ndarray, com: np.ndarray, angles: np.ndarray
+) -> dict[str, float]:
+    """Per handle material, the final angle's change (deg) per 10 mm of centre of mass at a
+    fixed width and mass (least squares on a cubic in width, mass and com).
+
+    Slopes of opposite sign mean the centre of mass acts on the angle only together with the
+    friction: a model that cannot see the friction (tilt) averages its effect away."""
+    out = {}
+    for material in sorted(set(friction.tolist())):
+        rows = (friction == material) & np.isfinite(angles)
+        w = widths[rows] - widths[rows].mean()
+        design = np.c_[np.ones(len(w)), w, w**2, w**3, mass[rows], com[rows] * 100.0]
+        if len(w) <= design.shape[1] or np.ptp(com[rows]) == 0:
+            continue
+        coef, *_ = np.linalg.lstsq(design, angles[rows], rcond=None)
+        out[material] = float(coef[-1])
+    return out
+
+
 def pca(x: np.ndarray, k: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Project rows of `x` on their first `k` principal axes: (scores (N, k), explained ratio)."""
     x = np.asarray(x, np.float64)

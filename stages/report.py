@@ -111,11 +111,19 @@ def _why_tilt(r: Results) -> str:
     tilt, none = u.get("tilt"), u.get("none")
     if tilt is None or none is None:
         return ""
+    slopes = {k[len("com_slope_") :]: v for k, v in r.diagnostics.items() if "com_slope_" in k}
+    measured = ""
+    if slopes:
+        per = ", ".join(f"{k} {v:+.1f}" for k, v in sorted(slopes.items()))
+        measured = (
+            f" (on the training objects, deg of final angle per 10 mm of centre of mass at a "
+            f"fixed width: {per})"
+        )
     return (
         f"the tilt model, trained for the final angle, learns little of it (unseen {tilt:.1f} "
         f"vs none {none:.1f} deg): in this sim the angle's dependence on mass and centre of "
-        "mass goes through the handle friction, which tilting cannot see, so the frozen "
-        "embedding keeps little of the mass it shows"
+        f"mass goes through the handle friction{measured}, which tilting cannot see, so the "
+        "frozen embedding keeps little of the mass it shows"
     )
 
 

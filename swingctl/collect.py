@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import threadpoolctl
+
 from swingctl import __version__, dataset
 from swingctl.backend_factory import make_backend
 from swingctl.errors import UserError
@@ -148,7 +150,8 @@ def _results(
     if req.workers <= 1:
         _init_worker(*args)
         try:
-            yield from map(_run_chunk, jobs)
+            with threadpoolctl.threadpool_limits(1):  # as in a worker: see below
+                yield from map(_run_chunk, jobs)
         finally:
             _worker["backend"].close()
         return
@@ -166,7 +169,8 @@ def _one_blas_thread_each() -> Iterator[None]:
     """Workers started inside get single-threaded BLAS (read by numpy at import in the child).
 
     Each worker is one process for one core; the marker model's matrix products, threaded
-    on top, would oversubscribe the cores."""
+    on top, would oversubscribe the cores (one worker in-process with threaded BLAS ran at
+    15k steps/s, with one BLAS thread at 24k)."""
     names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
     saved = {n: os.environ.get(n) for n in names}
     os.environ.update(dict.fromkeys(names, "1"))

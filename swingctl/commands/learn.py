@@ -409,6 +409,11 @@ def _evaluate_split(
             *(data[c][known] for c in ("object_id", "width_mm", "final_angle_deg")),
             data["grasp_offset_mm"][known],
         )
+        slopes = metrics.com_slopes(
+            *(data[c][known] for c in ("friction", "width_mm", "mass_kg", "com_m")),
+            data["final_angle_deg"][known],
+        )
+        res.diagnostics.update({f"com_slope_{k}": v for k, v in slopes.items()})
     t1, t2 = res.table1.setdefault(split_name, {}), res.table2.setdefault(split_name, {})
     objects = data["object_id"][split.test]
     preds = {

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stages import evaluate as m
-from stages.report import Results, findings
+from stages.report import Results, _why_tilt, findings
 
 
 def test_mae_friction_and_property_errors_by_hand() -> None:
@@ -127,3 +127,22 @@ def test_offset_share_finds_the_part_of_the_scatter_an_offset_explains() -> None
     assert 0.4 < share < 0.6
     assert m.offset_share(ids, w, curve + noise, offset) < 0.03
     assert np.isnan(m.offset_share(ids, w, curve, np.full(len(ids), np.nan)))
+
+
+def test_com_slopes_recover_each_materials_own_effect() -> None:
+    rng = np.random.default_rng(4)
+    friction = np.repeat(np.array(["foam", "tape"]), 300)
+    w = rng.uniform(5, 10, len(friction))
+    mass = rng.choice([0.025, 0.029, 0.036], len(friction))
+    com = rng.uniform(0.077, 0.134, len(friction))
+    slope = np.where(friction == "foam", 3.0, -12.0)  # deg per 10 mm
+    angle = 5 * w**2 + 400 * mass + slope * com * 100 + rng.normal(0, 2.0, len(w))
+    got = m.com_slopes(friction, w, mass, com, angle)
+    assert got["foam"] == pytest.approx(3.0, abs=0.3)
+    assert got["tape"] == pytest.approx(-12.0, abs=0.3)
+    r = Results(
+        table1={"unseen": {"none": 30.0, "tilt": 31.0}},
+        diagnostics={f"com_slope_{k}": v for k, v in got.items()},
+    )
+    why = _why_tilt(r)
+    assert "foam +3.0" in why and "tape -12.0" in why
