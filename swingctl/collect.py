@@ -19,6 +19,7 @@ from typing import Any
 
 import threadpoolctl
 
+from backends.sim.backend import PHYSICS_VERSION
 from swingctl import __version__, dataset
 from swingctl.backend_factory import make_backend
 from swingctl.errors import UserError
@@ -82,6 +83,7 @@ def _manifest(req: CollectRequest, trials: list[TrialSpec], status: str, **extra
         "recipe_name": req.recipe.name,
         "recipe_hash": req.recipe.digest(),
         "backend": req.backend,
+        "sim_physics": PHYSICS_VERSION if req.backend == "sim" else None,
         "objects": req.objects or [],
         "trials_planned": len(trials),
         "shake_frames": req.recipe.shake.frames,
@@ -110,6 +112,12 @@ def check_output(req: CollectRequest) -> set[int]:
     ):
         raise UserError(
             f"{out}: holds a dataset of another recipe or object selection; not resuming"
+        )
+    physics = PHYSICS_VERSION if req.backend == "sim" else None
+    if old.get("sim_physics") != physics:
+        raise UserError(
+            f"{out}: holds a dataset of another simulation version "
+            f"({old.get('sim_physics')} here, {physics} now); collect it into a new folder"
         )
     return dataset.completed_chunks(out)
 

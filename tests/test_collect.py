@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import signal
 import subprocess
 import time
@@ -230,3 +231,18 @@ def test_stage_commands_run_alone(tiny_recipe_file, home, tmp_path):
 
     model = mujoco.MjModel.from_xml_path(str(scene))
     assert model.nu == 4 and model.nsensor == 1
+
+
+def test_a_dataset_of_another_sim_physics_is_not_resumed(
+    tiny_dataset, tiny_recipe_file, tmp_path, home
+):
+    out = tmp_path / "old"
+    shutil.copytree(tiny_dataset[0], out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["sim_physics"] -= 1
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
+    res = run_cli(["collect", tiny_recipe_file, "--out", out, "--resume"], home)
+    assert res.returncode == 2
+    assert "another simulation version" in res.stderr and "Traceback" not in res.stderr
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before

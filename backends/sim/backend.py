@@ -25,6 +25,9 @@ Q_OBJ_POS = slice(4, 7)
 Q_OBJ_QUAT = slice(7, 11)
 OPEN_WIDTH = 0.03  # m: fully open
 SAMPLE_RATE_HZ = 200.0  # trajectories of grasp and release
+# What a seed gives: bumped with every change to the rig, the stages' motions or the gel model
+# that changes the data, so that a dataset is never resumed across two physics.
+PHYSICS_VERSION = 4
 
 
 @dataclass(frozen=True)
@@ -214,7 +217,9 @@ class SimBackend:
         n = traj.n_samples
         qpos = np.empty((n, m.nq))
         times = np.empty(n)
-        reads = set(traj.tactile_at.tolist())
+        # The gel's lag runs on the load's whole history, so a trajectory that reads the gel
+        # snapshots it at every sample; the fields come out at the reads only.
+        feels = len(traj.tactile_at) > 0
         snapshots: list[np.ndarray] = []
         poses = np.empty((n, len(self._body_names), 7)) if self.config.record_poses else None
         t0 = d.time
@@ -232,10 +237,10 @@ class SimBackend:
             if poses is not None:
                 poses[i, :, :3] = d.xpos[1:]
                 poses[i, :, 3:] = d.xquat[1:]
-            if i in reads:
+            if feels:
                 snapshots.append(self._gel_snapshot())
         self.steps += n * nstep
-        tactile = self._fields(np.stack(snapshots), t0) if snapshots else []
+        tactile = self._fields(np.stack(snapshots), t0, traj.tactile_at) if feels else []
         angles = np.unwrap(in_hand_angles(qpos))
         return TrajectoryResult(
             time_s=times,
@@ -317,10 +322,16 @@ class SimBackend:
         pads = [d.geom_xpos[g], d.geom_xmat[g], d.geom_xpos[h], d.geom_xmat[h]]
         return np.concatenate([[d.time], *pads, d.sensordata])
 
-    def _fields(self, snapshots: np.ndarray, t0: float) -> list[TactileReading]:
+    def _fields(
+        self, snapshots: np.ndarray, t0: float, reads: np.ndarray | None = None
+    ) -> list[TactileReading]:
+        """The fields at `reads` (indices into `snapshots`; None: every snapshot is a read)."""
         times = snapshots[:, 0]
-        fields = self.markers.read(gel_loads(snapshots), times, self.rng)
-        reads = [TactileReading(field=f, time_s=t - t0) for f, t in zip(fields, times, strict=True)]
+        fields = self.markers.read(gel_loads(snapshots), times, self.rng, reads)
+        read_times = times if reads is None else times[reads]
+        reads = [
+            TactileReading(field=f, time_s=t - t0) for f, t in zip(fields, read_times, strict=True)
+        ]
         if self.config.render_frames:
             for r in reads:
                 r.frame = render_frame(r.field)

@@ -123,21 +123,30 @@ class MarkerModel:
         u = shear.reshape(len(shear), -1) @ self.kernel_q.T + pressure @ self.kernel_p.T
         return u.reshape(len(u), FIELD_ROWS, FIELD_COLS, 2)
 
-    def read(self, loads: Loads, times: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """The fields the camera sees at `times` (float32, F x H x W x 2, marker pitches).
+    def read(
+        self,
+        loads: Loads,
+        times: np.ndarray,
+        rng: np.random.Generator,
+        reads: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The fields the camera sees at `reads` of the load history `loads` at `times`
+        (float32, R x H x W x 2, marker pitches; `reads` None: at every time).
 
         Image convention: the last axis is (right, down) on the gel image, so rows grow
-        downward (gel -z) as in a camera frame. The lag runs frame to frame from the state
-        left by the previous read."""
+        downward (gel -z) as in a camera frame. The lag runs through every given time from the
+        state left by the previous call: given the loads at the reads alone, the first read
+        after a gap would snap to that instant's load instead of the recent history's."""
         s = self.settings
         u = self.elastic_field(loads)
         target = np.stack([u[..., 0] / self.pitch_x, -u[..., 1] / self.pitch_z], axis=-1)
-        out = np.empty_like(target)
+        lagged = np.empty_like(target)
         for i, t in enumerate(times):
             alpha = 1.0 - np.exp(-max(t - self.time, 0.0) / s.lag_s)
             self.state += alpha * (target[i] - self.state)
             self.time = t
-            out[i] = self.state
+            lagged[i] = self.state
+        out = lagged if reads is None else lagged[reads]
         mag = np.linalg.norm(out, axis=-1, keepdims=True)
         gain = s.saturation * np.tanh(mag / s.saturation) / np.maximum(mag, 1e-12)
         seen = out * gain + rng.normal(0.0, s.noise, out.shape)
