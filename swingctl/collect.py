@@ -83,7 +83,7 @@ def _manifest(req: CollectRequest, trials: list[TrialSpec], status: str, **extra
         "recipe_name": req.recipe.name,
         "recipe_hash": req.recipe.digest(),
         "backend": req.backend,
-        "sim_physics": PHYSICS_VERSION if req.backend == "sim" else None,
+        "sim_physics": _physics(req),
         "objects": req.objects or [],
         "trials_planned": len(trials),
         "shake_frames": req.recipe.shake.frames,
@@ -91,6 +91,10 @@ def _manifest(req: CollectRequest, trials: list[TrialSpec], status: str, **extra
         "status": status,
         **extra,
     }
+
+
+def _physics(req: CollectRequest) -> int | None:
+    return PHYSICS_VERSION if req.backend == "sim" else None
 
 
 def check_output(req: CollectRequest) -> set[int]:
@@ -113,11 +117,10 @@ def check_output(req: CollectRequest) -> set[int]:
         raise UserError(
             f"{out}: holds a dataset of another recipe or object selection; not resuming"
         )
-    physics = PHYSICS_VERSION if req.backend == "sim" else None
-    if old.get("sim_physics") != physics:
+    if old.get("sim_physics") != _physics(req):
         raise UserError(
             f"{out}: holds a dataset of another simulation version "
-            f"({old.get('sim_physics')} here, {physics} now); collect it into a new folder"
+            f"({old.get('sim_physics')} here, {_physics(req)} now); collect it into a new folder"
         )
     return dataset.completed_chunks(out)
 

@@ -329,13 +329,13 @@ class SimBackend:
         times = snapshots[:, 0]
         fields = self.markers.read(gel_loads(snapshots), times, self.rng, reads)
         read_times = times if reads is None else times[reads]
-        reads = [
+        out = [
             TactileReading(field=f, time_s=t - t0) for f, t in zip(fields, read_times, strict=True)
         ]
         if self.config.render_frames:
-            for r in reads:
+            for r in out:
                 r.frame = render_frame(r.field)
-        return reads
+        return out
 
     def read_tactile(self) -> TactileReading:
         return self._fields(self._gel_snapshot()[None], self.data.time)[0]
