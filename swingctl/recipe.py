@@ -22,7 +22,7 @@ from stages.settings import Settings
 from stages.shake import ShakeSettings
 from stages.swing import SwingSettings
 from stages.tilt import TiltSettings
-from stages.train import TrainSettings
+from stages.train_settings import TrainSettings
 from swingctl.errors import UserError
 from swingctl.sweep_space import SweepSettings
 

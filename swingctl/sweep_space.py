@@ -32,7 +32,7 @@ from pydantic import Field, model_validator
 
 from stages.deploy import DeploySettings
 from stages.settings import Settings
-from stages.train import TrainSettings
+from stages.train_settings import TrainSettings
 from swingctl.errors import UserError
 
 Scalar = float | int | str | bool
