@@ -6,7 +6,8 @@
 Raw stepping replays the very same trials' control sequences with nothing else in the loop:
 one `mj_step` call per step (DESIGN.md's "raw stepping" in a Python loop), and one
 `mj_step(nstep)` call per trajectory sample. The pipeline adds the tactile model, the
-stages' bookkeeping and (optionally) the recording on top of the same physics.
+stages' bookkeeping and (optionally) the recording on top of the same physics. The four are
+timed back to back per trial: this VM's speed drifts by up to 2x within minutes.
 """
 
 from __future__ import annotations
@@ -30,51 +31,49 @@ from swingctl.recording import Recorder
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def pipeline(recipe, trials, record: Path | None) -> tuple[float, int]:
+def replay(backend: SimBackend, trial, log, per_sample: bool) -> float:
+    """Seconds to replay a trial's exact control sequences with nothing else in the loop:
+    single `mj_step` calls, or `mj_step(nstep)` per sample (the pipeline's way)."""
+    backend.prepare(trial.object, trial.seed)
+    m, d = backend.model, backend.data
+    t0 = time.perf_counter()
+    for ctrl, force, nstep in log:
+        for i in range(len(ctrl)):
+            d.ctrl[:] = ctrl[i]
+            m.actuator_forcerange[2:4] = (-force[i], force[i])
+            if per_sample:
+                mujoco.mj_step(m, d, nstep)
+            else:
+                for _ in range(nstep):
+                    mujoco.mj_step(m, d)
+    return time.perf_counter() - t0
+
+
+def measure(recipe, trials, record: Path) -> dict[str, float]:
+    """Per trial, back to back: the pipeline, the pipeline with recording, and the two raw
+    replays of its control sequences, so that the machine's drift (large on a shared VM)
+    hits all four alike."""
     backend = make_backend(recipe)
     run_trial(backend, recipe, trials[0])  # warm: compile the first model outside the clock
     rec = Recorder("bench", path=record, recipe_name=recipe.name)
-    t0 = time.perf_counter()
-    steps = 0
-    for t in trials:
-        res = run_trial(backend, recipe, t)
-        steps += res.row["steps"]
-        rec.log_trial(res.row, res.stages)
-    rec.close()
-    return time.perf_counter() - t0, steps
-
-
-def raw(recipe, trials) -> tuple[float, float, int]:
-    """Replay each trial's exact control sequences with nothing else: once in a Python loop
-    of single `mj_step` calls, once with `mj_step(nstep)` per sample (the pipeline's way)."""
-    backend = SimBackend()
-    single_s = sample_s = 0.0
-    steps = 0
+    out = dict.fromkeys(("pipeline", "recorded", "raw_step", "raw_nstep", "steps"), 0.0)
     for t in trials:
         backend.control_log = []
-        run_trial(backend, recipe, t)
-        log = backend.control_log
-        backend.control_log = None
-        for per_sample in (False, True):
-            backend.prepare(t.object, t.seed)
-            m, d = backend.model, backend.data
-            t0 = time.perf_counter()
-            for ctrl, force, nstep in log:
-                for i in range(len(ctrl)):
-                    d.ctrl[:] = ctrl[i]
-                    m.actuator_forcerange[2:4] = (-force[i], force[i])
-                    if per_sample:
-                        mujoco.mj_step(m, d, nstep)
-                    else:
-                        for _ in range(nstep):
-                            mujoco.mj_step(m, d)
-            dt = time.perf_counter() - t0
-            if per_sample:
-                sample_s += dt
-            else:
-                single_s += dt
-                steps += sum(len(c) * k for c, _, k in log)
-    return single_s, sample_s, steps
+        t0 = time.perf_counter()
+        res = run_trial(backend, recipe, t)
+        out["pipeline"] += time.perf_counter() - t0
+        log, backend.control_log = backend.control_log, None
+        t0 = time.perf_counter()
+        again = run_trial(backend, recipe, t)
+        rec.log_trial(again.row, again.stages)
+        out["recorded"] += time.perf_counter() - t0
+        out["raw_step"] += replay(backend, t, log, per_sample=False)
+        out["raw_nstep"] += replay(backend, t, log, per_sample=True)
+        out["steps"] += res.row["steps"]
+    t0 = time.perf_counter()
+    rec.close()  # what the recording stream still had to write
+    out["recorded"] += time.perf_counter() - t0
+    return out
 
 
 def main() -> None:
@@ -87,25 +86,24 @@ def main() -> None:
     trials = [t for t in plan(recipe) if t.trial_id % n < args.per_object]
     # one BLAS thread, as every collect worker has (swingctl.collect)
     with threadpoolctl.threadpool_limits(1), tempfile.TemporaryDirectory() as tmp:
-        wall, steps = pipeline(recipe, trials, None)
         rec_path = Path(tmp) / "bench.rrd"
-        wall_rec, _ = pipeline(recipe, trials, rec_path)
+        m = measure(recipe, trials, rec_path)
         size = rec_path.stat().st_size
-        py_s, c_s, raw_steps = raw(recipe, trials)
-    raw_rate, c_rate, rate = raw_steps / py_s, raw_steps / c_s, steps / wall
-    print(f"trials                      {len(trials)} ({steps / len(trials):.0f} steps each)")
-    print(f"raw replay, mj_step per step  {raw_rate:10.0f} steps/s  ({raw_steps} steps)")
-    print(f"raw replay, mj_step(nstep)    {c_rate:10.0f} steps/s")
-    print(f"pipeline, no recording      {rate:10.0f} steps/s   {rate / raw_rate:.2f}x raw")
+    steps, n = m["steps"], len(trials)
+    raw_rate, rate = steps / m["raw_step"], steps / m["pipeline"]
+    print(f"trials                        {n} ({steps / n:.0f} steps each)")
+    print(f"raw replay, mj_step per step  {raw_rate:10.0f} steps/s")
+    print(f"raw replay, mj_step(nstep)    {steps / m['raw_nstep']:10.0f} steps/s")
+    print(f"pipeline, no recording        {rate:10.0f} steps/s   {rate / raw_rate:.2f}x raw")
     print(
-        f"pipeline, recording         {steps / wall_rec:10.0f} steps/s"
-        f"   +{(wall_rec / wall - 1) * 100:.0f}% time"
+        f"pipeline, recording           {steps / m['recorded']:10.0f} steps/s"
+        f"   +{(m['recorded'] / m['pipeline'] - 1) * 100:.0f}% time"
     )
+    per_trial = m["pipeline"] / n
     print(
-        f"per trial                   {wall / len(trials) * 1000:.1f} ms,"
-        f" recorded {size / len(trials) / 1e3:.0f} kB"
+        f"per trial                     {per_trial * 1000:.1f} ms, recorded {size / n / 1e3:.0f} kB"
     )
-    print(f"paper scale, estimated      {wall / len(trials) * 1650 / 2:.0f} s on 2 workers")
+    print(f"paper scale, estimated        {per_trial * 1650 / 2:.0f} s on 2 workers")
     if args.paper:
         with tempfile.TemporaryDirectory() as tmp:
             cmd = [

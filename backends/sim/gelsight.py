@@ -60,8 +60,10 @@ class MarkerModel:
         zs = half_z - self.pitch_z * (np.arange(FIELD_ROWS) + 0.5)
         self.marker_x, self.marker_z = np.meshgrid(xs, zs)  # (H, W)
         self.cells = np.stack([self.marker_x.ravel(), self.marker_z.ravel()], axis=-1)  # (N, 2)
-        self.kernel_q, self.kernel_p = self._kernels()
-        self.state = np.zeros((FIELD_ROWS, FIELD_COLS, 2))
+        # one matrix from a frame's cell loads (shear x, z per cell, then pressure per cell)
+        # to its flat marker displacement field: a batch of frames is one BLAS product
+        self.kernel = np.ascontiguousarray(np.hstack(self._kernels()).T)  # (3N, 2N)
+        self.state = np.zeros(3 * len(self.cells))  # the lagged cell loads
         self.time = 0.0
 
     def reset(self, time: float = 0.0) -> None:
@@ -71,7 +73,7 @@ class MarkerModel:
     def _kernels(self) -> tuple[np.ndarray, np.ndarray]:
         """Displacement (m) of every marker per unit load on every cell, as matrices from loads
         to the flat field (marker, u axis): (2N, 2N) for tangential loads (cell, load axis),
-        (2N, N) for normal ones. Plain matrices, so a batch of frames is one BLAS product."""
+        (2N, N) for normal ones."""
         s = self.settings
         e, nu = s.young_modulus_pa, s.poisson
         d = self.cells[:, None, :] - self.cells[None, :, :]  # (marker, cell, 2)
@@ -91,37 +93,45 @@ class MarkerModel:
     def coverage(self, loads: Loads) -> np.ndarray:
         """(F, N) share of each gel cell under the handle's face, with soft edges one pitch
         wide, so the patch moves smoothly with the grasp offset and the in-hand angle."""
-        d = self.cells[None] - loads.handle_centre[:, None]  # (F, N, 2)
-        local = np.abs(np.einsum("fnj,fkj->fnk", d, loads.handle_axes))  # (F, N, 2)
-        half = np.asarray(loads.handle_half)
-        pitch = np.array([self.pitch_x, self.pitch_z])
-        return np.prod(np.clip((half - local) / pitch + 0.5, 0.0, 1.0), axis=-1)
+        dx = self.cells[:, 0] - loads.handle_centre[:, :1]  # (F, N)
+        dz = self.cells[:, 1] - loads.handle_centre[:, 1:]
+        w = np.ones_like(dx)
+        # per handle axis k (width, length): the cell's distance from the centre along it
+        pitches = (self.pitch_x, self.pitch_z)
+        for k, (half, pitch) in enumerate(zip(loads.handle_half, pitches, strict=True)):
+            axis = loads.handle_axes[:, k]
+            local = np.abs(dx * axis[:, :1] + dz * axis[:, 1:])
+            w *= np.clip((half - local) / pitch + 0.5, 0.0, 1.0)
+        return w
 
-    def cell_loads(self, loads: Loads) -> tuple[np.ndarray, np.ndarray]:
-        """The net wrench spread over the covered cells: (F, N, 2) shear and (F, N) pressure."""
+    def cell_loads(self, loads: Loads) -> np.ndarray:
+        """The net wrench spread over the covered cells, per frame: (F, 3N), each cell's shear
+        (x, z) then each cell's pressure."""
         w = self.coverage(loads)
-        total = np.maximum(w.sum(-1, keepdims=True), 1e-12)
-        share = w / total
-        centroid = np.einsum("fn,nj->fj", share, self.cells)
-        rel = self.cells[None] - centroid[:, None]  # (F, N, 2)
+        n = w.shape[1]
+        share = w / np.maximum(w.sum(-1, keepdims=True), 1e-12)
+        centroid = share @ self.cells
+        rel_x = self.cells[:, 0] - centroid[:, :1]  # (F, N)
+        rel_z = self.cells[:, 1] - centroid[:, 1:]
         # torque about the centroid: the net shear acts at the handle's centre
         arm = loads.handle_centre - centroid
-        torque = (
-            loads.torsion + arm[:, 0] * loads.tangential[:, 1] - arm[:, 1] * loads.tangential[:, 0]
-        )
-        polar = np.maximum(np.einsum("fn,fn->f", w, (rel * rel).sum(-1)), 1e-12)
-        perp = np.stack([-rel[..., 1], rel[..., 0]], axis=-1)
-        shear = (
-            share[..., None] * loads.tangential[:, None]
-            + (w * (torque / polar)[:, None])[..., None] * perp
-        )
-        return shear, share * loads.normal[:, None]
+        shear = loads.tangential
+        torque = loads.torsion + arm[:, 0] * shear[:, 1] - arm[:, 1] * shear[:, 0]
+        polar = np.maximum((w * (rel_x * rel_x + rel_z * rel_z)).sum(-1), 1e-12)
+        spin = w * (torque / polar)[:, None]  # the torsional shear per unit lever arm
+        out = np.empty((len(w), 3 * n))
+        out[:, 0 : 2 * n : 2] = share * shear[:, :1] - spin * rel_z
+        out[:, 1 : 2 * n : 2] = share * shear[:, 1:] + spin * rel_x
+        out[:, 2 * n :] = share * loads.normal[:, None]
+        return out
+
+    def _field(self, cell_loads: np.ndarray) -> np.ndarray:
+        """(F, 3N) cell loads -> (F, H, W, 2) displacement (m) of the gel face."""
+        return (cell_loads @ self.kernel).reshape(len(cell_loads), FIELD_ROWS, FIELD_COLS, 2)
 
     def elastic_field(self, loads: Loads) -> np.ndarray:
         """Instantaneous displacement (m), (F, H, W, 2), of the gel face under `loads`."""
-        shear, pressure = self.cell_loads(loads)
-        u = shear.reshape(len(shear), -1) @ self.kernel_q.T + pressure @ self.kernel_p.T
-        return u.reshape(len(u), FIELD_ROWS, FIELD_COLS, 2)
+        return self._field(self.cell_loads(loads))
 
     def read(
         self,
@@ -136,17 +146,19 @@ class MarkerModel:
         Image convention: the last axis is (right, down) on the gel image, so rows grow
         downward (gel -z) as in a camera frame. The lag runs through every given time from the
         state left by the previous call: given the loads at the reads alone, the first read
-        after a gap would snap to that instant's load instead of the recent history's."""
+        after a gap would snap to that instant's load instead of the recent history's. It
+        lags the cell loads, which the field follows linearly, so that only the reads need
+        the (larger) field."""
         s = self.settings
-        u = self.elastic_field(loads)
-        target = np.stack([u[..., 0] / self.pitch_x, -u[..., 1] / self.pitch_z], axis=-1)
-        lagged = np.empty_like(target)
+        cells = self.cell_loads(loads)
+        lagged = np.empty_like(cells)
         for i, t in enumerate(times):
             alpha = 1.0 - np.exp(-max(t - self.time, 0.0) / s.lag_s)
-            self.state += alpha * (target[i] - self.state)
+            self.state += alpha * (cells[i] - self.state)
             self.time = t
             lagged[i] = self.state
-        out = lagged if reads is None else lagged[reads]
+        u = self._field(lagged if reads is None else lagged[reads])
+        out = np.stack([u[..., 0] / self.pitch_x, -u[..., 1] / self.pitch_z], axis=-1)
         mag = np.linalg.norm(out, axis=-1, keepdims=True)
         gain = s.saturation * np.tanh(mag / s.saturation) / np.maximum(mag, 1e-12)
         seen = out * gain + rng.normal(0.0, s.noise, out.shape)
