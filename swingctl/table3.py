@@ -156,6 +156,12 @@ def markdown(summary: dict[str, Any]) -> str:
     lines.append("| mean | " + " | ".join(means) + " |")
     drops = [str(summary["methods"][m]["dropped"]) for m in methods_]
     lines.append("| dropped swings | " + " | ".join(drops) + " |")
+    targets = sorted(next(iter(summary["methods"].values()))["per_target"], key=float)
+    lines += ["", "| target (deg) | " + " | ".join(methods_) + " |"]
+    lines.append("|---|" + "---|" * len(methods_))
+    for t in targets:
+        vals = [f"{summary['methods'][m]['per_target'][t]:.1f}" for m in methods_]
+        lines.append(f"| {t} | " + " | ".join(vals) + " |")
     lines += ["", f"Paper (combined, real robot): {summary['paper_mean_deg']} deg.", ""]
     lines.append(
         "Errors are means over swings that ended in hand; dropped swings are counted apart."
