@@ -28,7 +28,7 @@ FIELD_HW = (12, 14)
 
 @dataclass(frozen=True)
 class Dims:
-    """Layer sizes; `stages.train.TrainSettings` holds the user-facing copy of these."""
+    """Layer sizes; `stages.train_settings.TrainSettings` holds the user-facing copy of these."""
 
     conv_channels: tuple[int, int, int] = (8, 16, 32)
     tilt_dim: int = 40
