@@ -48,7 +48,7 @@ def synthesise(objects: int = 33, trials: int = 50, frames: int = 65, seed: int 
 
 
 def from_dataset(path: Path) -> tuple[Arrays, np.ndarray, np.ndarray, np.ndarray]:
-    from swingctl.commands.learn import load_dataset, to_arrays
+    from swingctl.learning import load_dataset, to_arrays
     from swingctl.splits import make_split
 
     data = load_dataset(path)

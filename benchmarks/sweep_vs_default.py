@@ -40,7 +40,7 @@ from stages.evaluate import mae  # noqa: E402
 from stages.train import TrainSettings, fit, predict_angles  # noqa: E402
 from swingctl import recipe as recipes  # noqa: E402
 from swingctl import sweep as sw  # noqa: E402
-from swingctl.commands.learn import load_dataset, to_arrays  # noqa: E402
+from swingctl.learning import load_dataset, to_arrays  # noqa: E402
 from swingctl.splits import make_split  # noqa: E402
 
 SHORT = """

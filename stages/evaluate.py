@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stages.models import PROPERTIES
+from stages.variants import PROPERTIES
 
 
 def mae(pred: np.ndarray, true: np.ndarray) -> float:

@@ -14,16 +14,14 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-# Variants that learn (Table I plus the end-to-end property network of Table II).
-ANGLE_VARIANTS = ("none", "pp", "tilt", "shake", "combined")
-PROPERTY_VARIANTS = ("end-to-end",)
-VARIANTS = ANGLE_VARIANTS + PROPERTY_VARIANTS
-# The random baseline has no model: `stages.evaluate.random_angles` draws its predictions.
-BASELINES = ("random",)
-
-FRICTIONS = ("foam", "tape", "plastic")
-PROPERTIES = ("mass_kg", "com_m", "moi_kgm2")
-FIELD_HW = (12, 14)
+from stages.variants import (
+    ANGLE_VARIANTS,
+    FIELD_HW,
+    FRICTIONS,
+    PROPERTIES,
+    PROPERTY_VARIANTS,
+    VARIANTS,
+)
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,6 @@ from torch import nn
 from torch.nn import functional as F
 
 from stages.models import (
-    FRICTIONS,
-    PROPERTIES,
     DisentangleHead,
     PropertyNet,
     SwingNet,
@@ -30,13 +28,14 @@ from stages.models import (
     uses_tilt,
 )
 from stages.train_settings import TrainSettings
+from stages.variants import FRICTIONS, PROPERTIES
 
 EpochCallback = Callable[[int, float, float], None]
 
 
 @dataclass
 class Arrays:
-    """Trials as plain arrays; `friction` holds indices into `stages.models.FRICTIONS`."""
+    """Trials as plain arrays; `friction` holds indices into `stages.variants.FRICTIONS`."""
 
     tilt: np.ndarray  # (N, 3, 12, 14, 2): fields at 0, 20, 45 degrees
     shake: np.ndarray  # (N, T, 12, 14, 2)

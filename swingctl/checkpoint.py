@@ -27,8 +27,9 @@ import numpy as np
 import torch
 from pydantic import ValidationError
 
-from stages.models import FIELD_HW, VARIANTS, PropertyNet, SwingNet, build_model
+from stages.models import PropertyNet, SwingNet, build_model
 from stages.train import FitResult, Stats, TrainSettings, predict_widths
+from stages.variants import FIELD_HW, VARIANTS
 from swingctl.dataset import Dataset, read_json
 from swingctl.errors import UserError
 

@@ -33,8 +33,8 @@ from optuna.trial import TrialState
 
 from swingctl import checkpoint
 from swingctl import recipe as recipes
-from swingctl.commands.learn import load_dataset
 from swingctl.errors import UserError
+from swingctl.learning import load_dataset
 from swingctl.recipe import Recipe
 from swingctl.recording import Recorder, fresh_path
 from swingctl.sweep_objective import CrossValidation, excluded_objects

@@ -33,9 +33,9 @@ import torch
 from stages import deploy
 from stages.evaluate import BANDWIDTHS, local_linear
 from stages.train import Arrays, FitResult, TrainSettings, embed, fit, to_tensors
-from swingctl.commands.learn import to_arrays
 from swingctl.dataset import Dataset
 from swingctl.errors import UserError
+from swingctl.learning import to_arrays
 
 EpochCallback = Callable[[int, float, float], None]
 

@@ -15,8 +15,8 @@ import torch
 from stages.deploy import DeploySettings
 from swingctl import recipe as recipes
 from swingctl import sweep as sw
-from swingctl.commands.learn import load_dataset
 from swingctl.errors import UserError
+from swingctl.learning import load_dataset
 from swingctl.sweep_objective import CrossValidation, Oracle, excluded_objects
 from swingctl.sweep_space import search_space, to_toml
 from tests.conftest import rerun_cli

@@ -34,8 +34,8 @@ def reproduce_command(
     """Collect, train all variants on seen and unseen, evaluate, and run the swing-up table."""
     from swingctl import dataset
     from swingctl.collect import CollectRequest, check_output, collect, selected_trials
-    from swingctl.commands.learn import evaluate, train_all, train_ensemble
     from swingctl.commands.rig import load_recipe
+    from swingctl.learning import evaluate, train_all, train_ensemble
     from swingctl.recording import Recorder, fresh_path
     from swingctl.table3 import ENSEMBLE_DIR, run_table3, summarise, table1_unseen, write_report
 

@@ -12,8 +12,8 @@ import pytest
 
 from stages.train import fit, predict_angles
 from swingctl import checkpoint
-from swingctl.commands.learn import load_dataset, settings_for, to_arrays
 from swingctl.errors import UserError
+from swingctl.learning import load_dataset, settings_for, to_arrays
 from swingctl.splits import make_split
 
 
@@ -98,7 +98,7 @@ def test_target_folder_protection(saved, tmp_path: Path) -> None:
 
 
 def test_ensemble_of_seeds_gives_mean_and_spread(small_dataset: Path, tmp_path: Path) -> None:
-    from swingctl.commands.learn import train_ensemble
+    from swingctl.learning import train_ensemble
 
     data = load_dataset(small_dataset)
     out = tmp_path / "ens"

@@ -13,7 +13,8 @@ import typer
 from typer.testing import CliRunner
 
 from stages.evaluate import mae
-from swingctl.commands.learn import register, train_all
+from swingctl.commands.learn import register
+from swingctl.learning import train_all
 from tests.learning.conftest import make_dataset
 
 runner = CliRunner()
@@ -116,7 +117,7 @@ def test_bad_input_is_one_line_and_exit_2(app, small_dataset: Path, tmp_path) ->
 def evaluated(app, small_dataset: Path, tmp_path_factory: pytest.TempPathFactory):
     runs = tmp_path_factory.mktemp("runs")
     variants = ("none", "pp", "tilt", "shake", "combined", "end-to-end", "random")
-    from swingctl.commands.learn import load_dataset, settings_for
+    from swingctl.learning import load_dataset, settings_for
 
     settings = settings_for(load_dataset(small_dataset), epochs=4)
     summaries = train_all(small_dataset, runs, variants, ("seen", "unseen"), settings)
@@ -184,7 +185,7 @@ def test_eval_numbers_match_the_predictions_file(evaluated, small_dataset: Path)
 
 def test_train_all_reuses_identical_runs(evaluated, small_dataset: Path) -> None:
     runs, _, _ = evaluated
-    from swingctl.commands.learn import load_dataset, settings_for
+    from swingctl.learning import load_dataset, settings_for
 
     settings = settings_for(load_dataset(small_dataset), epochs=4)
     again = train_all(small_dataset, runs, ("tilt",), ("seen",), settings)
@@ -208,7 +209,7 @@ def test_eval_refuses_runs_of_another_dataset_or_shape(app, evaluated, tmp_path)
 
 
 def test_losses_go_to_the_epoch_timeline(small_dataset: Path) -> None:
-    from swingctl.commands.learn import load_dataset, settings_for, train_run
+    from swingctl.learning import load_dataset, settings_for, train_run
     from swingctl.splits import make_split
 
     class Spy:

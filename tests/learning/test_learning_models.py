@@ -6,16 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from stages.models import (
-    ANGLE_VARIANTS,
-    FRICTIONS,
-    VARIANTS,
-    Dims,
-    DisentangleHead,
-    PropertyNet,
-    build_model,
-)
+from stages.models import Dims, DisentangleHead, PropertyNet, build_model
 from stages.train import shake_channels, tilt_channels
+from stages.variants import ANGLE_VARIANTS, FRICTIONS, VARIANTS
 
 DIMS = Dims(conv_channels=(4, 8, 8), tilt_dim=40, frame_dim=40, fusion_dim=16)
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swingctl.commands.learn import load_dataset
 from swingctl.errors import UserError
+from swingctl.learning import load_dataset
 from swingctl.splits import make_split
 from tests.learning.conftest import make_dataset
 

@@ -10,7 +10,7 @@ import torch
 
 from stages.evaluate import mae
 from stages.train import Arrays, TrainSettings, compute_stats, fit, predict_angles
-from swingctl.commands.learn import load_dataset, settings_for, to_arrays
+from swingctl.learning import load_dataset, settings_for, to_arrays
 from swingctl.splits import make_split
 
 

@@ -1,0 +1,12 @@
+"""The names the models and the command line share, without torch."""
+
+# Variants that learn (Table I plus the end-to-end property network of Table II).
+ANGLE_VARIANTS = ("none", "pp", "tilt", "shake", "combined")
+PROPERTY_VARIANTS = ("end-to-end",)
+VARIANTS = ANGLE_VARIANTS + PROPERTY_VARIANTS
+# The random baseline has no model: `stages.evaluate.random_angles` draws its predictions.
+BASELINES = ("random",)
+
+FRICTIONS = ("foam", "tape", "plastic")
+PROPERTIES = ("mass_kg", "com_m", "moi_kgm2")
+FIELD_HW = (12, 14)

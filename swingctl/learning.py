@@ -1,0 +1,492 @@
+"""Training and evaluation behind `swingctl train`, `eval` and `reproduce` (the commands live in
+`swingctl.commands.learn`, which imports this, and torch with it, only when one runs).
+
+Run folders live at RUNS/<variant>-<split>/ (see `swingctl.checkpoint`). Only trials whose
+object stayed in hand are learned from and evaluated: a dropped object has no final angle.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from pydantic import ValidationError
+from rich.progress import Progress
+
+from stages import evaluate as metrics
+from stages import report
+from stages.train import (
+    Arrays,
+    Stats,
+    TrainSettings,
+    fit,
+    fit_head,
+    predict_angles,
+    predict_head,
+    predict_properties,
+    to_tensors,
+)
+from stages.train import embed as embed_tensors
+from stages.variants import ANGLE_VARIANTS, BASELINES, FRICTIONS, PROPERTIES, VARIANTS
+from swingctl import checkpoint
+from swingctl.dataset import Dataset, atomic_write_bytes, load
+from swingctl.errors import UserError
+from swingctl.recording import Recorder, log_embeddings
+from swingctl.splits import SPLITS, Split, make_split
+
+EpochCallback = Callable[[int, float, float], None]
+EMBEDDING_VARIANTS = ("tilt", "shake", "combined")  # what Table II disentangles
+
+
+# --- data -----------------------------------------------------------------------------------
+
+
+def load_dataset(path: Path | str) -> Dataset:
+    """The dataset's in-hand trials, checked for the tensor shapes the models need."""
+    data = load(path, only_ok=True)
+    if len(data) == 0:
+        raise UserError(f"{path}: no trial kept the object in hand; nothing to learn from")
+    if data.tilt.shape[1:] != tuple(checkpoint.TILT_SHAPE) or data.shake.shape[2:] != (12, 14, 2):
+        raise UserError(
+            f"{path}: tactile tensors of shape {data.tilt.shape[1:]} and "
+            f"{data.shake.shape[1:]}, expected (3, 12, 14, 2) and (T, 12, 14, 2)"
+        )
+    return data
+
+
+def to_arrays(data: Dataset) -> Arrays:
+    friction = data["friction"]
+    unknown = sorted(set(friction.tolist()) - set(FRICTIONS))
+    if unknown:
+        raise UserError(f"unknown friction classes {unknown}; known: {', '.join(FRICTIONS)}")
+    return Arrays(
+        tilt=data.tilt,
+        shake=data.shake,
+        width_mm=data["width_mm"].astype(np.float64),
+        angle_deg=data["final_angle_deg"].astype(np.float64),
+        friction=np.array([FRICTIONS.index(f) for f in friction.tolist()], dtype=np.int64),
+        props=np.stack([data[p].astype(np.float64) for p in PROPERTIES], axis=1),
+    )
+
+
+def settings_for(
+    data: Dataset,
+    *,
+    seed: int | None = None,
+    epochs: int | None = None,
+    base: TrainSettings | None = None,
+) -> TrainSettings:
+    """The recipe's [train] settings (or `base`), with command-line overrides."""
+    raw = (
+        base.model_dump() if base is not None else data.manifest.get("recipe", {}).get("train", {})
+    )
+    updates = {k: v for k, v in (("seed", seed), ("epochs", epochs)) if v is not None}
+    try:
+        return TrainSettings(**{**(raw or {}), **updates})
+    except ValidationError as exc:
+        where = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise UserError(f"bad train settings: {where}") from None
+
+
+def check_variant(variant: str) -> None:
+    if variant not in VARIANTS:
+        raise UserError(f"unknown variant {variant!r}; choose one of: {', '.join(VARIANTS)}")
+
+
+# --- training -------------------------------------------------------------------------------
+
+
+def train_run(
+    data: Dataset,
+    variant: str,
+    split: Split,
+    settings: TrainSettings,
+    run_dir: Path | None = None,
+    *,
+    force: bool = False,
+    recorder: Recorder | None = None,
+    on_epoch: EpochCallback | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """Train one variant on one split; save it to `run_dir` if given. Returns a summary.
+
+    `on_epoch(epoch, train_loss, val_loss)` may raise to stop (Optuna pruning).
+    """
+    check_variant(variant)
+    recorder = recorder or Recorder("train")
+    arrays = to_arrays(data)
+    fingerprint = checkpoint.dataset_info(data)
+    probe = {
+        "variant": variant,
+        "split": split.name,
+        "dataset": fingerprint,
+        "settings": settings.model_dump(mode="json"),
+    }
+    if run_dir is not None:
+        checkpoint.check_target(run_dir, probe, force)  # refuse before spending the time
+    task = None
+    if progress is not None:
+        task = progress.add_task(f"train {variant}/{split.name}", total=settings.epochs)
+
+    def epoch_done(epoch: int, train_loss: float, val_loss: float) -> None:
+        recorder.set_time("epoch", sequence=epoch)
+        recorder.scalar("train/loss", train_loss)
+        recorder.scalar("val/loss", val_loss)
+        if progress is not None:
+            progress.update(
+                task,
+                completed=epoch,
+                description=f"train {variant}/{split.name} val {val_loss:.4f}",
+            )
+        if on_epoch is not None:
+            on_epoch(epoch, train_loss, val_loss)
+
+    result = fit(variant, arrays.take(split.train), arrays.take(split.val), settings, epoch_done)
+    if progress is not None:
+        progress.update(task, completed=settings.epochs)
+    summary: dict[str, Any] = {
+        "variant": variant,
+        "split": split.name,
+        "trials": split.as_dict(),
+        "epochs": len(result.history),
+        "best_epoch": result.best_epoch,
+        "train_loss": result.history[result.best_epoch - 1]["train_loss"],
+        "val_loss": result.best_val_loss,
+        "seconds": round(result.seconds, 2),
+        "seed": settings.seed,
+        "run": str(run_dir) if run_dir is not None else None,
+    }
+    if variant in ANGLE_VARIANTS:
+        val = arrays.take(split.val)
+        pred = predict_angles(result.model, result.stats, val)
+        summary["val_mae_deg"] = metrics.mae(pred, val.angle_deg)
+    if run_dir is not None:
+        config = checkpoint.make_config(
+            variant, split.name, settings, data, result, split.as_dict()
+        )
+        config["training"]["val_mae_deg"] = summary.get("val_mae_deg")
+        checkpoint.save_run(run_dir, result.model, config, result.history)
+    return summary
+
+
+def _cached(
+    run_dir: Path, data: Dataset, variant: str, split: str, s: TrainSettings
+) -> dict | None:
+    """The summary of an identical run already on disk, or None."""
+    try:
+        old = checkpoint.read_config(run_dir)
+    except UserError:
+        return None
+    probe = {
+        "variant": variant,
+        "split": split,
+        "settings": s.model_dump(mode="json"),
+        "dataset": checkpoint.dataset_info(data),
+    }
+    if checkpoint.identity(old) != checkpoint.identity(probe):
+        return None
+    t = old.get("training", {})
+    return {
+        "variant": variant,
+        "split": split,
+        "trials": old.get("split_sizes"),
+        "epochs": t.get("epochs"),
+        "best_epoch": t.get("best_epoch"),
+        "train_loss": None,
+        "val_loss": t.get("best_val_loss"),
+        "val_mae_deg": t.get("val_mae_deg"),
+        "seconds": t.get("seconds"),
+        "seed": s.seed,
+        "run": str(run_dir),
+        "cached": True,
+    }
+
+
+def train_all(
+    dataset_dir: Path | str,
+    runs_dir: Path | str,
+    variants: Iterable[str] = (*ANGLE_VARIANTS, "end-to-end"),
+    splits: Iterable[str] = SPLITS,
+    settings: TrainSettings | None = None,
+    progress: Progress | None = None,
+    *,
+    recordings_dir: Path | None = None,
+    force: bool = False,
+    reuse: bool = True,
+) -> list[dict[str, Any]]:
+    """Train every variant on every split into RUNS/<variant>-<split>/.
+
+    `settings` defaults to the recipe's [train]. A run folder that already holds the identical
+    run (same variant, split, settings and dataset) is kept when `reuse`; `random` has nothing
+    to train and is skipped. Recordings go to `recordings_dir`/train-<variant>-<split>.rrd.
+    """
+    data = load_dataset(dataset_dir)
+    settings = settings or settings_for(data)
+    todo = [v for v in variants if v not in BASELINES]
+    for v in todo:
+        check_variant(v)
+    splits = list(splits)
+    overall = progress.add_task("train all", total=len(todo) * len(splits)) if progress else None
+    summaries = []
+    for split_name in splits:
+        split = make_split(data, split_name, settings.val_fraction)
+        for variant in todo:
+            run_dir = Path(runs_dir) / f"{variant}-{split_name}"
+            summary = _cached(run_dir, data, variant, split_name, settings) if reuse else None
+            if summary is None:
+                path = None
+                if recordings_dir is not None:
+                    path = Path(recordings_dir) / f"train-{variant}-{split_name}.rrd"
+                with recorder(data, settings, path) as rec:
+                    summary = train_run(
+                        data,
+                        variant,
+                        split,
+                        settings,
+                        run_dir,
+                        force=force,
+                        recorder=rec,
+                        progress=progress,
+                    )
+            summaries.append(summary)
+            if progress is not None:
+                progress.advance(overall)
+    return summaries
+
+
+def train_ensemble(
+    dataset_dir: Path | str,
+    out_dir: Path | str,
+    variant: str = "combined",
+    split: str = "unseen",
+    seeds: Sequence[int] = (0, 1, 2, 3, 4),
+    settings: TrainSettings | None = None,
+    progress: Progress | None = None,
+    *,
+    force: bool = False,
+) -> list[dict[str, Any]]:
+    """K training seeds of one variant into OUT/seed-<k>/ (load with `load_ensemble(OUT)`).
+
+    The split and its validation carve stay the recipe's; only the weights' seed changes.
+    """
+    data = load_dataset(dataset_dir)
+    base = settings or settings_for(data)
+    sp = make_split(data, split, base.val_fraction)
+    out = []
+    for seed in seeds:
+        s = base.model_copy(update={"seed": int(seed)})
+        run_dir = Path(out_dir) / f"seed-{seed}"
+        summary = _cached(run_dir, data, variant, split, s)
+        out.append(
+            summary or train_run(data, variant, sp, s, run_dir, force=force, progress=progress)
+        )
+    return out
+
+
+def recorder(data: Dataset, settings: TrainSettings, path: Path | None) -> Recorder:
+    recipe = data.manifest.get("recipe", {})
+    return Recorder(
+        "train",
+        path=path,
+        recipe_name=str(recipe.get("name", "")),
+        recipe_text=json.dumps(recipe, indent=2, default=str),
+        seed=settings.seed,
+    )
+
+
+# --- evaluation -----------------------------------------------------------------------------
+
+
+def _find_runs(runs_dir: Path, frames: int) -> dict[tuple[str, str], tuple[Any, dict, Path]]:
+    if not runs_dir.is_dir():
+        raise UserError(f"{runs_dir}: no such runs folder")
+    runs: dict[tuple[str, str], tuple[Any, dict, Path]] = {}
+    for d in sorted(p for p in runs_dir.iterdir() if (p / checkpoint.CONFIG).is_file()):
+        model, config = checkpoint.load_run(d, shake_frames=frames)
+        key = (config["variant"], config["split"])
+        if key in runs:
+            raise UserError(f"{runs[key][2]} and {d} both hold {key[0]}/{key[1]}; keep one")
+        runs[key] = (model, config, d)
+    if not runs:
+        raise UserError(f"{runs_dir}: no run folders (RUNS/<variant>-<split>/config.json)")
+    return runs
+
+
+def _table2_row(
+    pred_props: np.ndarray, pred_fric: np.ndarray, test: Arrays, lo: np.ndarray, hi: np.ndarray
+) -> dict[str, float]:
+    return {
+        "friction_acc": metrics.friction_accuracy(pred_fric, test.friction),
+        **metrics.property_errors(pred_props, test.props, lo, hi),
+    }
+
+
+def evaluate(
+    dataset_dir: Path | str,
+    runs_dir: Path | str,
+    report_dir: Path | str,
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """Evaluate every run under RUNS on its split's test trials; write the report folder.
+
+    Returns the report as JSON-ready data (also written to REPORT/report.json).
+    """
+    data = load_dataset(dataset_dir)
+    runs = _find_runs(Path(runs_dir), int(data.shake.shape[1]))
+    fp = checkpoint.dataset_fingerprint(data)
+    for _model, config, d in runs.values():
+        if config["dataset"].get("fingerprint") != fp:
+            raise UserError(
+                f"{d} was trained on another dataset (or another version of it); "
+                "retrain it on this one"
+            )
+    out = Path(report_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    splits = [s for s in SPLITS if any(k[1] == s for k in runs)]
+    task = progress.add_task("evaluate", total=len(runs) + len(splits) + 1) if progress else None
+
+    def tick() -> None:
+        if progress is not None:
+            progress.advance(task)
+
+    res = report.Results()
+    rows: list[dict[str, Any]] = []
+    figure = None
+    for split_name in splits:
+        mine = {v: (m, c) for (v, s), (m, c, _) in runs.items() if s == split_name}
+        split_rows, split_figure = _evaluate_split(data, split_name, mine, res, out, tick)
+        rows += split_rows
+        figure = figure or split_figure
+        tick()
+    if figure is None:
+        res.notes.append("Fig. 6 needs a combined run on the unseen split; none was found.")
+    res.notes.append(
+        "random: uniform over the training angle range (Table I) or over each "
+        "property's range and the friction classes (Table II), seeded by the recipe."
+    )
+    _write_predictions(out / "predictions.parquet", rows)
+    payload = report.write_report(res, out, figure)
+    tick()
+    return payload
+
+
+def _evaluate_split(
+    data: Dataset,
+    split_name: str,
+    runs: dict[str, tuple[Any, dict]],
+    res: report.Results,
+    out: Path,
+    tick: Callable[[], None],
+) -> tuple[list[dict[str, Any]], str | None]:
+    """Fill `res` for one split; return its prediction rows and Fig. 6's file, if drawn."""
+    arrays = to_arrays(data)
+    seed = int(data.manifest.get("recipe", {}).get("seed", 0))
+    lo, hi = arrays.props.min(0), arrays.props.max(0)  # the paper's 0-1 scale: whole dataset
+    any_settings = TrainSettings(**next(iter(runs.values()))[1]["settings"])
+    split = make_split(data, split_name, any_settings.val_fraction)
+    # The disentangle heads learn from all training trials: they have no early stopping.
+    train = arrays.take(np.union1d(split.train, split.val))
+    test = arrays.take(split.test)
+    res.split_sizes[split_name] = {
+        "train": len(split.train),
+        "val": len(split.val),
+        "test": len(split.test),
+        "test_objects": len(set(data["object_id"][split.test])),
+    }
+    if split_name == "unseen":  # on the training objects only, like everything that explains
+        known = np.setdiff1d(np.arange(len(data)), split.test)
+        res.diagnostics["grasp_offset_share"] = metrics.offset_share(
+            *(data[c][known] for c in ("object_id", "width_mm", "final_angle_deg")),
+            data["grasp_offset_mm"][known],
+        )
+        slopes = metrics.com_slopes(
+            *(data[c][known] for c in ("friction", "width_mm", "mass_kg", "com_m")),
+            data["final_angle_deg"][known],
+        )
+        res.diagnostics.update({f"com_slope_{k}": v for k, v in slopes.items()})
+    t1, t2 = res.table1.setdefault(split_name, {}), res.table2.setdefault(split_name, {})
+    objects = data["object_id"][split.test]
+    preds = {
+        "random": metrics.random_angles(len(test), train.angle_deg, seed),
+        "noise-floor": metrics.noise_floor(
+            data["object_id"], arrays.width_mm, arrays.angle_deg, split.test
+        )[1],
+    }
+    t2["random"] = _table2_row(
+        *metrics.random_properties(test.props, lo, hi, len(FRICTIONS), seed), test, lo, hi
+    )
+    figure = None
+    for variant, (model, config) in runs.items():
+        stats = Stats.from_dict(config["stats"])
+        if variant in ANGLE_VARIANTS:
+            preds[variant] = predict_angles(model, stats, test)
+        else:
+            t2[variant] = _table2_row(*predict_properties(model, stats, test), test, lo, hi)
+        if variant in EMBEDDING_VARIANTS:
+            t2[variant] = _disentangle(model, stats, config, train, test, lo, hi)
+        if variant == "combined" and split_name == "unseen":
+            figure = _figure(model, stats, test, objects, out)
+        tick()
+    rows = []
+    for name, p in preds.items():
+        t1[name] = metrics.mae(p, test.angle_deg)
+        rows += [
+            {
+                "trial_id": int(data["trial_id"][split.test[i]]),
+                "object_id": str(objects[i]),
+                "variant": name,
+                "split": split_name,
+                "width_mm": float(test.width_mm[i]),
+                "final_angle_deg": float(test.angle_deg[i]),
+                "predicted_angle_deg": float(p[i]),
+            }
+            for i in range(len(test))
+        ]
+    return rows, figure
+
+
+def _disentangle(
+    model: Any,
+    stats: Stats,
+    config: dict,
+    train: Arrays,
+    test: Arrays,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> dict[str, float]:
+    """Table II: the three-layer MLP on the frozen embedding, trained on the split's train."""
+    settings = TrainSettings(**config["settings"])
+    variant = config["variant"]
+    e_train = embed_tensors(model, to_tensors(train, stats, variant))
+    e_test = embed_tensors(model, to_tensors(test, stats, variant))
+    head = fit_head(e_train, train.friction, train.props, settings)
+    return _table2_row(*predict_head(head, e_test), test, lo, hi)
+
+
+def _figure(model: Any, stats: Stats, test: Arrays, objects: np.ndarray, out: Path) -> str:
+    emb = embed_tensors(model, to_tensors(test, stats, "combined"))
+    scores, explained = metrics.pca(emb, 2)
+    report.figure6(out / "fig6.png", scores, objects, test.width_mm, test.angle_deg, explained)
+    log_embeddings(out / "fig6.rrd", emb, objects, scores)  # the same points, in Rerun
+    return "fig6.png"
+
+
+def _write_predictions(path: Path, rows: list[dict[str, Any]]) -> None:
+    cols = [
+        "trial_id",
+        "object_id",
+        "variant",
+        "split",
+        "width_mm",
+        "final_angle_deg",
+        "predicted_angle_deg",
+    ]
+    table = pa.table({c: [r[c] for r in rows] for c in cols})
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    atomic_write_bytes(path, sink.getvalue().to_pybytes())
