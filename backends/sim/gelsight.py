@@ -152,11 +152,12 @@ class MarkerModel:
         s = self.settings
         cells = self.cell_loads(loads)
         lagged = np.empty_like(cells)
-        for i, t in enumerate(times):
-            alpha = 1.0 - np.exp(-max(t - self.time, 0.0) / s.lag_s)
+        gaps = np.maximum(np.diff(times, prepend=self.time), 0.0)
+        alphas = 1.0 - np.exp(-gaps / s.lag_s)
+        for i, alpha in enumerate(alphas.tolist()):
             self.state += alpha * (cells[i] - self.state)
-            self.time = t
             lagged[i] = self.state
+        self.time = float(times[-1]) if len(times) else self.time
         u = self._field(lagged if reads is None else lagged[reads])
         out = np.stack([u[..., 0] / self.pitch_x, -u[..., 1] / self.pitch_z], axis=-1)
         mag = np.linalg.norm(out, axis=-1, keepdims=True)
