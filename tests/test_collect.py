@@ -246,3 +246,13 @@ def test_a_dataset_of_another_sim_physics_is_not_resumed(
     assert res.returncode == 2
     assert "another simulation version" in res.stderr and "Traceback" not in res.stderr
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before
+
+
+def test_objects_may_be_comma_separated_and_repeated(tiny_recipe_file, tmp_path, home):
+    out = tmp_path / "some"
+    picks = ["--objects", "foam-7.3g@115mm,tape-7.3g@115mm", "--objects", "tape-14.5g@160mm"]
+    args = ["collect", tiny_recipe_file, "--out", out, *picks, "--trials-per-object", "1"]
+    res = run_cli([*args, "--no-record", "--json"], home)
+    assert res.returncode == 0, res.stderr
+    got = pq.read_table(out / "shards").column("object_id").to_pylist()
+    assert sorted(got) == ["foam-7.3g@115mm", "tape-14.5g@160mm", "tape-7.3g@115mm"]

@@ -41,11 +41,20 @@ def register(app: typer.Typer) -> None:
     app.command("stage")(stage_command)
 
 
+def _object_ids(args: list[str] | None) -> list[str] | None:
+    """`--objects a,b --objects c` -> [a, b, c]; none given -> None (every object)."""
+    ids = [o.strip() for arg in args or [] for o in arg.split(",") if o.strip()]
+    return ids or None
+
+
 def collect_command(
     recipe: Annotated[Path, typer.Argument(help="Recipe TOML file")],
     out: Annotated[Path, typer.Option("--out", help="Dataset folder")] = Path("data/dataset"),
     workers: Annotated[int, typer.Option(min=1, max=64, help="Worker processes")] = 1,
-    objects: Annotated[str | None, typer.Option(help="Comma-separated object ids")] = None,
+    objects: Annotated[
+        list[str] | None,
+        typer.Option(help="Object ids, comma-separated or the option repeated"),
+    ] = None,
     trials_per_object: Annotated[int | None, typer.Option(help="Override the recipe")] = None,
     seed: Annotated[int | None, typer.Option(help="Override the recipe's seed")] = None,
     resume: Annotated[bool, typer.Option(help="Continue the dataset in --out")] = False,
@@ -64,7 +73,7 @@ def collect_command(
         recipe=r,
         out=out,
         workers=workers,
-        objects=[o.strip() for o in objects.split(",") if o.strip()] if objects else None,
+        objects=_object_ids(objects),
         resume=resume,
         backend=backend,
     )
