@@ -31,6 +31,7 @@ from swingctl.recipe import Recipe
 from swingctl.recording import Recorder
 
 ENSEMBLE_DIR = "combined-unseen-ensemble"
+RATIO_CHECK = "combined <= 1.3x its Table I unseen error"
 
 
 def methods(runs: Path) -> list[tuple[str, str, Path]]:
@@ -131,16 +132,30 @@ def summarise(
         checks["combined <= half of none"] = bool(c <= 0.5 * n)
     if table1_unseen and "combined" in table1_unseen and "combined/closest" in m:
         t1 = table1_unseen["combined"]
-        checks["combined <= 1.3x its Table I unseen error"] = bool(
-            m["combined/closest"]["mean_error_deg"] <= 1.3 * t1
-        )
+        checks[RATIO_CHECK] = bool(m["combined/closest"]["mean_error_deg"] <= 1.3 * t1)
         out["table1_unseen_combined_deg"] = t1
     if "combined/confident" in m and "combined/closest" in m:
         checks["confident beats closest"] = bool(
             m["combined/confident"]["mean_error_deg"] < m["combined/closest"]["mean_error_deg"]
         )
     out["checks"] = checks
+    out["why"] = _why(m, table1_unseen) if checks.get(RATIO_CHECK) is False else {}
     return out
+
+
+def _why(methods: dict[str, Any], table1_unseen: dict[str, float]) -> dict[str, str]:
+    """Where the swing-up error above 1.3x Table I comes from: its worst target, and the ratio
+    over the others (a target the rig cannot reach for some objects shows up here)."""
+    per_target = methods["combined/closest"]["per_target"]
+    worst = max(per_target, key=per_target.get)
+    rest = [e for t, e in per_target.items() if t != worst]
+    if not rest:
+        return {}
+    others = sum(rest) / len(rest)
+    return {
+        RATIO_CHECK: f"the {worst} deg target costs most ({per_target[worst]:.1f} deg); over the "
+        f"others the error is {others:.1f} deg, {others / table1_unseen['combined']:.2f}x Table I"
+    }
 
 
 def markdown(summary: dict[str, Any]) -> str:
@@ -167,7 +182,10 @@ def markdown(summary: dict[str, Any]) -> str:
         "Errors are means over swings that ended in hand; dropped swings are counted apart."
     )
     lines += ["", "## Checks", ""]
-    lines += [f"- {k}: {'holds' if v else 'does NOT hold'}" for k, v in summary["checks"].items()]
+    for k, v in summary["checks"].items():
+        lines.append(f"- {k}: {'holds' if v else 'does NOT hold'}")
+        if k in summary.get("why", {}):
+            lines.append(f"  - why: {summary['why'][k]}")
     return "\n".join(lines) + "\n"
 
 

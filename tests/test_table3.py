@@ -41,5 +41,8 @@ def test_means_per_object_and_target_leave_dropped_swings_out():
         "combined <= half of none": True,  # 14.0 vs 40.0 / 2
         "combined <= 1.3x its Table I unseen error": False,  # 14.0 vs 13.0
     }
+    why = s["why"]["combined <= 1.3x its Table I unseen error"]
+    assert "180 deg target costs most (30.0 deg)" in why and "6.0 deg, 0.60x" in why
+    assert summarise(ROWS, {"combined": 20.0})["why"] == {}  # the check holds: nothing to explain
     table = markdown(s)
     assert "| 45 | 6.0 | 25.0 |" in table and "| 180 | 30.0 | 55.0 |" in table
