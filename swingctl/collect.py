@@ -7,9 +7,7 @@ when the chunk is done, so a run killed at any moment leaves complete shards onl
 
 from __future__ import annotations
 
-import contextlib
 import multiprocessing as mp
-import os
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
@@ -140,11 +138,15 @@ def _init_worker(
 def _run_chunk(job: tuple[int, list[TrialSpec]]) -> tuple[int, list[TrialResult]]:
     chunk, trials = job
     out = []
-    for t in trials:
-        res = run_trial(_worker["backend"], _worker["recipe"], t)
-        if not _worker["keep"]:
-            res.stages = {}
-        out.append(res)
+    # One BLAS thread: each worker is one process for one core, and the marker model's matrix
+    # products, threaded on top, would oversubscribe the cores (one in-process worker with
+    # threaded BLAS ran at 15k steps/s, with one BLAS thread at 24k).
+    with threadpoolctl.threadpool_limits(1):
+        for t in trials:
+            res = run_trial(_worker["backend"], _worker["recipe"], t)
+            if not _worker["keep"]:
+                res.stages = {}
+            out.append(res)
     return chunk, out
 
 
@@ -161,38 +163,14 @@ def _results(
     if req.workers <= 1:
         _init_worker(*args)
         try:
-            with threadpoolctl.threadpool_limits(1):  # as in a worker: see below
-                yield from map(_run_chunk, jobs)
+            yield from map(_run_chunk, jobs)
         finally:
             _worker["backend"].close()
         return
     # spawn, not fork: the parent holds Rerun's threads, which a fork would copy half-alive
     ctx = mp.get_context("spawn")
-    with (
-        _one_blas_thread_each(),
-        ctx.Pool(req.workers, initializer=_init_worker, initargs=args) as pool,
-    ):
+    with ctx.Pool(req.workers, initializer=_init_worker, initargs=args) as pool:
         yield from pool.imap_unordered(_run_chunk, jobs)
-
-
-@contextlib.contextmanager
-def _one_blas_thread_each() -> Iterator[None]:
-    """Workers started inside get single-threaded BLAS (read by numpy at import in the child).
-
-    Each worker is one process for one core; the marker model's matrix products, threaded
-    on top, would oversubscribe the cores (one worker in-process with threaded BLAS ran at
-    15k steps/s, with one BLAS thread at 24k)."""
-    names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-    saved = {n: os.environ.get(n) for n in names}
-    os.environ.update(dict.fromkeys(names, "1"))
-    try:
-        yield
-    finally:
-        for n, v in saved.items():
-            if v is None:
-                os.environ.pop(n, None)
-            else:
-                os.environ[n] = v
 
 
 def collect(
