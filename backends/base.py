@@ -41,6 +41,8 @@ class Trajectory:
     Sampled at `rate_hz`; the backend executes it whole (the paper buffered trajectories
     on the controller because streaming sample by sample added actuation noise).
     `tactile_at` lists the sample indices after which a tactile field is read.
+    `quasi_static` says the motion is slow and the object held firmly throughout, so nothing
+    in it happens faster than the sample rate: a simulator may integrate it with coarser steps.
     """
 
     rate_hz: float
@@ -49,6 +51,7 @@ class Trajectory:
     gripper_width: np.ndarray  # (N,) m, goal width between the pads
     gripper_force: np.ndarray  # (N,) N, force (current) limit of the gripper
     tactile_at: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    quasi_static: bool = False
 
     def __post_init__(self) -> None:
         n = len(self.wrist_z)

@@ -37,7 +37,8 @@ def replay(backend: SimBackend, trial, log, per_sample: bool) -> float:
     backend.prepare(trial.object, trial.seed)
     m, d = backend.model, backend.data
     t0 = time.perf_counter()
-    for ctrl, force, nstep in log:
+    for ctrl, force, nstep, timestep in log:
+        m.opt.timestep = timestep
         for i in range(len(ctrl)):
             d.ctrl[:] = ctrl[i]
             m.actuator_forcerange[2:4] = (-force[i], force[i])

@@ -59,6 +59,7 @@ def trajectory(settings: TiltSettings, width_m: float, force_n: float) -> Trajec
         gripper_width=np.full(n, width_m),
         gripper_force=np.full(n, force_n),
         tactile_at=np.asarray(reads),
+        quasi_static=True,
     )
 
 

@@ -230,7 +230,7 @@ def test_stage_commands_run_alone(tiny_recipe_file, home, tmp_path):
     import mujoco
 
     model = mujoco.MjModel.from_xml_path(str(scene))
-    assert model.nu == 4 and model.nsensor == 1
+    assert model.nu == 4 and model.nsensor == 9  # the gel's and handle's frames, the contacts
 
 
 def test_a_dataset_of_another_sim_physics_is_not_resumed(

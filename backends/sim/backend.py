@@ -27,7 +27,7 @@ OPEN_WIDTH = 0.03  # m: fully open
 SAMPLE_RATE_HZ = 200.0  # trajectories of grasp and release
 # What a seed gives: bumped with every change to the rig, the stages' motions or the gel model
 # that changes the data, so that a dataset is never resumed across two physics.
-PHYSICS_VERSION = 4
+PHYSICS_VERSION = 5
 
 
 @dataclass(frozen=True)
@@ -86,35 +86,38 @@ def in_hand_angles(qpos: np.ndarray) -> np.ndarray:
 
 
 def gel_loads(snapshots: np.ndarray) -> Loads:
-    """The handle's net load on the gel face from rows of `SimBackend._gel_snapshot`.
+    """The handle's net load on the gel face from rows of `SimBackend._gel_snapshot`: the
+    time, then the sensors (the gel's and the handle's position and axes, the contacts).
 
     The contact sensor reports the force that the gel (geom1) exerts on the handle in the
     contact frame; the gel feels the opposite. Everything goes into the pad's frame, whose x
     and z span the gel face and whose +y looks at the handle; in-plane torques are
     counter-clockwise in (x, z), that is about the pad's -y."""
     pad_pos = snapshots[:, 1:4]
-    pad_rot = snapshots[:, 4:13].reshape(-1, 3, 3)
+    pad_axes = snapshots[:, 4:13].reshape(-1, 3, 3)  # rows: the pad's x, y, z in the world
+    to_face = pad_axes[:, [0, 2]].transpose(0, 2, 1)  # (F, 3, 2): world -> gel face (x, z)
+    pad_normal = pad_axes[:, 1, :, None]  # (F, 3, 1)
     handle_pos = snapshots[:, 13:16]
-    handle_rot = snapshots[:, 16:25].reshape(-1, 3, 3)
+    handle_axes = snapshots[:, 16:25].reshape(-1, 3, 3)[:, [0, 2]]  # its width and length
     c = snapshots[:, 25:].reshape(len(snapshots), rig.GEL_CONTACTS, rig.CONTACT_FIELDS)
     found = (np.arange(rig.GEL_CONTACTS)[None, :] < c[:, :1, 0]).astype(float)  # (F, K)
-    normal, tangent = c[..., 10:13], c[..., 13:16]
-    frame = np.stack([normal, tangent, np.cross(normal, tangent)], axis=-2)  # (F, K, 3, 3)
-    on_gel = -np.einsum("fki,fkij->fkj", c[..., 1:4], frame) * found[..., None]
-    force = np.einsum("fkj,fji->fki", on_gel, pad_rot)[..., [0, 2]]  # (F, K, 2) on the face
-    point = np.einsum("fkj,fji->fki", c[..., 7:10] - pad_pos[:, None], pad_rot)[..., [0, 2]]
-    centre = np.einsum("fj,fji->fi", handle_pos - pad_pos, pad_rot)[:, [0, 2]]
+    f, normal, tangent = c[..., 1:4], c[..., 10:13], c[..., 13:16]
+    binormal = np.cross(normal, tangent)
+    on_gel = -(f[..., :1] * normal + f[..., 1:2] * tangent + f[..., 2:3] * binormal)
+    on_gel *= found[..., None]
+    force = on_gel @ to_face  # (F, K, 2) on the face
+    point = (c[..., 7:10] - pad_pos[:, None]) @ to_face
+    centre = ((handle_pos - pad_pos)[:, None] @ to_face)[:, 0]
     arm = point - centre[:, None]
-    spin = c[..., 4] * np.einsum("fkj,fj->fk", normal, pad_rot[:, :, 1]) * found
+    spin = c[..., 4] * (normal @ pad_normal)[..., 0] * found
     torsion = (arm[..., 0] * force[..., 1] - arm[..., 1] * force[..., 0]).sum(-1) + spin.sum(-1)
-    axes = np.einsum("fji,fjk->fki", pad_rot, handle_rot)  # handle axes k in the pad frame
-    normal_force = -np.einsum("fkj,fj->fk", on_gel, pad_rot[:, :, 1]).sum(-1)
+    normal_force = -(on_gel @ pad_normal)[..., 0].sum(-1)
     return Loads(
         normal=normal_force,
         tangential=force.sum(1),
         torsion=torsion,
         handle_centre=centre,
-        handle_axes=axes[:, [0, 2]][:, :, [0, 2]],
+        handle_axes=handle_axes @ to_face,  # rows: the handle's axes on the face
         handle_half=(obj.HANDLE_HALF[0], obj.HANDLE_HALF[2]),
     )
 
@@ -135,7 +138,7 @@ class SimBackend:
         self.grasp_offset_mm = 0.0
         self.markers = MarkerModel(rig.PAD_HALF[0], rig.PAD_HALF[2], config.gel)
         # benchmarks set a list here to get every executed control sequence back
-        self.control_log: list[tuple[np.ndarray, np.ndarray, int]] | None = None
+        self.control_log: list[tuple[np.ndarray, np.ndarray, int, float]] | None = None
 
     # --- lifecycle -------------------------------------------------------------------
     def prepare(self, spec: ObjectSpec, seed: int) -> None:
@@ -210,17 +213,18 @@ class SimBackend:
 
     def execute(self, traj: Trajectory) -> TrajectoryResult:
         m, d = self.model, self.data
+        m.opt.timestep = rig.COARSE_TIMESTEP if traj.quasi_static else rig.TIMESTEP
         nstep = max(1, round(1.0 / (traj.rate_hz * m.opt.timestep)))
         ctrl, force = self._noisy(traj)
         if self.control_log is not None:
-            self.control_log.append((ctrl, force, nstep))
+            self.control_log.append((ctrl, force, nstep, m.opt.timestep))
         n = traj.n_samples
         qpos = np.empty((n, m.nq))
         times = np.empty(n)
         # The gel's lag runs on the load's whole history, so a trajectory that reads the gel
         # snapshots it at every sample; the fields come out at the reads only.
         feels = len(traj.tactile_at) > 0
-        snapshots: list[np.ndarray] = []
+        snapshots = np.empty((n if feels else 0, 1 + m.nsensordata))
         poses = np.empty((n, len(self._body_names), 7)) if self.config.record_poses else None
         t0 = d.time
         last_force = None
@@ -238,9 +242,10 @@ class SimBackend:
                 poses[i, :, :3] = d.xpos[1:]
                 poses[i, :, 3:] = d.xquat[1:]
             if feels:
-                snapshots.append(self._gel_snapshot())
+                snapshots[i, 0] = d.time
+                snapshots[i, 1:] = d.sensordata
         self.steps += n * nstep
-        tactile = self._fields(np.stack(snapshots), t0, traj.tactile_at) if feels else []
+        tactile = self._fields(snapshots, t0, traj.tactile_at) if feels else []
         angles = np.unwrap(in_hand_angles(qpos))
         return TrajectoryResult(
             time_s=times,
@@ -278,6 +283,7 @@ class SimBackend:
             wrist_angle=np.full(n, d.ctrl[1]),
             gripper_width=w,
             gripper_force=np.full(n, force),
+            quasi_static=True,
         )
 
     def grasp(self, width_m: float, force_n: float) -> TrajectoryResult:
@@ -291,14 +297,14 @@ class SimBackend:
         self._hold_object = False
         self.release()
         m, d = self.model, self.data
-        fell = False
+        m.opt.timestep = rig.COARSE_TIMESTEP  # a free fall: nothing to resolve
+        per_check = round(0.01 / m.opt.timestep)
         for _ in range(40):  # at most 0.4 s of fall
-            mujoco.mj_step(m, d, 10)
-            self.steps += 10
+            mujoco.mj_step(m, d, per_check)
+            self.steps += per_check
             if d.qpos[6] < rig.HOME_Z - 0.1:
-                fell = True
-                break
-        return fell
+                return True
+        return False
 
     # --- sensing ---------------------------------------------------------------------
     def _pad_contacts(self) -> tuple[bool, bool]:
@@ -316,11 +322,9 @@ class SimBackend:
         return float(in_hand_angles(self.data.qpos))
 
     def _gel_snapshot(self) -> np.ndarray:
-        """What the marker model needs of this instant: time, the gel's pose, its contacts."""
+        """What the marker model needs of this instant: the time and the sensors."""
         d = self.data
-        g, h = self._geom_gel, self._geom_handle
-        pads = [d.geom_xpos[g], d.geom_xmat[g], d.geom_xpos[h], d.geom_xmat[h]]
-        return np.concatenate([[d.time], *pads, d.sensordata])
+        return np.concatenate([[d.time], d.sensordata])
 
     def _fields(
         self, snapshots: np.ndarray, t0: float, reads: np.ndarray | None = None

@@ -150,15 +150,22 @@ class MarkerModel:
         lags the cell loads, which the field follows linearly, so that only the reads need
         the (larger) field."""
         s = self.settings
-        cells = self.cell_loads(loads)
-        lagged = np.empty_like(cells)
-        gaps = np.maximum(np.diff(times, prepend=self.time), 0.0)
-        alphas = 1.0 - np.exp(-gaps / s.lag_s)
-        for i, alpha in enumerate(alphas.tolist()):
-            self.state += alpha * (cells[i] - self.state)
-            lagged[i] = self.state
-        self.time = float(times[-1]) if len(times) else self.time
-        u = self._field(lagged if reads is None else lagged[reads])
+        frames = len(times)
+        if frames == 0:
+            return np.zeros((0, FIELD_ROWS, FIELD_COLS, 2), np.float32)
+        # The first-order lag state += alpha_j (load_j - state), solved in closed form at the
+        # reads and at the last frame (the state the next call starts from): load j weighs
+        # alpha_j exp(-(T_i - T_j) / lag) at frame i >= j, and the old state exp(-T_i / lag).
+        rows = np.append(np.arange(frames) if reads is None else np.asarray(reads), frames - 1)
+        elapsed = np.cumsum(np.maximum(np.diff(times, prepend=self.time), 0.0))
+        alphas = -np.expm1(-np.diff(elapsed, prepend=0.0) / s.lag_s)
+        age = elapsed[rows, None] - elapsed[None, :]
+        weights = alphas * np.exp(-np.maximum(age, 0.0) / s.lag_s)
+        weights[np.arange(frames)[None, :] > rows[:, None]] = 0.0  # a read sees no future
+        lagged = weights @ self.cell_loads(loads)
+        lagged += np.exp(-elapsed[rows] / s.lag_s)[:, None] * self.state
+        self.state, self.time = lagged[-1].copy(), float(times[-1])
+        u = self._field(lagged[:-1])
         out = np.stack([u[..., 0] / self.pitch_x, -u[..., 1] / self.pitch_z], axis=-1)
         mag = np.linalg.norm(out, axis=-1, keepdims=True)
         gain = s.saturation * np.tanh(mag / s.saturation) / np.maximum(mag, 1e-12)

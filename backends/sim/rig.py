@@ -21,6 +21,12 @@ from backends.base import ObjectSpec
 from backends.sim import objects as obj
 
 TIMESTEP = 0.001
+# The step of quasi-static trajectories (grasp, tilt, release, the fall into the box): measured
+# on 6 objects x 8 seeds, the tilt fields move by 5% of their between-object spread and the
+# final angles by 1-3 deg (sd, trial by trial) against 1 ms, at 40% of the steps; 5 ms moved the
+# 45° torsion by a third of its spread. The shake (stick-slip) and the swing keep 1 ms: at
+# 2.5 ms the shake's fields shrank by 18%.
+COARSE_TIMESTEP = 0.0025
 HOME_Z = 0.35  # m: the grasp point's height above the recycle box floor at home
 PAD_HALF = (0.0105, 0.002, 0.009)  # m: the pad's face is 21 x 18 mm (x by z)
 PAD_MASS = 0.02
@@ -124,7 +130,16 @@ def build_xml(spec: ObjectSpec, gains: ServoGains = ServoGains()) -> str:
               ctrlrange="0 0.03" forcerange="-10 10"/>
   </actuator>
   <sensor>
-    <!-- every gel-handle contact, computed in C at each step: the marker model's input -->
+    <!-- the marker model's input, computed in C at each step: the gel's and the handle's frames
+         (position, then the x, y, z axes), and every gel-handle contact -->
+    <framepos objtype="geom" objname="{GEL_GEOM}"/>
+    <framexaxis objtype="geom" objname="{GEL_GEOM}"/>
+    <frameyaxis objtype="geom" objname="{GEL_GEOM}"/>
+    <framezaxis objtype="geom" objname="{GEL_GEOM}"/>
+    <framepos objtype="geom" objname="{HANDLE_GEOM}"/>
+    <framexaxis objtype="geom" objname="{HANDLE_GEOM}"/>
+    <frameyaxis objtype="geom" objname="{HANDLE_GEOM}"/>
+    <framezaxis objtype="geom" objname="{HANDLE_GEOM}"/>
     <contact name="gel_contacts" geom1="{GEL_GEOM}" geom2="{HANDLE_GEOM}" num="{GEL_CONTACTS}"
              data="found force torque pos normal tangent" reduce="maxforce"/>
   </sensor>
