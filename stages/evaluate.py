@@ -101,23 +101,36 @@ def noise_floor(
     return mae(oracle[test], angles[test]), oracle[test]
 
 
-def offset_share(
-    object_ids: np.ndarray, widths: np.ndarray, angles: np.ndarray, offsets: np.ndarray
+def state_share(
+    object_ids: np.ndarray, widths: np.ndarray, angles: np.ndarray, states: np.ndarray
 ) -> float:
-    """How much of the trials' scatter about their object's mean curve the grasp offset explains.
+    """How much of the trials' scatter about their object's mean curve per-trial state explains.
 
-    The scatter is what the noise floor leaves; per-trial state such as the grasp offset is the
-    only part of it that touch could see and the true properties (pp) cannot. Returns the R² of
-    a linear fit of the leave-one-out residuals on the offset (NaN without offsets)."""
-    ok = np.isfinite(offsets) & np.isfinite(angles)
-    ids, w, y, g = object_ids[ok], widths[ok], angles[ok], offsets[ok]
-    resid = np.empty(len(y))
+    The scatter is what the noise floor leaves; per-trial state (the grasp offset, the contact's
+    friction: `states`, (N,) or (N, k)) is the only part of it that touch could see and the true
+    properties (pp) cannot. Per object, a linear fit of the leave-one-out residuals on the
+    states; returns the pooled R², adjusted for the fitted slopes (NaN without states)."""
+    states = np.asarray(states, dtype=np.float64).reshape(len(angles), -1)
+    ok = np.isfinite(states).all(1) & np.isfinite(angles)
+    ids, w, y, x = object_ids[ok], widths[ok], angles[ok], states[ok]
+    if len(y) < 3 or np.ptp(x, axis=0).min() == 0:
+        return float("nan")
+    unexplained = total = 0.0
+    dof_total = dof_left = 0
     for obj in set(ids.tolist()):
         rows = np.flatnonzero(ids == obj)
-        resid[rows] = y[rows] - object_curve_loo(w[rows], y[rows])
-    if len(y) < 3 or np.ptp(g) == 0:
+        if len(rows) <= x.shape[1] + 2:
+            continue
+        resid = y[rows] - object_curve_loo(w[rows], y[rows])
+        design = np.c_[np.ones(len(rows)), x[rows]]
+        coef, *_ = np.linalg.lstsq(design, resid, rcond=None)
+        unexplained += float(((resid - design @ coef) ** 2).sum())
+        total += float(((resid - resid.mean()) ** 2).sum())
+        dof_total += len(rows) - 1
+        dof_left += len(rows) - design.shape[1]
+    if total == 0 or dof_left <= 0:
         return float("nan")
-    return float(np.corrcoef(resid, g)[0, 1] ** 2)
+    return float(1.0 - (unexplained / dof_left) / (total / dof_total))
 
 
 def com_slopes(

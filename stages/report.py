@@ -82,15 +82,14 @@ def _claim(text: str, holds: bool | None, evidence: str, why: str = "") -> dict[
 
 
 def _why_pp(r: Results) -> str:
-    share = r.diagnostics.get("grasp_offset_share")
+    share = r.diagnostics.get("trial_state_share")
     if share is None or not np.isfinite(share):
         return ""
     return (
         "pp is given each object's exact properties; touch can only beat it with per-trial "
-        f"state, and here the grasp offset explains {share:.1%} of the trials' scatter about "
-        "their object's mean curve (most of it is actuation noise during the swing, which no "
-        "exploration before it sees); on the robot the paper's pp also missed the gel and "
-        "everything its four numbers do not model"
+        f"state, and here the grasp offset and the contact's friction explain {share:.1%} of "
+        "the trials' scatter about their object's mean curve (the rest is actuation noise "
+        "during the swing, which no exploration before it sees)"
     )
 
 

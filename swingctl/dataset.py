@@ -25,7 +25,7 @@ import pyarrow.parquet as pq
 
 from swingctl.errors import UserError
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: contact_mu
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 MANIFEST = "manifest.json"
@@ -45,6 +45,7 @@ SCALAR_COLUMNS: dict[str, pa.DataType] = {
     "final_angle_deg": pa.float64(),
     "outcome": pa.string(),
     "grasp_offset_mm": pa.float64(),
+    "contact_mu": pa.float64(),  # this grasp's friction (sim; NaN on hardware)
     "steps": pa.int64(),
 }
 

@@ -400,9 +400,9 @@ def _evaluate_split(
     }
     if split_name == "unseen":  # on the training objects only, like everything that explains
         known = np.setdiff1d(np.arange(len(data)), split.test)
-        res.diagnostics["grasp_offset_share"] = metrics.offset_share(
+        res.diagnostics["trial_state_share"] = metrics.state_share(
             *(data[c][known] for c in ("object_id", "width_mm", "final_angle_deg")),
-            data["grasp_offset_mm"][known],
+            np.stack([data[c][known] for c in ("grasp_offset_mm", "contact_mu")], axis=1),
         )
         slopes = metrics.com_slopes(
             *(data[c][known] for c in ("friction", "width_mm", "mass_kg", "com_m")),

@@ -98,6 +98,7 @@ def run_trial(backend: Backend, recipe: Recipe, trial: TrialSpec) -> TrialResult
         "final_angle_deg": final,
         "outcome": outcome,
         "grasp_offset_mm": float(getattr(backend, "grasp_offset_mm", float("nan"))),
+        "contact_mu": float(getattr(backend, "contact_mu", float("nan"))),
         "steps": getattr(backend, "steps", 0) - steps0,
         "tilt": tilt_fields,
         "shake": shake_fields,

@@ -44,6 +44,12 @@ class SimNoise:
     servo_noise_s: float = 0.05  # its correlation time: a servo's error is not white
     grasp_offset_mm: float = 1.5  # std of where the handle sits between the pads (z, x)
     grasp_angle_deg: float = 2.0  # std of the handle's initial in-hand angle
+    # The contact's friction, relative std per grasp: one pair of surfaces repeats its friction
+    # coefficient only to 5-10 % between measurements, and each grasp lands on another patch
+    # of the handle and of the gel's coating. pp gets the material's nominal mu; the shake,
+    # which slips the handle, feels the grasp's own (10 % moves its mean field by 2-4
+    # within-object standard deviations, measured on 3 training objects x 16 seeds).
+    friction_std: float = 0.05
 
     def scaled(self, factor: float) -> SimNoise:
         """Every amplitude times `factor`; the correlation time is not an amplitude."""
@@ -136,6 +142,7 @@ class SimBackend:
         self.steps = 0
         self.spec: ObjectSpec | None = None
         self.grasp_offset_mm = 0.0
+        self.contact_mu = float("nan")
         self.markers = MarkerModel(rig.PAD_HALF[0], rig.PAD_HALF[2], config.gel)
         # benchmarks set a list here to get every executed control sequence back
         self.control_log: list[tuple[np.ndarray, np.ndarray, int, float]] | None = None
@@ -167,6 +174,8 @@ class SimBackend:
         dz, dx = self.rng.normal(0.0, n.grasp_offset_mm, 2) / 1000.0
         angle = np.deg2rad(self.rng.normal(0.0, n.grasp_angle_deg))
         self.grasp_offset_mm = float(dz * 1000.0)
+        self.contact_mu = self.spec.mu * max(0.5, 1.0 + self.rng.normal(0.0, n.friction_std))
+        self.model.geom_friction[self._geom_handle] = rig.handle_friction(self.contact_mu)
         d.qpos[Q_GRIP_GEL] = d.qpos[Q_GRIP_RIGID] = obj.HANDLE_HALF[1] + 0.003  # open
         d.qpos[Q_OBJ_POS] = (dx, 0.0, rig.HOME_Z + dz)
         d.qpos[Q_OBJ_QUAT] = (np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0)

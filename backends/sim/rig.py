@@ -58,12 +58,16 @@ def _v(*xs: float) -> str:
     return " ".join(f"{x:.6g}" for x in xs)
 
 
+def handle_friction(mu: float) -> tuple[float, float, float]:
+    """The handle's (sliding, torsional, rolling) friction: torsion scales with sliding."""
+    return (mu, mu * 0.004, 0.0001)
+
+
 def build_xml(spec: ObjectSpec, gains: ServoGains = ServoGains()) -> str:
     """The rig's MJCF, with `spec` seated at the pick-up pose (in-hand angle 0)."""
     mat = obj.MATERIALS[spec.material]
     hx, hy, hz = obj.HANDLE_HALF
     px, py, pz = PAD_HALF
-    torsional = spec.mu * 0.004  # m: torsional friction scales with the sliding friction
     g = gains
     solref_handle = _v(mat.solref_timeconst, 1.0)
     return f"""
@@ -108,7 +112,7 @@ def build_xml(spec: ObjectSpec, gains: ServoGains = ServoGains()) -> str:
       <freejoint name="object_free"/>
       <geom name="{HANDLE_GEOM}" type="box" size="{_v(hx, hy, hz)}" mass="{obj.HANDLE_MASS}"
             contype="3" conaffinity="3" condim="4" priority="1"
-            friction="{_v(spec.mu, torsional, 0.0001)}" solref="{solref_handle}"
+            friction="{_v(*handle_friction(spec.mu))}" solref="{solref_handle}"
             rgba="0.9 0.55 0.2 1"/>
       <geom name="rack" type="capsule" fromto="0 0 {-obj.RACK_START} 0 0 {-obj.RACK_END}"
             size="{obj.RACK_RADIUS}" mass="{obj.RACK_MASS}" contype="2" conaffinity="2"

@@ -104,7 +104,7 @@ def test_findings_follow_the_numbers() -> None:
 def test_a_failed_finding_says_why_with_the_measured_numbers() -> None:
     r = Results(
         table1={"unseen": {"none": 30.0, "pp": 8.0, "tilt": 31.0, "combined": 11.0}},
-        diagnostics={"grasp_offset_share": 0.017},
+        diagnostics={"trial_state_share": 0.017},
     )
     r.table1["unseen"]["noise-floor"] = 5.0
     why = {f["claim"]: f["why"] for f in findings(r)}
@@ -115,18 +115,23 @@ def test_a_failed_finding_says_why_with_the_measured_numbers() -> None:
     assert all(f["why"] == "" for f in findings(r) if f["holds"])
 
 
-def test_offset_share_finds_the_part_of_the_scatter_an_offset_explains() -> None:
+def test_state_share_finds_the_part_of_the_scatter_trial_state_explains() -> None:
     rng = np.random.default_rng(3)
     ids = np.repeat(np.array(["a", "b", "c"]), 80)
     w = rng.uniform(5, 10, len(ids))
     offset = rng.normal(0, 1.5, len(ids))
+    mu = rng.normal(0, 1.0, len(ids))
     curve = 20 * w + np.where(ids == "b", 30.0, 0.0)
     noise = rng.normal(0, 3.0, len(ids))
     # the offset moves the angle by 2 deg/mm: var 9 of 9 + 9 from the offset, the rest noise
-    share = m.offset_share(ids, w, curve + 2 * offset + noise, offset)
+    share = m.state_share(ids, w, curve + 2 * offset + noise, offset)
     assert 0.4 < share < 0.6
-    assert m.offset_share(ids, w, curve + noise, offset) < 0.03
-    assert np.isnan(m.offset_share(ids, w, curve, np.full(len(ids), np.nan)))
+    assert abs(m.state_share(ids, w, curve + noise, offset)) < 0.03
+    # a second state whose effect differs per object (3 deg per unit on b only): var 9 of 27
+    angles = curve + 2 * offset + np.where(ids == "b", 3.0, 0.0) * mu + noise
+    both = m.state_share(ids, w, angles, np.stack([offset, mu], 1))
+    assert 0.5 < both < 0.7 and both > m.state_share(ids, w, angles, offset)
+    assert np.isnan(m.state_share(ids, w, curve, np.full(len(ids), np.nan)))
 
 
 def test_com_slopes_recover_each_materials_own_effect() -> None:
