@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
 
+from backends.base import Trajectory
 from backends.sim import rig
 from backends.sim.backend import SimBackend, SimConfig, SimNoise
 from backends.sim.objects import make_object
@@ -56,7 +59,7 @@ def test_same_seed_is_bit_identical_whatever_ran_before():
     run_trial(b_backend, PAPER, trials[700])  # another object and seed first
     a = run_trial(a_backend, PAPER, trials[3]).row
     b = run_trial(b_backend, PAPER, trials[3]).row
-    for key in ("final_angle_deg", "steps", "grasp_offset_mm"):
+    for key in ("final_angle_deg", "steps", "grasp_offset_mm", "contact_mu"):
         assert a[key] == b[key] or (np.isnan(a[key]) and np.isnan(b[key]))
     assert np.array_equal(a["tilt"], b["tilt"]) and np.array_equal(a["shake"], b["shake"])
 
@@ -67,4 +70,32 @@ def test_different_seeds_differ():
     a = run_trial(backend, PAPER, trials[0]).row
     b = run_trial(backend, PAPER, trials[1]).row
     assert a["grasp_offset_mm"] != b["grasp_offset_mm"]
+    assert a["contact_mu"] != b["contact_mu"]
     assert not np.array_equal(a["tilt"], b["tilt"])
+
+
+def test_each_grasp_has_its_own_contact_friction_about_the_materials():
+    backend = SimBackend()
+    spec = make_object("plastic", 7.3, 115)
+    mus = []
+    for seed in range(40):
+        backend.prepare(spec, seed)
+        handle = backend._geom_handle
+        mus.append(backend.contact_mu)
+        # the grasp's friction is the one MuJoCo uses, torsion scaled with it
+        assert backend.model.geom_friction[handle, 0] == backend.contact_mu
+        assert backend.model.geom_friction[handle, 1] == pytest.approx(backend.contact_mu * 0.004)
+    rel = np.array(mus) / spec.mu
+    assert abs(rel.mean() - 1.0) < 0.03 and 0.03 < rel.std() < 0.08
+
+
+def test_quasi_static_trajectories_take_the_coarse_step():
+    backend = SimBackend()
+    backend.prepare(make_object("tape", 3.7, 70), 0)
+    n = 40
+    slow = Trajectory(200.0, np.zeros(n), np.zeros(n), np.full(n, 0.005), np.full(n, 10.0))
+    assert backend.execute(slow).steps == n * 5  # 1 ms
+    coarse = dataclasses.replace(slow, quasi_static=True)
+    assert backend.execute(coarse).steps == n * 2  # 2.5 ms
+    assert backend.model.opt.timestep == pytest.approx(0.0025)
+    assert backend.execute(slow).steps == n * 5 and backend.model.opt.timestep == 0.001

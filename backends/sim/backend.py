@@ -250,7 +250,7 @@ class SimBackend:
             if poses is not None:
                 poses[i, :, :3] = d.xpos[1:]
                 poses[i, :, 3:] = d.xquat[1:]
-            if feels:
+            if feels:  # as `_gel_snapshot`, written in place
                 snapshots[i, 0] = d.time
                 snapshots[i, 1:] = d.sensordata
         self.steps += n * nstep
