@@ -1,9 +1,9 @@
 """The sim backend: the MuJoCo rig behind the verbs of `backends.base.Backend`.
 
 Speed comes from the paper's own insight: every stage is an open-loop trajectory fixed in
-advance (its noise included, drawn from the trial's seed), so the loop below only writes the
-next sample's controls and calls `mj_step` with `nstep` for the steps of one sample; Python
-touches the state at tactile frames alone. Results are bit-identical for the same seed,
+advance (its noise included, drawn from the trial's seed), so a whole trajectory runs in C
+through `mujoco.rollout`, which returns the state and the sensors (the gel's snapshot) of every
+step; Python steps sample by sample only while the recycle box still holds the object. Results are bit-identical for the same seed,
 whatever ran before: `prepare` resets all simulation state.
 """
 
@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 from backends.base import ObjectSpec, TactileReading, Trajectory, TrajectoryResult
 from backends.sim import objects as obj
@@ -228,36 +229,24 @@ class SimBackend:
         if self.control_log is not None:
             self.control_log.append((ctrl, force, nstep, m.opt.timestep))
         n = traj.n_samples
-        qpos = np.empty((n, m.nq))
-        times = np.empty(n)
-        # The gel's lag runs on the load's whole history, so a trajectory that reads the gel
-        # snapshots it at every sample; the fields come out at the reads only.
-        feels = len(traj.tactile_at) > 0
-        snapshots = np.empty((n if feels else 0, 1 + m.nsensordata))
-        poses = np.empty((n, len(self._body_names), 7)) if self.config.record_poses else None
         t0 = d.time
-        last_force = None
-        for i in range(n):
-            d.ctrl[:] = ctrl[i]
-            if force[i] != last_force:
-                last_force = force[i]
-                m.actuator_forcerange[2:4] = (-last_force, last_force)
-            if self._hold_object:
-                self._hold_object = self._support_until_gripped()
-            mujoco.mj_step(m, d, nstep)
-            qpos[i] = d.qpos
-            times[i] = d.time - t0
-            if poses is not None:
-                poses[i, :, :3] = d.xpos[1:]
-                poses[i, :, 3:] = d.xquat[1:]
-            if feels:  # as `_gel_snapshot`, written in place
-                snapshots[i, 0] = d.time
-                snapshots[i, 1:] = d.sensordata
+        # per sample: the time and qpos, and the sensors (the gel's snapshot, which the lag
+        # needs at every sample of a trajectory that reads the gel; fields come at the reads)
+        states = np.empty((n, 1 + m.nq))
+        sensors = np.empty((n, m.nsensordata))
+        poses = np.empty((n, len(self._body_names), 7)) if self.config.record_poses else None
+        if self._hold_object or poses is not None:
+            self._step_loop(ctrl, force, nstep, states, sensors, poses)
+        else:
+            self._rollout(ctrl, force, nstep, states, sensors)
         self.steps += n * nstep
-        tactile = self._fields(snapshots, t0, traj.tactile_at) if feels else []
+        qpos = states[:, 1:]
+        tactile = []
+        if len(traj.tactile_at):
+            tactile = self._fields(np.c_[states[:, :1], sensors], t0, traj.tactile_at)
         angles = np.unwrap(in_hand_angles(qpos))
         return TrajectoryResult(
-            time_s=times,
+            time_s=states[:, 0] - t0,
             wrist_z=qpos[:, Q_WRIST_Z].copy(),
             wrist_angle=qpos[:, Q_WRIST_ANGLE].copy(),
             gripper_width=qpos[:, Q_GRIP_GEL] + qpos[:, Q_GRIP_RIGID],
@@ -269,6 +258,60 @@ class SimBackend:
             if poses is None
             else dict(zip(self._body_names, poses.transpose(1, 0, 2), strict=True)),
         )
+
+    def _step_loop(
+        self,
+        ctrl: np.ndarray,
+        force: np.ndarray,
+        nstep: int,
+        states: np.ndarray,
+        sensors: np.ndarray,
+        poses: np.ndarray | None,
+    ) -> None:
+        """Sample by sample from Python: while the box still holds the object, or for poses."""
+        m, d = self.model, self.data
+        last_force = None
+        for i in range(len(ctrl)):
+            d.ctrl[:] = ctrl[i]
+            if force[i] != last_force:
+                last_force = force[i]
+                m.actuator_forcerange[2:4] = (-last_force, last_force)
+            if self._hold_object:
+                self._hold_object = self._support_until_gripped()
+            mujoco.mj_step(m, d, nstep)
+            states[i, 0] = d.time
+            states[i, 1:] = d.qpos
+            sensors[i] = d.sensordata
+            if poses is not None:
+                poses[i, :, :3] = d.xpos[1:]
+                poses[i, :, 3:] = d.xquat[1:]
+
+    def _rollout(
+        self,
+        ctrl: np.ndarray,
+        force: np.ndarray,
+        nstep: int,
+        states: np.ndarray,
+        sensors: np.ndarray,
+    ) -> None:
+        """The same steps in C (`mujoco.rollout`, bit-identical to the loop), one call per run
+        of samples with one force limit; it leaves `data` at the final state."""
+        m, d = self.model, self.data
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel
+        start = np.empty(mujoco.mj_stateSize(m, spec))
+        cuts = [0, *(np.flatnonzero(np.diff(force)) + 1), len(ctrl)]
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            m.actuator_forcerange[2:4] = (-force[a], force[a])
+            mujoco.mj_getState(m, d, start, spec)
+            state, sensed = rollout.rollout(
+                m,
+                d,
+                start,
+                np.repeat(ctrl[a:b], nstep, axis=0)[None],
+                initial_warmstart=d.qacc_warmstart[None],
+            )
+            states[a:b] = state[0, nstep - 1 :: nstep, : 1 + m.nq]
+            sensors[a:b] = sensed[0, nstep - 1 :: nstep]
 
     def _support_until_gripped(self) -> bool:
         """Until both pads touch the handle, the box's return mechanism holds it still."""
