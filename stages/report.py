@@ -85,12 +85,24 @@ def _why_pp(r: Results) -> str:
     share = r.diagnostics.get("trial_state_share")
     if share is None or not np.isfinite(share):
         return ""
-    return (
-        "pp is given each object's exact properties; touch can only beat it with per-trial "
+    # With the scatter's share s known exactly, its standard deviation (and so an error that
+    # follows it) shrinks by 1 - sqrt(1 - s): the most touch could gain over pp from the state.
+    gain = 1.0 - np.sqrt(1.0 - min(max(share, 0.0), 1.0))
+    why = (
+        "pp is given each object's exact properties; touch can beat it only through per-trial "
         f"state, and here the grasp offset and the contact's friction explain {share:.1%} of "
         "the trials' scatter about their object's mean curve (the rest is actuation noise "
-        "during the swing, which no exploration before it sees)"
+        f"during the swing, which no exploration before it sees): read perfectly, {gain:.0%} "
+        "off the error at most"
     )
+    comb = r.table2.get("unseen", {}).get("combined")
+    if comb:
+        why += (
+            f"; combined pays more than that for inferring the unseen objects' properties by "
+            f"touch (Table II: mass to {comb['mass_kg']:.3f} and centre of mass to "
+            f"{comb['com_m']:.3f} of their ranges)"
+        )
+    return why
 
 
 def _why_floor(r: Results) -> str:

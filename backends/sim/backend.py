@@ -3,8 +3,9 @@
 Speed comes from the paper's own insight: every stage is an open-loop trajectory fixed in
 advance (its noise included, drawn from the trial's seed), so a whole trajectory runs in C
 through `mujoco.rollout`, which returns the state and the sensors (the gel's snapshot) of every
-step; Python steps sample by sample only while the recycle box still holds the object. Results are bit-identical for the same seed,
-whatever ran before: `prepare` resets all simulation state.
+step; Python steps sample by sample only while the recycle box still holds the object.
+Results are bit-identical for the same seed, whatever ran before: `prepare` resets all
+simulation state.
 """
 
 from __future__ import annotations

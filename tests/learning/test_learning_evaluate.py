@@ -104,11 +104,14 @@ def test_findings_follow_the_numbers() -> None:
 def test_a_failed_finding_says_why_with_the_measured_numbers() -> None:
     r = Results(
         table1={"unseen": {"none": 30.0, "pp": 8.0, "tilt": 31.0, "combined": 11.0}},
-        diagnostics={"trial_state_share": 0.017},
+        diagnostics={"trial_state_share": 0.19},
+        table2={"unseen": {"combined": {"mass_kg": 0.125, "com_m": 0.1, "friction_acc": 0.9}}},
     )
     r.table1["unseen"]["noise-floor"] = 5.0
     why = {f["claim"]: f["why"] for f in findings(r)}
-    assert "1.7%" in why["Combined beats PP (true properties) on unseen objects"]
+    pp_why = why["Combined beats PP (true properties) on unseen objects"]
+    # 19% of the variance: the scatter's sd shrinks to sqrt(0.81) = 0.9, 10% off at most
+    assert "19.0%" in pp_why and "10% off the error" in pp_why and "mass to 0.125" in pp_why
     assert "1.60x the floor" in why["Combined unseen error is within 1.5x the noise floor"]
     assert why["Combined unseen error is at most half of None's"] == ""  # it holds
     r.table1["unseen"]["combined"] = 7.0  # now below pp and within 1.5x the floor: no why
