@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swingctl.dataset import write_json, write_shard
+from swingctl.dataset import SCHEMA_VERSION, write_json, write_shard
 
 ROOT = Path(__file__).resolve().parents[1]
 MATERIALS = ("foam", "tape", "plastic")
@@ -125,6 +125,7 @@ def make_dataset(root: Path, trials: int = 12, seed: int = 0, scramble: set[str]
                         "final_angle_deg": float(angle),
                         "outcome": "ok",
                         "grasp_offset_mm": 0.0,
+                        "contact_mu": 0.5,
                         "steps": 100,
                         "tilt": tilt,
                         "shake": shake.astype(np.float32),
@@ -138,7 +139,7 @@ def make_dataset(root: Path, trials: int = 12, seed: int = 0, scramble: set[str]
         "splits": {"seen_test_fraction": 0.1, "unseen_test_objects": UNSEEN},
         "swing": {"width_range_mm": [5.0, 9.7]},
     }
-    write_json(root / "manifest.json", {"schema_version": 1, "recipe": recipe})
+    write_json(root / "manifest.json", {"schema_version": SCHEMA_VERSION, "recipe": recipe})
     return root
 
 

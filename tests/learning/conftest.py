@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from swingctl.dataset import write_json, write_shard
+from swingctl.dataset import SCHEMA_VERSION, write_json, write_shard
 
 FRICTIONS = ("foam", "tape", "plastic")
 TINY_TRAIN = {
@@ -88,6 +88,7 @@ def make_dataset(
                     "final_angle_deg": float(angle),
                     "outcome": "ok",
                     "grasp_offset_mm": 0.0,
+                    "contact_mu": spec["mu"],
                     "steps": 100,
                     "tilt": tilt,
                     "shake": shake.astype(np.float32),
@@ -111,7 +112,7 @@ def make_dataset(
         "swing": {"width_range_mm": [10, 40]},
         "train": {**TINY_TRAIN, **(train or {})},
     }
-    write_json(root / "manifest.json", {"schema_version": 1, "recipe": recipe})
+    write_json(root / "manifest.json", {"schema_version": SCHEMA_VERSION, "recipe": recipe})
     return root
 
 
