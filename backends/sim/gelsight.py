@@ -95,13 +95,20 @@ class MarkerModel:
         wide, so the patch moves smoothly with the grasp offset and the in-hand angle."""
         dx = self.cells[:, 0] - loads.handle_centre[:, :1]  # (F, N)
         dz = self.cells[:, 1] - loads.handle_centre[:, 1:]
-        w = np.ones_like(dx)
-        # per handle axis k (width, length): the cell's distance from the centre along it
+        w = None
+        # per handle axis k (width, length): clip((half - |distance along k|) / pitch + 0.5),
+        # in place: this runs on every 5 ms sample of a reading trajectory
         pitches = (self.pitch_x, self.pitch_z)
         for k, (half, pitch) in enumerate(zip(loads.handle_half, pitches, strict=True)):
             axis = loads.handle_axes[:, k]
-            local = np.abs(dx * axis[:, :1] + dz * axis[:, 1:])
-            w *= np.clip((half - local) / pitch + 0.5, 0.0, 1.0)
+            t = dx * axis[:, :1]
+            t += dz * axis[:, 1:]
+            np.abs(t, out=t)
+            np.subtract(half, t, out=t)
+            t /= pitch
+            t += 0.5
+            np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)
+            w = t if w is None else np.multiply(w, t, out=w)
         return w
 
     def cell_loads(self, loads: Loads) -> np.ndarray:
@@ -117,12 +124,18 @@ class MarkerModel:
         arm = loads.handle_centre - centroid
         shear = loads.tangential
         torque = loads.torsion + arm[:, 0] * shear[:, 1] - arm[:, 1] * shear[:, 0]
-        polar = np.maximum((w * (rel_x * rel_x + rel_z * rel_z)).sum(-1), 1e-12)
+        r2 = rel_x * rel_x
+        r2 += rel_z * rel_z
+        r2 *= w
+        polar = np.maximum(r2.sum(-1), 1e-12)
         spin = w * (torque / polar)[:, None]  # the torsional shear per unit lever arm
         out = np.empty((len(w), 3 * n))
-        out[:, 0 : 2 * n : 2] = share * shear[:, :1] - spin * rel_z
-        out[:, 1 : 2 * n : 2] = share * shear[:, 1:] + spin * rel_x
-        out[:, 2 * n :] = share * loads.normal[:, None]
+        shear_x, shear_z = out[:, 0 : 2 * n : 2], out[:, 1 : 2 * n : 2]
+        np.multiply(share, shear[:, :1], out=shear_x)
+        shear_x -= np.multiply(spin, rel_z, out=rel_z)
+        np.multiply(share, shear[:, 1:], out=shear_z)
+        shear_z += np.multiply(spin, rel_x, out=rel_x)
+        np.multiply(share, loads.normal[:, None], out=out[:, 2 * n :])
         return out
 
     def _field(self, cell_loads: np.ndarray) -> np.ndarray:
@@ -167,7 +180,7 @@ class MarkerModel:
         self.state, self.time = lagged[-1].copy(), float(times[-1])
         u = self._field(lagged[:-1])
         out = np.stack([u[..., 0] / self.pitch_x, -u[..., 1] / self.pitch_z], axis=-1)
-        mag = np.linalg.norm(out, axis=-1, keepdims=True)
+        mag = np.sqrt(out[..., :1] * out[..., :1] + out[..., 1:] * out[..., 1:])  # = norm
         gain = s.saturation * np.tanh(mag / s.saturation) / np.maximum(mag, 1e-12)
         seen = out * gain + rng.normal(0.0, s.noise, out.shape)
         return seen.astype(np.float32)
