@@ -45,7 +45,7 @@ def main() -> None:
     data = data.subset(~np.isin(data["object_id"], recipe["splits"]["unseen_test_objects"]))
     data.manifest = {**data.manifest, "recipe": _held_out(recipe)}
     settings = settings_for(data).model_copy(update=json.loads(args.set))
-    split = make_split(data, "unseen", settings.val_fraction)
+    split = make_split(data, "unseen", settings.val_objects_fraction)
     arrays, objects = to_arrays(data), data["object_id"]
     test, truth = arrays.take(split.test), arrays.angle_deg[split.test]
     floor, _ = metrics.noise_floor(objects, arrays.width_mm, arrays.angle_deg, split.test)
@@ -60,7 +60,8 @@ def main() -> None:
             preds.append(predict_angles(run.model, run.stats, test))
             print(
                 f"  {variant:9s} seed {seed}: {metrics.mae(preds[-1], truth):6.2f} deg"
-                f" (best epoch {run.best_epoch}, {time.perf_counter() - t0:.0f} s)",
+                f" (best epoch {run.best_epoch}, val loss {run.best_val_loss:.3f},"
+                f" {time.perf_counter() - t0:.0f} s)",
                 flush=True,
             )
         mean = np.mean(preds, axis=0)

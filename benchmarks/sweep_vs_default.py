@@ -54,7 +54,7 @@ epochs = {epochs}
 
 def unseen_mae(dataset: Path, settings: TrainSettings, variant: str) -> tuple[float, dict]:
     data = load_dataset(dataset)
-    split = make_split(data, "unseen", settings.val_fraction)
+    split = make_split(data, "unseen", settings.val_objects_fraction)
     a = to_arrays(data)
     t = time.perf_counter()
     result = fit(variant, a.take(split.train), a.take(split.val), settings)

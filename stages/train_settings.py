@@ -26,7 +26,15 @@ class TrainSettings(BaseModel):
     batch_size: int = Field(64, ge=1)
     patience: int = Field(15, ge=1, description="epochs without a better val loss before stopping")
     lr_patience: int = Field(3, ge=1, description="epochs on a plateau before halving the lr")
-    val_fraction: float = Field(0.1, gt=0, lt=1)
+    val_fraction: float = Field(0.1, gt=0, lt=1, description="seen: of every object's trials")
+    # The unseen split validates on whole training objects, and a few of them make a poor
+    # judge: on six training objects held out as the unseen split holds out its test objects
+    # (benchmarks/dev_split.py, no test trial used), with 10 % (2 validation objects) every
+    # `combined` seed stopped at epochs 2-6 and erred 24-31° on the held-out objects; with 25 %
+    # two of three seeds trained to epochs 54-59 and erred 12.1-12.5° (pp: 10.0-11.4°).
+    val_objects_fraction: float = Field(
+        0.25, gt=0, lt=1, description="unseen (and sweep folds): of the training objects"
+    )
     loss: Literal["huber", "mse", "l1"] = "huber"
     huber_beta: float = Field(0.1, gt=0, description="on the standardised angle")
     conv_channels: tuple[int, int, int] = (8, 16, 32)
@@ -39,6 +47,10 @@ class TrainSettings(BaseModel):
     head_epochs: int = Field(300, ge=1)
     head_lr: float = Field(3e-3, gt=0)
     dropout: float = Field(0.1, ge=0, lt=1)
+
+    def val_fraction_for(self, split: str) -> float:
+        """The validation share of `split`: trials per object (seen) or whole objects."""
+        return self.val_fraction if split == "seen" else self.val_objects_fraction
 
     def dims(self) -> Dims:
         from stages.models import Dims  # torch: only once a model is built

@@ -234,7 +234,7 @@ def train_all(
     overall = progress.add_task("train all", total=len(todo) * len(splits)) if progress else None
     summaries = []
     for split_name in splits:
-        split = make_split(data, split_name, settings.val_fraction)
+        split = make_split(data, split_name, settings.val_fraction_for(split_name))
         for variant in todo:
             run_dir = Path(runs_dir) / f"{variant}-{split_name}"
             summary = _cached(run_dir, data, variant, split_name, settings) if reuse else None
@@ -276,7 +276,7 @@ def train_ensemble(
     """
     data = load_dataset(dataset_dir)
     base = settings or settings_for(data)
-    sp = make_split(data, split, base.val_fraction)
+    sp = make_split(data, split, base.val_fraction_for(split))
     out = []
     for seed in seeds:
         s = base.model_copy(update={"seed": int(seed)})
@@ -388,7 +388,7 @@ def _evaluate_split(
     seed = int(data.manifest.get("recipe", {}).get("seed", 0))
     lo, hi = arrays.props.min(0), arrays.props.max(0)  # the paper's 0-1 scale: whole dataset
     any_settings = TrainSettings(**next(iter(runs.values()))[1]["settings"])
-    split = make_split(data, split_name, any_settings.val_fraction)
+    split = make_split(data, split_name, any_settings.val_fraction_for(split_name))
     # The disentangle heads learn from all training trials: they have no early stopping.
     train = arrays.take(np.union1d(split.train, split.val))
     test = arrays.take(split.test)

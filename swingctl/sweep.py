@@ -474,7 +474,7 @@ def run(req: SweepRequest, hooks: Hooks | None = None) -> dict[str, Any]:
     storage = open_storage(url, heartbeat)
     data = load_dataset(_dataset_path(req, recipe))
     exclude = excluded_objects(data, list(recipe.splits.unseen_test_objects))
-    cv = CrossValidation(data, exclude, s.folds, recipe.train.val_fraction, recipe.seed)
+    cv = CrossValidation(data, exclude, s.folds, recipe.train.val_objects_fraction, recipe.seed)
     identity = json.loads(
         space_signature(
             dists,

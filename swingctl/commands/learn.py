@@ -76,7 +76,7 @@ def train_command(
         base = recipes.load(recipe).train if recipe is not None else None
         data = learning.load_dataset(dataset)
         settings = learning.settings_for(data, seed=seed, epochs=epochs, base=base)
-        sp = make_split(data, split, settings.val_fraction)
+        sp = make_split(data, split, settings.val_fraction_for(split))
         path = None if no_record else recording or Path(f"recordings/train-{variant}-{split}.rrd")
         pcon, tcon = _consoles(as_json)
         with learning.recorder(data, settings, path) as rec, _progress(pcon) as progress:
