@@ -65,6 +65,7 @@ class Results:
     table2: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     split_sizes: dict[str, dict[str, int]] = field(default_factory=dict)
     diagnostics: dict[str, float] = field(default_factory=dict)  # what explains a finding
+    seed_mae: dict[str, float] = field(default_factory=dict)  # combined unseen, by train seed
     notes: list[str] = field(default_factory=list)
 
 
@@ -255,6 +256,13 @@ def markdown(r: Results, figure: str | None) -> str:
         "(an oracle that knows each object's mean response); the paper reports none.",
         "",
     ]
+    if r.seed_mae:
+        each = ", ".join(f"seed {k} {v:.1f}" for k, v in r.seed_mae.items())
+        lines += [
+            f"combined, unseen, by training seed (the ensemble's runs): {each}; mean "
+            f"{np.mean(list(r.seed_mae.values())):.1f}. Table I shows the recipe's seed.",
+            "",
+        ]
     lines += [
         "## Table II: disentanglement (friction accuracy; 0-1 normalised error)",
         "",

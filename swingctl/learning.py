@@ -41,6 +41,7 @@ from swingctl.splits import SPLITS, Split, make_split
 
 EpochCallback = Callable[[int, float, float], None]
 EMBEDDING_VARIANTS = ("tilt", "shake", "combined")  # what Table II disentangles
+ENSEMBLE_DIR = "combined-unseen-ensemble"  # RUNS/<this>/seed-<k>: K training seeds
 
 
 # --- data -----------------------------------------------------------------------------------
@@ -365,6 +366,9 @@ def evaluate(
         tick()
     if figure is None:
         res.notes.append("Fig. 6 needs a combined run on the unseen split; none was found.")
+    members = Path(runs_dir) / ENSEMBLE_DIR
+    if "unseen" in splits and members.is_dir():
+        res.seed_mae = _seed_errors(data, members)
     res.notes.append(
         "random: uniform over the training angle range (Table I) or over each "
         "property's range and the friction classes (Table II), seeded by the recipe."
@@ -448,6 +452,26 @@ def _evaluate_split(
             for i in range(len(test))
         ]
     return rows, figure
+
+
+def _seed_errors(data: Dataset, members: Path) -> dict[str, float]:
+    """Unseen test MAE of every training seed of the ensemble: how much Table I's one seed
+    could have read otherwise."""
+    arrays = to_arrays(data)
+    frames = int(data.shake.shape[1])
+    runs = checkpoint.load_ensemble(
+        members, variant="combined", split="unseen", shake_frames=frames
+    )
+    if runs[0][1]["dataset"].get("fingerprint") != checkpoint.dataset_fingerprint(data):
+        raise UserError(f"{members} was trained on another dataset; retrain it on this one")
+    settings = TrainSettings(**runs[0][1]["settings"])
+    test = arrays.take(make_split(data, "unseen", settings.val_fraction_for("unseen")).test)
+    return {
+        str(config["settings"]["seed"]): metrics.mae(
+            predict_angles(model, Stats.from_dict(config["stats"]), test), test.angle_deg
+        )
+        for model, config in runs
+    }
 
 
 def _disentangle(

@@ -27,10 +27,10 @@ from swingctl.deploy import (
     swing_up,
 )
 from swingctl.errors import UserError
+from swingctl.learning import ENSEMBLE_DIR
 from swingctl.recipe import Recipe
 from swingctl.recording import Recorder
 
-ENSEMBLE_DIR = "combined-unseen-ensemble"
 RATIO_CHECK = "combined <= 1.3x its Table I unseen error"
 
 

@@ -34,6 +34,11 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
     ):
         assert (out / "report" / name).is_file(), name
     assert len(list((out / "runs" / "combined-unseen-ensemble").iterdir())) == 2
+    # every ensemble seed's own unseen error; seed 0 is the recipe's, Table I's run
+    by_seed = json.loads((out / "report" / "report.json").read_text())["seed_mae"]
+    assert set(by_seed) == {"0", "1"}
+    assert by_seed["0"] == result["table1"]["unseen"]["combined"] != by_seed["1"]
+    assert "by training seed" in (out / "report" / "report.md").read_text()
     assert (out / "recordings" / "collect.rrd").is_file()
     again = run_cli(
         ["reproduce", recipe, "--out", out, "--swing-trials", "1", "--json", "--no-record"],
