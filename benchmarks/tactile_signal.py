@@ -15,30 +15,13 @@ import argparse
 
 import numpy as np
 
+from stages.evaluate import field_moments, leave_one_object_out, tilt_moments
 from swingctl.dataset import load
-
-
-def moments(fields: np.ndarray) -> np.ndarray:
-    """(N, H, W, 2) -> (N, 3): mean right, mean down, torsion (counter-clockwise on the image)."""
-    rows, cols = np.mgrid[0 : fields.shape[1], 0 : fields.shape[2]]
-    r, c = rows - rows.mean(), cols - cols.mean()
-    ux, uy = fields[..., 0], fields[..., 1]
-    return np.stack([ux.mean((1, 2)), uy.mean((1, 2)), (c * uy - r * ux).mean((1, 2))], -1)
 
 
 def variance_ratio(x: np.ndarray, objects: np.ndarray) -> float:
     groups = [x[objects == o] for o in np.unique(objects)]
     return float(np.var([g.mean() for g in groups]) / np.mean([g.var() for g in groups]))
-
-
-def leave_one_object_out(x: np.ndarray, y: np.ndarray, objects: np.ndarray) -> float:
-    errors = []
-    for o in np.unique(objects):
-        test = objects == o
-        design = np.c_[x, np.ones(len(x))]
-        coef, *_ = np.linalg.lstsq(design[~test], y[~test], rcond=None)
-        errors.append(np.abs(design[test] @ coef - y[test]))
-    return float(np.concatenate(errors).mean() / np.ptp(y))
 
 
 def main() -> None:
@@ -48,8 +31,7 @@ def main() -> None:
     data = load(args.dataset, only_ok=True)
     tilt = data.tilt.astype(np.float64)
     objects = data["object_id"]
-    upright = moments(tilt[:, 0])
-    referenced = np.concatenate([moments(tilt[:, k] - tilt[:, 0]) for k in (1, 2)], axis=1)
+    upright, referenced = field_moments(tilt[:, 0]), tilt_moments(tilt)
     print(f"{len(data)} trials, {len(np.unique(objects))} objects")
     print("between/within-object variance of the field moments")
     names = [f"{a:>3s} {b}" for a in ("0", "20", "45") for b in ("right", "down", "torsion")]

@@ -153,6 +153,33 @@ def com_slopes(
     return out
 
 
+def field_moments(fields: np.ndarray) -> np.ndarray:
+    """(N, H, W, 2) -> (N, 3): mean right, mean down, torsion (counter-clockwise on the image)."""
+    rows, cols = np.mgrid[0 : fields.shape[1], 0 : fields.shape[2]]
+    r, c = rows - rows.mean(), cols - cols.mean()
+    ux, uy = fields[..., 0], fields[..., 1]
+    return np.stack([ux.mean((1, 2)), uy.mean((1, 2)), (c * uy - r * ux).mean((1, 2))], -1)
+
+
+def tilt_moments(tilt: np.ndarray) -> np.ndarray:
+    """(N, 3, H, W, 2) -> (N, 6): the moments of the 20 and 45 degree fields minus the upright
+    one, what the tilt encoder reads, reduced to what a linear read needs."""
+    tilt = np.asarray(tilt, np.float64)
+    return np.concatenate([field_moments(tilt[:, k] - tilt[:, 0]) for k in (1, 2)], axis=1)
+
+
+def leave_one_object_out(x: np.ndarray, y: np.ndarray, object_ids: np.ndarray) -> float:
+    """Mean |error| of a linear fit of `y` on `x`, each object predicted from all the others,
+    as a share of y's range (the 0-1 scale of Table II)."""
+    design = np.c_[np.asarray(x, np.float64).reshape(len(y), -1), np.ones(len(y))]
+    errors = []
+    for obj in set(object_ids.tolist()):
+        test = object_ids == obj
+        coef, *_ = np.linalg.lstsq(design[~test], y[~test], rcond=None)
+        errors.append(np.abs(design[test] @ coef - y[test]))
+    return float(np.concatenate(errors).mean() / np.ptp(y))
+
+
 def pca(x: np.ndarray, k: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Project rows of `x` on their first `k` principal axes: (scores (N, k), explained ratio)."""
     x = np.asarray(x, np.float64)

@@ -131,11 +131,19 @@ def _why_tilt(r: Results) -> str:
             f" (on the training objects, deg of final angle per 10 mm of centre of mass at a "
             f"fixed width: {per})"
         )
+    shows = ""
+    lin = [r.diagnostics.get(f"tilt_linear_{p}") for p in ("mass_kg", "com_m")]
+    if None not in lin:
+        shows = (
+            f" (a linear fit of the referenced fields' mean shear and torsion, each training "
+            f"object left out in turn, gives mass to {lin[0]:.3f} and centre of mass to "
+            f"{lin[1]:.3f} of their ranges)"
+        )
     return (
         f"the tilt model, trained for the final angle, learns little of it (unseen {tilt:.1f} "
         f"vs none {none:.1f} deg): in this sim the angle's dependence on mass and centre of "
         f"mass goes through the handle friction{measured}, which tilting cannot see, so the "
-        "frozen embedding keeps little of the mass it shows"
+        f"frozen embedding keeps little of the mass and centre of mass the fields show{shows}"
     )
 
 

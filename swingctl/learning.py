@@ -413,6 +413,11 @@ def _evaluate_split(
             data["final_angle_deg"][known],
         )
         res.diagnostics.update({f"com_slope_{k}": v for k, v in slopes.items()})
+        moments = metrics.tilt_moments(data.tilt[known])
+        for prop in ("mass_kg", "com_m"):
+            res.diagnostics[f"tilt_linear_{prop}"] = metrics.leave_one_object_out(
+                moments, data[prop][known], data["object_id"][known]
+            )
     t1, t2 = res.table1.setdefault(split_name, {}), res.table2.setdefault(split_name, {})
     objects = data["object_id"][split.test]
     preds = {

@@ -154,3 +154,32 @@ def test_com_slopes_recover_each_materials_own_effect() -> None:
     )
     why = _why_tilt(r)
     assert "foam +3.0" in why and "tape -12.0" in why
+    r.diagnostics.update(tilt_linear_mass_kg=0.111, tilt_linear_com_m=0.08)
+    assert "mass to 0.111 and centre of mass to 0.080" in _why_tilt(r)
+
+
+def test_tilt_moments_read_shear_and_torsion_off_the_referenced_fields() -> None:
+    rows, cols = np.mgrid[0:12, 0:14].astype(np.float64)
+    r, c = rows - rows.mean(), cols - cols.mean()
+    spin = np.stack([-r, c], -1)  # counter-clockwise on the image, torsion mean(r^2 + c^2)
+    tilt = np.zeros((1, 3, 12, 14, 2))
+    tilt[0, 0] = 0.5  # the upright field is taken off both
+    tilt[0, 1] = 0.5 + np.array([0.2, -0.1])
+    tilt[0, 2] = 0.5 + 0.01 * spin
+    got = m.tilt_moments(tilt)[0]
+    assert got[:3] == pytest.approx([0.2, -0.1, 0.0], abs=1e-12)
+    assert got[3:] == pytest.approx([0.0, 0.0, 0.01 * (r**2 + c**2).mean()], abs=1e-12)
+
+
+def test_leave_one_object_out_scores_each_object_by_a_fit_on_the_others() -> None:
+    x = np.array([0.0, 1.0, 2.0, 3.0])
+    ids = np.array(["a", "b", "c", "d"])
+    assert m.leave_one_object_out(x, 2 * x + 1, ids) == pytest.approx(0.0, abs=1e-12)
+    # leaving d out fits y = 0 and misses d by 3; the other fits are done by hand with polyfit
+    y = np.array([0.0, 0.0, 0.0, 3.0])
+    by_hand = []
+    for k in range(4):
+        keep = np.arange(4) != k
+        slope, icept = np.polyfit(x[keep], y[keep], 1)
+        by_hand.append(abs(slope * x[k] + icept - y[k]))
+    assert m.leave_one_object_out(x, y, ids) == pytest.approx(np.mean(by_hand) / 3.0)
