@@ -19,7 +19,7 @@ import threadpoolctl
 
 from backends.sim.backend import PHYSICS_VERSION
 from swingctl import __version__, dataset
-from swingctl.backend_factory import make_backend
+from swingctl.backend_factory import hardware_plan, make_backend
 from swingctl.errors import UserError
 from swingctl.pipeline import TrialResult, TrialSpec, chunks, plan, run_trial
 from swingctl.recipe import Recipe, from_dict
@@ -97,6 +97,13 @@ def _physics(req: CollectRequest) -> int | None:
 
 def check_output(req: CollectRequest) -> set[int]:
     """Refuse an output folder that holds something else; return the chunks already done."""
+    if req.backend == "hardware" and req.workers > 1:
+        raise UserError(
+            f"--workers {req.workers}: the hardware backend drives one robot; collect on it "
+            "with one worker"
+        )
+    if req.backend == "hardware":
+        hardware_plan(req.recipe)  # a trial that would exceed a limit never starts
     out = req.out
     if out.exists() and not out.is_dir():
         raise UserError(f"{out}: exists and is not a folder")
@@ -173,6 +180,14 @@ def _results(
         yield from pool.imap_unordered(_run_chunk, jobs)
 
 
+def _chunks(req: CollectRequest, trials: list[TrialSpec]) -> list[tuple[int, list[TrialSpec]]]:
+    """The sim's chunks of up to CHUNK_TRIALS; on the robot one trial per shard (chunk id =
+    trial id), so Ctrl-C keeps every finished trial of hours of robot time."""
+    if req.backend == "hardware":
+        return [(t.trial_id, [t]) for t in trials]
+    return chunks(trials, req.recipe.trials_per_object)
+
+
 def collect(
     req: CollectRequest,
     recorder: Recorder,
@@ -181,7 +196,7 @@ def collect(
     """Run every missing chunk, write its shard, log its trials; finish the manifest."""
     trials = selected_trials(req.recipe, req.objects)
     done = check_output(req)
-    jobs = [(c, ts) for c, ts in chunks(trials, req.recipe.trials_per_object) if c not in done]
+    jobs = [(c, ts) for c, ts in _chunks(req, trials) if c not in done]
     skipped = len(trials) - sum(len(ts) for _, ts in jobs)
     req.out.mkdir(parents=True, exist_ok=True)
     dataset.write_json(req.out / dataset.MANIFEST, _manifest(req, trials, "incomplete"))

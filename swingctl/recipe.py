@@ -15,6 +15,7 @@ from typing import Any, Literal
 from pydantic import Field, ValidationError, model_validator
 
 from backends.base import ObjectSpec
+from backends.hardware.config import HardwareConfig
 from backends.sim.objects import MATERIALS, make_object, object_id
 from stages.deploy import DeploySettings
 from stages.grasp import GraspSettings
@@ -66,18 +67,6 @@ class SimSettings(Settings):
     render_frames: bool = False
 
 
-class HardwareSettings(Settings):
-    """The real rig (`--backend hardware`); see backends/hardware/README.md."""
-
-    port: str = "/dev/ttyUSB0"
-    baudrate: int = 1_000_000
-    latency_ms: float | None = None
-    calibration: str | None = Field(None, description="the robot's calibration JSON")
-    camera: str | None = Field(None, description="GelSight: device index/path or a video file")
-    grid: tuple[int, int] = (8, 10)
-    angle_camera: str | None = Field(None, description="the camera that sees the ArUco tags")
-
-
 COLLECTION_FIELDS = {
     "seed",
     "backend",
@@ -99,7 +88,8 @@ class Recipe(Settings):
     objects: ObjectSet
     splits: Splits = Field(default_factory=Splits)
     sim: SimSettings = Field(default_factory=SimSettings)
-    hardware: HardwareSettings = Field(default_factory=HardwareSettings)
+    # the real rig (`--backend hardware`): one definition, backends/hardware/config.py
+    hardware: HardwareConfig = Field(default_factory=HardwareConfig)
     grasp: GraspSettings = Field(default_factory=GraspSettings)
     tilt: TiltSettings = Field(default_factory=TiltSettings)
     shake: ShakeSettings = Field(default_factory=ShakeSettings)
@@ -141,7 +131,7 @@ def _describe(err: ValidationError, source: str) -> str:
     e = err.errors()[0]
     where = ".".join(str(p) for p in e["loc"]) or "recipe"
     msg = e["msg"].removeprefix("Value error, ")
-    if e["type"] == "extra_forbidden":
+    if e["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
         msg = "unknown field"
     more = f" (and {len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
     return f"{source}: {where}: {msg}{more}"
@@ -162,4 +152,26 @@ def load(path: Path | str) -> Recipe:
         data = tomllib.loads(path.read_text())
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise UserError(f"{path}: not a valid TOML recipe ({exc})") from None
-    return from_dict(data, str(path))
+    return from_dict(resolve_paths(data, path.parent), str(path))
+
+
+HARDWARE_PATHS = ("calibration", "camera", "angle_camera")
+
+
+def _is_file_path(value: object) -> bool:
+    """A relative file name, not a device index ("0"), a device ("/dev/video2") or a URL."""
+    if not isinstance(value, str) or not value or value.isdigit() or "://" in value:
+        return False
+    return not Path(value).is_absolute()
+
+
+def resolve_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """Relative file paths in the [hardware] table, against the recipe's own folder."""
+    hw = data.get("hardware")
+    if not isinstance(hw, dict):
+        return data
+    fixed = {
+        k: str((folder / v).resolve()) if k in HARDWARE_PATHS and _is_file_path(v) else v
+        for k, v in hw.items()
+    }
+    return {**data, "hardware": fixed}

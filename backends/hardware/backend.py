@@ -19,7 +19,7 @@ import math
 import time
 import weakref
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,10 +28,11 @@ from backends.hardware import control_table as ct
 from backends.hardware.angle import ArucoAngleSensor
 from backends.hardware.bus import DynamixelBus
 from backends.hardware.calibration import ARM_JOINTS, GRIPPER, JOINT_IDS, Calibration
+from backends.hardware.config import HardwareConfig
 from backends.hardware.executor import Execution, TimingStats, run_plan
-from backends.hardware.gelsight import CameraError, GelSight, open_capture
+from backends.hardware.gelsight import CameraError, GelSight, open_capture, require_frames
 from backends.hardware.kinematics import ArmGeometry
-from backends.hardware.motion import HomePose, JointPlan, LimitError, check_gripper, plan
+from backends.hardware.motion import JointPlan, LimitError, check_gripper, plan
 
 log = logging.getLogger(__name__)
 
@@ -43,32 +44,6 @@ SLEEP_POSE = {
     "wrist_angle": 0.80,
     "wrist_rotate": 0.0,
 }
-
-
-@dataclass(frozen=True)
-class HardwareConfig:
-    port: str = "/dev/ttyUSB0"
-    baudrate: int = 1_000_000
-    latency_ms: float | None = None  # None: read the adapter's, else the SDK's 16 ms
-    retries: int = 3
-    calibration: str | None = None  # path of the robot's calibration JSON; None: defaults
-    camera: str | None = None  # GelSight: device index/path or a video file (replay)
-    grid: tuple[int, int] = (8, 10)  # the sensor's marker rows x cols
-    dot_diameter_px: float = 11.0
-    angle_camera: str | None = None  # the camera that sees the ArUco tags
-    object_tag: int = 1
-    gripper_tag: int | None = 0
-    angle_sign: int = 1
-    home: HomePose = field(default_factory=HomePose)
-    swing_sign: int = 1
-    control_rate_hz: float = 100.0  # for the backend's own moves (home, grasp, release)
-    move_speed_rad_s: float = 0.8
-    max_joint_speed_rad_s: float = 4.5  # XM430-W350: 4.8 rad/s no-load
-    settle_s: float = 0.3  # after a grasp, before the object is taken to hang at rest
-    prepare_timeout_s: float = 30.0  # waiting for the recycle box to present the object
-    max_following_error_rad: float = 0.5
-    grasp_margin_m: float = 0.002  # closed this near to fully closed: nothing is held
-    sleep_on_close: bool = True
 
 
 @dataclass
@@ -113,16 +88,22 @@ class HardwareBackend:
         self._angle_frames = angle_frames
         self._angle_capture = None
         try:
-            self.bus.open()
-            self.bus.require_all()
-            self._configure()
+            # the cameras first: one that gives no frames is refused before a servo is powered
             if self.gelsight is None and config.camera is not None:
                 self.gelsight = GelSight(
                     config.camera, *config.grid, dot_diameter_px=config.dot_diameter_px
                 )
             if self._angle_frames is None and config.angle_camera is not None:
-                self._angle_capture, _ = open_capture(config.angle_camera)
+                self._angle_capture, live = open_capture(config.angle_camera)
+                require_frames(self._angle_capture, config.angle_camera, live)
                 self._angle_frames = self._read_angle_frame
+        except BaseException:
+            self._close_cameras()
+            raise
+        try:
+            self.bus.open()
+            self.bus.require_all()
+            self._configure()
             if self.angle_sensor is None and self._angle_frames is not None:
                 self.angle_sensor = ArucoAngleSensor(
                     config.object_tag, config.gripper_tag, config.angle_sign
@@ -130,6 +111,7 @@ class HardwareBackend:
             self._healthy = True
         except BaseException:
             self._shutdown(sleep=False)
+            self._close_cameras()
             raise
         atexit.register(_weak_close, weakref.ref(self))
 
@@ -187,6 +169,9 @@ class HardwareBackend:
         failed = self._shutdown(sleep=self._healthy and self.config.sleep_on_close)
         if failed:
             log.error("torque could not be disabled on IDs %s", failed)
+        self._close_cameras()
+
+    def _close_cameras(self) -> None:
         if self.gelsight is not None:
             self.gelsight.close()
         if self._angle_capture is not None:

@@ -39,6 +39,17 @@ def open_capture(source: str | int) -> tuple[cv2.VideoCapture, bool]:
     return cap, live
 
 
+def require_frames(capture: cv2.VideoCapture, source: str | int, live: bool) -> None:
+    """Refuse a camera that opens but gives no frame (before the robot moves); a video file
+    is rewound, so its first frame is still the first that is read."""
+    ok, frame = capture.read()
+    if not ok or frame is None:
+        capture.release()
+        raise CameraError(f"{'camera' if live else 'video'} {source} gives no frames")
+    if not live:
+        capture.set(cv2.CAP_PROP_POS_FRAMES, 0)
+
+
 class GelSight:
     """A tactile camera that yields marker displacement fields."""
 
@@ -52,6 +63,7 @@ class GelSight:
     ) -> None:
         self.source = source
         self.capture, live = open_capture(source)
+        require_frames(self.capture, source, live)
         self.tracker = MarkerTracker(rows, cols, dot_diameter_px=dot_diameter_px)
         self.threaded = live if threaded is None else threaded
         self._lock = threading.Lock()

@@ -21,24 +21,14 @@ import numpy as np
 
 from backends.base import BackendError, Trajectory
 from backends.hardware.calibration import ARM_JOINTS, JOINT_IDS, Calibration
+from backends.hardware.config import HomePose
 from backends.hardware.kinematics import ArmGeometry, ReachError
+
+__all__ = ["HomePose", "JointPlan", "LimitError", "check_gripper", "check_joint_limits", "plan"]
 
 
 class LimitError(BackendError):
     """A command outside the joint, gripper or speed limits; refused before it is sent."""
-
-
-@dataclass(frozen=True)
-class HomePose:
-    """Where the wrist trajectory's zero is: grasp point and pitch in the arm's plane."""
-
-    # chosen for range: here the wrist can pitch the gripper from -30 to +60 deg over
-    # +-5 cm of wrist_z before wrist_angle meets its -100 deg limit
-    x_m: float = 0.36
-    z_m: float = 0.18
-    pitch_rad: float = 0.0
-    waist_rad: float = 0.0
-    wrist_rotate_rad: float = 0.0
 
 
 @dataclass(frozen=True)

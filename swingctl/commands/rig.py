@@ -19,6 +19,10 @@ from swingctl.commands.options import (
 )
 from swingctl.errors import UserError
 
+BackendOpt = typer.Option("--backend", help="sim or hardware (default: the recipe's backend)")
+DryRunOpt = typer.Option(
+    "--dry-run", help="hardware: plan every motion and check every limit; move nothing"
+)
 STAGES = ("grasp", "tilt", "shake", "swing", "reset", "scene")
 
 
@@ -58,7 +62,8 @@ def collect_command(
     trials_per_object: Annotated[int | None, typer.Option(help="Override the recipe")] = None,
     seed: Annotated[int | None, typer.Option(help="Override the recipe's seed")] = None,
     resume: Annotated[bool, typer.Option(help="Continue the dataset in --out")] = False,
-    backend: Annotated[str, typer.Option(help="sim or hardware")] = "sim",
+    backend: Annotated[str | None, BackendOpt] = None,
+    dry_run: Annotated[bool, DryRunOpt] = False,
     recording: RecordingOpt = None,
     no_record: NoRecordOpt = False,
     connect: ConnectOpt = None,
@@ -66,9 +71,11 @@ def collect_command(
     json: JsonOpt = False,
 ) -> None:
     """Run grasp, tilt, shake, swing (random width) and reset for every trial of RECIPE."""
+    from swingctl.backend_factory import backend_name
     from swingctl.collect import CollectRequest, check_output, collect, selected_trials
 
     r = load_recipe(recipe, seed=seed, trials_per_object=trials_per_object)
+    backend = backend_name(r, backend)
     req = CollectRequest(
         recipe=r,
         out=out,
@@ -79,6 +86,8 @@ def collect_command(
     )
     trials = selected_trials(r, req.objects)  # validates --objects before anything runs
     check_output(req)  # refuses a folder holding something else before anything runs
+    if dry_run:
+        return show_plan(r, backend, None, json)
     rec = open_recorder(
         "collect",
         r.name,
@@ -106,6 +115,16 @@ def collect_command(
     console.out.print(console.summary_table(f"collect {r.name}", rows))
 
 
+def show_plan(r, backend: str, stage: str | None, as_json: bool) -> None:
+    """--dry-run: the trial's motions on the rig, planned and checked, nothing moved."""
+    if backend != "hardware":
+        raise UserError("--dry-run plans the real rig's motions; it needs --backend hardware")
+    from swingctl.backend_factory import hardware_plan
+    from swingctl.commands.hw import print_plan
+
+    print_plan(hardware_plan(r, stage), r.name, as_json)
+
+
 def _stage_result(name: str, res) -> dict:
     if name == "grasp":
         return {"in_hand": res.in_hand, "width_mm": float(res.measured.gripper_width[-1] * 1000)}
@@ -126,7 +145,8 @@ def stage_command(
     seed: Annotated[int, typer.Option(help="Trial seed")] = 0,
     width: Annotated[float | None, typer.Option(help="Swing width, mm")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="scene: MJCF file to write")] = None,
-    backend_name: Annotated[str, typer.Option("--backend", help="sim or hardware")] = "sim",
+    backend_given: Annotated[str | None, BackendOpt] = None,
+    dry_run: Annotated[bool, DryRunOpt] = False,
     recording: RecordingOpt = None,
     no_record: NoRecordOpt = False,
     connect: ConnectOpt = None,
@@ -135,11 +155,13 @@ def stage_command(
 ) -> None:
     """Run one stage alone on one object (after the grasp it needs), or write the scene."""
     from stages import grasp, reset, shake, swing, tilt
+    from swingctl.backend_factory import backend_name as resolve_backend
     from swingctl.backend_factory import make_backend
 
     if name not in STAGES:
         raise UserError(f"unknown stage {name!r} (one of: {', '.join(STAGES)})")
     r = load_recipe(recipe)
+    backend_name = resolve_backend(r, backend_given)
     spec = r.object(object_id)
     if name == "scene":
         return _write_scene(r, spec, out)
@@ -147,6 +169,8 @@ def stage_command(
     w = (lo + hi) / 2 if width is None else width
     if name == "swing" and not lo <= w <= hi:
         raise UserError(f"--width {w:g} mm is outside the recipe's range {lo:g}-{hi:g} mm")
+    if dry_run:
+        return show_plan(r, backend_name, name, json)
     rec = open_recorder(
         f"stage-{name}",
         f"{r.name}-{object_id}",

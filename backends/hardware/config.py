@@ -1,0 +1,60 @@
+"""The real rig's settings: the one definition, read from a recipe's `[hardware]` table.
+
+`HardwareConfig` is what `HardwareBackend` runs with and, as it stands, the schema of the
+recipe's `[hardware]` table (swingctl validates the table into it: an unknown key or a
+wrong type is a field-level error). Every field a lab sets is here, with its unit; the
+commented example is `recipes/hardware.toml`, the guide `docs/hardware.md`.
+
+This module imports only pydantic, so reading a recipe never loads OpenCV or the SDK.
+"""
+
+from __future__ import annotations
+
+from dataclasses import field
+from typing import Literal
+
+from pydantic import ConfigDict, Field
+from pydantic.dataclasses import dataclass
+
+_STRICT = ConfigDict(extra="forbid")
+
+
+@dataclass(frozen=True, config=_STRICT)
+class HomePose:
+    """Where the wrist trajectory's zero is: grasp point and pitch in the arm's plane."""
+
+    # chosen for range: here the wrist can pitch the gripper from -30 to +60 deg over
+    # +-5 cm of wrist_z before wrist_angle meets its -100 deg limit
+    x_m: float = 0.36
+    z_m: float = 0.18
+    pitch_rad: float = 0.0
+    waist_rad: float = 0.0
+    wrist_rotate_rad: float = 0.0
+
+
+@dataclass(frozen=True, config=_STRICT)
+class HardwareConfig:
+    """The ReactorX-150, its GelSight and its angle camera (recipe table `[hardware]`)."""
+
+    port: str = "/dev/ttyUSB0"  # the U2D2's serial device
+    baudrate: int = Field(1_000_000, gt=0)  # bps; the RX150 ships at 1 Mbps
+    latency_ms: float | None = Field(None, gt=0)  # None: read the adapter's, else the SDK's 16
+    retries: int = Field(3, ge=0)  # a failed bus transaction is retried this often
+    calibration: str | None = None  # path of the robot's calibration JSON; None: defaults
+    camera: str | int | None = None  # GelSight: device index/path or a video file (replay)
+    grid: tuple[int, int] = (8, 10)  # the sensor's marker rows x cols
+    dot_diameter_px: float = Field(11.0, gt=0)
+    angle_camera: str | int | None = None  # the camera that sees the ArUco tags
+    object_tag: int = Field(1, ge=0)  # ArUco id on the object's rack
+    gripper_tag: int | None = Field(0, ge=0)  # ArUco id on the fixed finger; None: none
+    angle_sign: Literal[1, -1] = 1  # -1: the camera sees a swing-up counter-clockwise
+    home: HomePose = field(default_factory=HomePose)
+    swing_sign: Literal[1, -1] = 1  # +1: a positive wrist angle pitches the gripper up
+    control_rate_hz: float = Field(100.0, gt=0)  # the backend's own moves (home, grasp)
+    move_speed_rad_s: float = Field(0.8, gt=0)  # the speed of those moves
+    max_joint_speed_rad_s: float = Field(4.5, gt=0)  # XM430-W350: 4.8 rad/s no-load
+    settle_s: float = Field(0.3, ge=0)  # after a grasp, before the object hangs at rest
+    prepare_timeout_s: float = Field(30.0, gt=0)  # waiting for the recycle box
+    max_following_error_rad: float = Field(0.5, gt=0)
+    grasp_margin_m: float = Field(0.002, ge=0)  # closed this near to fully closed: nothing held
+    sleep_on_close: bool = True  # fold the arm to its sleep pose before torque off
