@@ -33,14 +33,19 @@ def swing_command(
     variant: Annotated[str | None, typer.Option(help="Refuse a run of another variant")] = None,
     strategy: Annotated[str | None, typer.Option(help="closest (the paper) or confident")] = None,
     seed: Annotated[int, typer.Option(help="Trial seed")] = 0,
-    backend: Annotated[str, typer.Option(help="sim or hardware")] = "sim",
+    backend: Annotated[
+        str | None, typer.Option(help="sim or hardware (default: the recipe's backend)")
+    ] = None,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="hardware: plan every motion; move nothing")
+    ] = False,
     recording: RecordingOpt = None,
     no_record: NoRecordOpt = False,
     connect: ConnectOpt = None,
     json: JsonOpt = False,
 ) -> None:
     """Explore an object, choose the width whose predicted angle is closest to TARGET, swing."""
-    from swingctl.backend_factory import make_backend
+    from swingctl.backend_factory import backend_name, make_backend
     from swingctl.deploy import (
         check_target,
         load_predictor,
@@ -58,11 +63,16 @@ def swing_command(
         if object_id
         else r.object((r.splits.unseen_test_objects or [r.object_specs()[0].object_id])[0])
     )
+    backend = backend_name(r, backend)
     settings = r.deploy
     if strategy is not None:
         if strategy not in ("closest", "confident"):
             raise UserError(f"--strategy must be closest or confident, not {strategy!r}")
         settings = settings.model_copy(update={"strategy": strategy})
+    if dry_run:
+        from swingctl.commands.rig import show_plan
+
+        return show_plan(r, backend, None, json)
     rec = open_recorder(
         "swing",
         f"{r.name}-{obj.object_id}-{target:g}",
@@ -133,6 +143,7 @@ def eval_swing_command(
         recipe_name=r.name,
         recipe_text=recipe.read_text(),
         seed=r.seed,
+        backend=r.backend,  # hw_time on the robot
     )
     with rec, console.progress(not json) as bar:
         task = bar.add_task("swing-up (Table III)", total=total)
