@@ -11,6 +11,7 @@ import typer
 from backends.base import BackendError
 from swingctl import __version__
 from swingctl.commands import deploy, hw, learn, reproduce, rig, sweep, view
+from swingctl.commands import dataset as dataset_command
 from swingctl.console import error_line
 from swingctl.errors import UserError
 
@@ -44,6 +45,7 @@ deploy.register(app)
 reproduce.register(app)
 sweep.register(app)
 view.register(app)
+dataset_command.register(app)
 app.add_typer(hw.app, name="hw")
 
 

@@ -199,7 +199,7 @@ def collect(
     jobs = [(c, ts) for c, ts in _chunks(req, trials) if c not in done]
     skipped = len(trials) - sum(len(ts) for _, ts in jobs)
     req.out.mkdir(parents=True, exist_ok=True)
-    dataset.write_json(req.out / dataset.MANIFEST, _manifest(req, trials, "incomplete"))
+    dataset.write_manifest(req.out, _manifest(req, trials, "incomplete"))
     t0 = time.perf_counter()
     run = steps_run = 0
     for chunk, results in _results(req, jobs):
@@ -215,8 +215,8 @@ def collect(
     steps = int(sum(table.column("steps").to_pylist())) if table is not None else 0
     written = table.num_rows if table is not None else 0
     status = "complete" if written == len(trials) else "incomplete"
-    dataset.write_json(
-        req.out / dataset.MANIFEST,
+    dataset.write_manifest(
+        req.out,
         _manifest(
             req, trials, status, trials_written=written, outcomes=outcomes, total_steps=steps
         ),

@@ -5,9 +5,16 @@ Layout::
     DIR/manifest.json          schema version, recipe and its hash, backend, counts, steps
     DIR/shards/shard-00000.parquet  trials of chunk 0, written atomically (complete or absent)
 
-One row per trial. `tilt` and `shake` are Arrow fixed-shape tensors, so their shapes are
-stated in the schema and plain pyarrow or pandas can read them. Shards are append-only:
-a shard is written once, under a temporary name, then renamed into place.
+    DIR/README.md              the dataset card (Hugging Face format), swingctl/dataset_card.py
+
+One row per trial. `tilt` and `shake` are nested fixed-size lists of float32 (schema 3), so
+their shapes are stated in the Arrow schema itself and every reader opens them without custom
+code: pyarrow, pandas, Polars (an `Array` column), DuckDB (`FLOAT[][][][]`) and Hugging Face
+`datasets` (`List(..., length=n)` features, also declared in the shard's `huggingface`
+metadata). Schema 2 stored them as Arrow fixed-shape tensor extensions, which `datasets`
+cannot open; such shards are read as they are and rewritten to schema 3 (`migrate`) before a
+resumed collect adds shards of the new schema. Shards are append-only: a shard is written
+once, under a temporary name, then renamed into place.
 """
 
 from __future__ import annotations
@@ -25,7 +32,8 @@ import pyarrow.parquet as pq
 
 from swingctl.errors import UserError
 
-SCHEMA_VERSION = 2  # 2: contact_mu
+SCHEMA_VERSION = 3  # 2: contact_mu; 3: tensors as nested fixed-size lists
+READABLE_VERSIONS = (2, 3)  # 2 is read as it is and migrated on resume
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 MANIFEST = "manifest.json"
@@ -50,21 +58,99 @@ SCALAR_COLUMNS: dict[str, pa.DataType] = {
 }
 
 
+TENSOR_COLUMNS = ("tilt", "shake")
+_HF_DTYPES = {pa.int64(): "int64", pa.string(): "string", pa.float64(): "float64"}
+
+
+def tensor_type(shape: tuple[int, ...]) -> pa.DataType:
+    """float32 values nested in fixed-size lists, outermost first: (3, 12, 14, 2) is a list
+    of 3 lists of 12 lists of 14 lists of 2 floats."""
+    kind: pa.DataType = pa.float32()
+    for size in reversed(shape):
+        kind = pa.list_(kind, size)
+    return kind
+
+
+def tensor_array(values: np.ndarray) -> pa.FixedSizeListArray:
+    """(N, *shape) float32 values as one nested fixed-size list array of N rows."""
+    values = np.ascontiguousarray(values, np.float32)
+    arr: pa.Array = pa.array(values.reshape(-1))
+    for size in reversed(values.shape[1:]):
+        arr = pa.FixedSizeListArray.from_arrays(arr, size)
+    return arr
+
+
+def tensor_shape(kind: pa.DataType) -> tuple[int, ...]:
+    """The per-row shape of a tensor column type, in either schema's layout."""
+    if isinstance(kind, pa.FixedShapeTensorType):
+        return tuple(kind.shape)
+    shape = []
+    while pa.types.is_fixed_size_list(kind):
+        shape.append(kind.list_size)
+        kind = kind.value_type
+    return tuple(shape)
+
+
+def tensor_numpy(column: pa.ChunkedArray | pa.Array) -> np.ndarray:
+    """A tensor column as an (N, *shape) float32 array, from either schema's layout (nested
+    fixed-size lists, or schema 2's fixed-shape tensor extension)."""
+    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    if isinstance(arr.type, pa.FixedShapeTensorType):
+        return arr.to_numpy_ndarray()
+    n, shape = len(arr), []
+    while pa.types.is_fixed_size_list(arr.type):
+        shape.append(arr.type.list_size)
+        arr = arr.flatten()  # honours the array's offset, unlike .values
+    if not pa.types.is_float32(arr.type):
+        raise UserError(f"a tensor column of {column.type}, not float32 in fixed-size lists")
+    return arr.to_numpy(zero_copy_only=False).reshape(n, *shape)
+
+
+def hf_feature(kind: pa.DataType) -> dict[str, Any]:
+    """The Hugging Face `datasets` feature (its `Features.to_dict` form) of a column type."""
+    if pa.types.is_fixed_size_list(kind):
+        return {"feature": hf_feature(kind.value_type), "length": kind.list_size, "_type": "List"}
+    if pa.types.is_float32(kind):
+        return {"dtype": "float32", "_type": "Value"}
+    return {"dtype": _HF_DTYPES[kind], "_type": "Value"}
+
+
 def schema(shake_frames: int) -> pa.Schema:
-    tensor = pa.fixed_shape_tensor
     fields = [pa.field(name, kind) for name, kind in SCALAR_COLUMNS.items()]
     fields += [
-        pa.field("tilt", tensor(pa.float32(), (3, *FIELD_SHAPE))),
-        pa.field("shake", tensor(pa.float32(), (shake_frames, *FIELD_SHAPE))),
+        pa.field("tilt", tensor_type((3, *FIELD_SHAPE))),
+        pa.field("shake", tensor_type((shake_frames, *FIELD_SHAPE))),
     ]
+    features = {f.name: hf_feature(f.type) for f in fields}
     meta = {
         "swingctl.schema_version": str(SCHEMA_VERSION),
         "swingctl.tilt_shape": json.dumps([3, *FIELD_SHAPE]),
         "swingctl.shake_shape": json.dumps([shake_frames, *FIELD_SHAPE]),
         "swingctl.tilt_angles": "field at 0, 20 and 45 degrees",
         "swingctl.field_units": "marker pitches; last axis (dx, dy) on the gel",
+        # what `datasets.load_dataset("parquet", ...)` takes as the features
+        "huggingface": json.dumps({"info": {"features": features}}),
     }
     return pa.schema(fields, metadata=meta)
+
+
+def shard_schema_version(path: Path) -> int:
+    """2 for a shard that stores fixed-shape tensor extensions, else what it says."""
+    sch = pq.read_schema(path)
+    if isinstance(sch.field("tilt").type, pa.FixedShapeTensorType):
+        return 2
+    return int((sch.metadata or {}).get(b"swingctl.schema_version", SCHEMA_VERSION))
+
+
+def upgrade_table(table: pa.Table) -> pa.Table:
+    """A shard's table in the current schema: tensors as nested fixed-size lists."""
+    for name in TENSOR_COLUMNS:
+        if name in table.column_names and isinstance(
+            table.schema.field(name).type, pa.FixedShapeTensorType
+        ):
+            i = table.column_names.index(name)
+            table = table.set_column(i, name, tensor_array(tensor_numpy(table.column(name))))
+    return table
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -97,13 +183,41 @@ def write_shard(root: Path, chunk: int, rows: list[dict[str, Any]], shake_frames
     cols: dict[str, pa.Array] = {
         name: pa.array([r[name] for r in rows], type=kind) for name, kind in SCALAR_COLUMNS.items()
     }
-    for name in ("tilt", "shake"):
-        stacked = np.stack([np.asarray(r[name], dtype=np.float32) for r in rows])
-        cols[name] = pa.FixedShapeTensorArray.from_numpy_ndarray(np.ascontiguousarray(stacked))
-    table = pa.Table.from_arrays([cols[f.name] for f in sch], schema=sch)
+    for name in TENSOR_COLUMNS:
+        cols[name] = tensor_array(np.stack([np.asarray(r[name], dtype=np.float32) for r in rows]))
+    if Path(root).resolve() not in _migrated:  # a resumed schema-2 dataset: its shards first,
+        migrate(root)  # so that all of them share one schema
+        _migrated.add(Path(root).resolve())
+    _write_table(
+        shard_path(root, chunk), pa.Table.from_arrays([cols[f.name] for f in sch], schema=sch)
+    )
+
+
+_migrated: set[Path] = set()  # dataset folders whose shards this process has checked
+
+
+def _write_table(path: Path, table: pa.Table) -> None:
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd")
-    atomic_write_bytes(shard_path(root, chunk), sink.getvalue().to_pybytes())
+    atomic_write_bytes(path, sink.getvalue().to_pybytes())
+
+
+def shard_files(root: Path) -> list[Path]:
+    return sorted((Path(root) / SHARDS).glob("shard-*.parquet"))
+
+
+def migrate(root: Path) -> list[Path]:
+    """Rewrite every shard of an older schema in the current one (values bit for bit, each
+    shard atomically: a reader sees the old shard or the new one); return those rewritten."""
+    done = []
+    for path in shard_files(root):
+        if shard_schema_version(path) == SCHEMA_VERSION:
+            continue
+        table = upgrade_table(pq.read_table(path))
+        frames = table.schema.field("shake").type.list_size
+        _write_table(path, table.select([f.name for f in schema(frames)]).cast(schema(frames)))
+        done.append(path)
+    return done
 
 
 def completed_chunks(root: Path) -> set[int]:
@@ -126,13 +240,27 @@ def read_json(path: Path, what: str, missing: str) -> Any:
 
 def read_manifest(root: Path) -> dict[str, Any]:
     path = Path(root) / MANIFEST
+    if not Path(root).is_dir():
+        raise UserError(f"{root}: no such dataset folder")
     manifest = read_json(path, "manifest", f"{root}: not a swingctl dataset (no {MANIFEST})")
-    if manifest.get("schema_version") != SCHEMA_VERSION:
+    if not isinstance(manifest, dict):
+        raise UserError(f"{path}: not a swingctl dataset manifest")
+    if manifest.get("schema_version") not in READABLE_VERSIONS:
         raise UserError(
-            f"{path}: schema version {manifest.get('schema_version')!r}, "
-            f"this swingctl reads {SCHEMA_VERSION}"
+            f"{path}: dataset schema version {manifest.get('schema_version')!r}; this swingctl "
+            f"reads versions {', '.join(map(str, READABLE_VERSIONS))}"
         )
     return manifest
+
+
+def write_manifest(root: Path, manifest: dict[str, Any], *, current_engine: bool = True) -> None:
+    """The manifest, then the dataset card beside it (README.md) from it and the shards;
+    `current_engine`: the installed MuJoCo collected it (the card names its version where the
+    manifest does not)."""
+    from swingctl import dataset_card
+
+    write_json(Path(root) / MANIFEST, manifest)
+    dataset_card.write(Path(root), manifest, current_engine=current_engine)
 
 
 @dataclass
@@ -163,13 +291,13 @@ class Dataset:
 
 def read_table(root: Path, columns: list[str] | None = None) -> pa.Table:
     """Every shard as one table sorted by trial id (`columns`: just those, e.g. no tensors)."""
-    files = sorted((Path(root) / SHARDS).glob("shard-*.parquet"))
+    files = shard_files(root)
     if not files:
         raise UserError(f"{root}: the dataset holds no trials yet")
     if columns is not None and "trial_id" not in columns:
         columns = ["trial_id", *columns]
     try:
-        tables = [pq.read_table(f, columns=columns) for f in files]
+        tables = [upgrade_table(pq.read_table(f, columns=columns)) for f in files]
         return pa.concat_tables(tables).sort_by("trial_id")
     except (OSError, pa.ArrowException) as exc:
         raise UserError(f"{root}: corrupt shard ({exc})") from None
@@ -184,7 +312,7 @@ def load(root: Path | str, *, only_ok: bool = False) -> Dataset:
     if missing:
         raise UserError(f"{root}: dataset lacks columns {sorted(missing)}")
     columns = {name: table.column(name).to_numpy() for name in SCALAR_COLUMNS}
-    tilt = table.column("tilt").combine_chunks().to_numpy_ndarray()
-    shake = table.column("shake").combine_chunks().to_numpy_ndarray()
+    tilt = tensor_numpy(table.column("tilt"))
+    shake = tensor_numpy(table.column("shake"))
     data = Dataset(root, manifest, columns, tilt, shake)
     return data.subset(data["outcome"] == "ok") if only_ok else data

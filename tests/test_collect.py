@@ -33,6 +33,10 @@ COLUMNS = {
 }
 
 
+def nested(x):
+    return np.stack([nested(v) for v in x]) if x.dtype == object else x
+
+
 def table(root):
     return dataset.read_table(root)
 
@@ -43,8 +47,8 @@ def assert_same_dataset(a, b):
     assert ta.column("trial_id").to_pylist() == tb.column("trial_id").to_pylist()
     for name in ta.column_names:
         if name in ("tilt", "shake"):
-            xa = ta.column(name).combine_chunks().to_numpy_ndarray()
-            xb = tb.column(name).combine_chunks().to_numpy_ndarray()
+            xa = dataset.tensor_numpy(ta.column(name))
+            xb = dataset.tensor_numpy(tb.column(name))
             assert np.array_equal(xa, xb), name
         else:
             assert (
@@ -73,13 +77,11 @@ def test_dataset_has_the_schema_and_loads_with_plain_pyarrow_and_pandas(
     files = sorted((out / "shards").glob("*.parquet"))
     t = pq.read_table(files[0])
     assert set(t.column_names) >= COLUMNS
-    assert str(t.schema.field("tilt").type.shape) == "[3, 12, 14, 2]"
-    assert str(t.schema.field("shake").type.shape) == "[65, 12, 14, 2]"
+    assert dataset.tensor_shape(t.schema.field("tilt").type) == (3, 12, 14, 2)
+    assert dataset.tensor_shape(t.schema.field("shake").type) == (65, 12, 14, 2)
     df = pd.concat([pd.read_parquet(f) for f in files])
     assert len(df) == 16 and set(df["friction"]) == {"foam", "tape"}
-    assert (
-        df["tilt"].iloc[0].shape == (3 * 12 * 14 * 2,) or df["tilt"].iloc[0].size == 3 * 12 * 14 * 2
-    )
+    assert nested(df["tilt"].iloc[0]).shape == (3, 12, 14, 2)  # pandas: arrays of arrays
     ok = df[df["outcome"] == "ok"]
     assert ((ok["final_angle_deg"] > -20) & (ok["final_angle_deg"] < 260)).all()
     lo, hi = (5.0, 9.7)

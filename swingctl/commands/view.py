@@ -1,8 +1,14 @@
 """`swingctl view PATH`: open a recording in the Rerun viewer (native, or `--web` in a browser).
 
+PATH is a .rrd recording, or a dataset folder: then its trials are first written as a
+recording (swingctl/dataset_recording.py; `--save FILE` writes it and opens nothing).
+A file that is not a Rerun recording is refused (its magic bytes), not served forever.
+
 Both run the `rerun` CLI that comes with rerun-sdk. That command is a Python wrapper that
 starts the viewer binary as its child, so it runs in a session of its own and is stopped as a
-process group: stopping the wrapper alone would leave the viewer serving.
+process group: stopping the wrapper alone would leave the viewer serving. Whatever ends
+`swingctl view` (SIGTERM, SIGINT, SIGHUP, or its parent's death, which Linux turns into a
+SIGTERM through PR_SET_PDEATHSIG and a watcher thread catches elsewhere) stops that group first.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ import threading
 import time
 import urllib.parse
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -27,6 +33,10 @@ from swingctl.errors import UserError
 STARTUP_TIMEOUT_S = 30.0
 _WEB = re.compile(r"Hosting a web-viewer at http://[^:/\s]+:(\d+)")
 _GRPC = re.compile(r"Listening for gRPC connections on [^\s]*:(\d+)")
+RRD_MAGICS = (b"RRF0", b"RRF1", b"RRF2")  # the first bytes of an .rrd file, by format version
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+PARENT_POLL_S = 0.5
+_children: list[subprocess.Popen] = []  # viewer groups this process started and must stop
 
 
 def register(app: typer.Typer) -> None:
@@ -54,20 +64,84 @@ def web_url(web_port: int, grpc_port: int) -> str:
     return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(proxy, safe='')}"
 
 
+def check_recording(path: Path) -> None:
+    """Refuse what the viewer would not load: a missing file, or one that is no .rrd."""
+    if not path.is_file():
+        raise UserError(f"{path}: no such recording")
+    try:
+        with path.open("rb") as f:
+            head = f.read(4)
+    except OSError as exc:
+        raise UserError(f"{path}: unreadable ({exc.strerror})") from None
+    if head not in RRD_MAGICS:
+        raise UserError(f"{path}: not a Rerun recording (an .rrd file starts with RRF)")
+
+
+def _stop_children_and_exit(signum: int, frame: object = None) -> None:
+    for proc in list(_children):
+        stop_group(proc)
+    os._exit(128 + signum)  # no unwinding: a second signal must not interrupt the stop
+
+
+def guard_children() -> None:
+    """Stop the viewer this process starts on SIGTERM, SIGINT, SIGHUP and its parent's death."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, _stop_children_and_exit)
+    parent = os.getppid()
+    if sys.platform == "linux":
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before the line above
+        _stop_children_and_exit(signal.SIGTERM)
+
+    def watch() -> None:  # where PDEATHSIG is missing (or a subreaper adopts us)
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        _stop_children_and_exit(signal.SIGTERM)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _popen(cmd: list[str], **kwargs: object) -> subprocess.Popen:
+    proc = subprocess.Popen(cmd, start_new_session=True, **kwargs)  # type: ignore[call-overload]
+    _children.append(proc)
+    return proc
+
+
 def stop_group(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
-    """Stop the wrapper and the viewer it started (one process group), by its id."""
-    if proc.poll() is not None:
-        return
+    """Stop the wrapper and the viewer it started (one process group, whose id is the
+    wrapper's), by that id, and wait until the group is empty: the viewer may outlive the
+    wrapper. Reaps with waitpid directly, not Popen.wait, so that a signal handler can call
+    it while the main thread is inside Popen.wait (which holds a lock)."""
     for sig in (signal.SIGTERM, signal.SIGKILL):
         try:
             os.killpg(proc.pid, sig)
         except ProcessLookupError:
-            return
-        try:
-            proc.wait(timeout=timeout_s)
-            return
-        except subprocess.TimeoutExpired:
-            continue
+            return  # nothing of it is left
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            _reap(proc)
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.02)
+
+
+def _reap(proc: subprocess.Popen) -> None:
+    if proc.returncode is not None:
+        return
+    try:
+        pid, status = os.waitpid(proc.pid, os.WNOHANG)
+    except ChildProcessError:
+        return
+    if pid:
+        proc.returncode = os.waitstatus_to_exitcode(status)
 
 
 def start_web(path: Path, *, web_port: int = 0, grpc_port: int = 0) -> tuple[subprocess.Popen, str]:
@@ -86,13 +160,8 @@ def start_web(path: Path, *, web_port: int = 0, grpc_port: int = 0) -> tuple[sub
         str(grpc_port),
         str(path),
     ]
-    proc = subprocess.Popen(
-        cmd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        stdin=subprocess.DEVNULL,
-        text=True,
-        start_new_session=True,
+    proc = _popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True
     )
     ports: dict[str, int] = {}
     log: list[str] = []
@@ -119,29 +188,55 @@ def start_web(path: Path, *, web_port: int = 0, grpc_port: int = 0) -> tuple[sub
 
 
 def _wait(proc: subprocess.Popen) -> int:
-    # the viewer runs in a session of its own: whoever stops us (SIGTERM, a closed terminal)
-    # must stop it too, so those signals unwind through the `finally` below
-    for sig in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, lambda signum, frame: sys.exit(128 + signum))
+    # the viewer runs in a session of its own: whoever stops us (SIGTERM, SIGINT, a closed
+    # terminal, our parent's death) stops it too, through the handlers of guard_children
     try:
         return proc.wait()
-    except KeyboardInterrupt:
-        return 0
     finally:
         stop_group(proc)
 
 
+def dataset_recording(folder: Path, save: Path | None, level: str) -> Path:
+    """Write the dataset's trials as a recording; return its path."""
+    from swingctl import dataset
+    from swingctl.dataset_recording import record
+    from swingctl.recording import default_path
+
+    dataset.read_manifest(folder)  # not a dataset, or an unknown schema: one line, exit 2
+    out = save if save is not None else default_path("dataset", folder.resolve().name)
+    trials = record(folder, out, level)
+    console.err.print(f"recording of {trials} trials written to {out}")
+    return out
+
+
 def view_command(
-    path: Annotated[Path, typer.Argument(help="A .rrd recording")],
+    path: Annotated[Path, typer.Argument(help="A .rrd recording, or a dataset folder")],
     web: Annotated[
         bool, typer.Option("--web", help="Serve the web viewer on 127.0.0.1 and print its URL")
     ] = False,
     web_port: Annotated[int, typer.Option(help="--web: HTTP port (0: any free one)")] = 0,
     grpc_port: Annotated[int, typer.Option(help="--web: gRPC port (0: any free one)")] = 0,
+    save: Annotated[
+        Path | None,
+        typer.Option(
+            "--save", help="A dataset folder: write its recording to this file and open nothing"
+        ),
+    ] = None,
+    level: Annotated[
+        Literal["summary", "frames"],
+        typer.Option(help="A dataset folder: summary (tilt fields) or frames (+ shake frames)"),
+    ] = "frames",
 ) -> None:
-    """Open a recording in the Rerun viewer; `--web` serves it to a browser instead."""
-    if not path.is_file():
-        raise UserError(f"{path}: no such recording")
+    """Open a recording (or a dataset's trials) in the Rerun viewer; `--web` serves it to a
+    browser instead."""
+    if path.is_dir():
+        path = dataset_recording(path, save, level)
+        if save is not None:
+            return
+    elif save is not None:
+        raise UserError(f"--save: {path} is not a dataset folder")
+    check_recording(path)
+    guard_children()
     if web:
         proc, url = start_web(path, web_port=web_port, grpc_port=grpc_port)
         # the URL alone on stdout, flushed: scripts (and the tests) read it from there
@@ -153,7 +248,7 @@ def view_command(
             "no display (DISPLAY and WAYLAND_DISPLAY are unset) for the native viewer; "
             f"use: swingctl view --web {path}"
         )
-    proc = subprocess.Popen([rerun_executable(), str(path)], start_new_session=True)
+    proc = _popen([rerun_executable(), str(path)])
     started = time.monotonic()
     code = _wait(proc)
     if code != 0 and time.monotonic() - started < 10:
