@@ -1,16 +1,21 @@
 """The `swingctl` command line. Each command lives in swingctl/commands/; this file mounts them
-and turns bad input (UserError, BackendError) into one line on stderr and exit code 2."""
+and turns bad input (UserError, BackendError, and typer's own usage errors: a missing argument,
+a bad value, an unknown option) into one line on stderr and exit code 2.
+
+Start-up stays light (`swingctl --help` in well under a second): the command modules import
+their heavy dependencies (numpy, torch, mujoco, rerun, optuna) where they are used."""
 
 from __future__ import annotations
 
 import sys
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
+from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
+from typer.core import TyperOption
 
-from backends.base import BackendError
 from swingctl import __version__
-from swingctl.commands import deploy, hw, learn, reproduce, rig, sweep, view
+from swingctl.commands import deploy, hw, learn, objects, reproduce, rig, sweep, view
 from swingctl.commands import dataset as dataset_command
 from swingctl.console import error_line
 from swingctl.errors import UserError
@@ -36,25 +41,63 @@ def _root(
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version")
     ] = False,
 ) -> None:
-    """Commands: collect, stage, train, eval, reproduce, swing, eval-swing, sweep, view, hw."""
+    """Commands: objects, collect, stage, train, eval, reproduce, swing, eval-swing, sweep, view,
+    hw."""
 
 
 rig.register(app)
 learn.register(app)
 deploy.register(app)
 reproduce.register(app)
+objects.register(app)
 sweep.register(app)
 view.register(app)
 dataset_command.register(app)
 app.add_typer(hw.app, name="hw")
 
 
-def main() -> None:
+def _flag_type(self: TyperOption, ctx: Any) -> str | None:
+    """No `<bool>` beside a flag in help: a flag takes no value."""
+    return None if self.is_flag else _value_type(self, ctx)
+
+
+_value_type = TyperOption.display_type_rich
+TyperOption.display_type_rich = _flag_type  # type: ignore[method-assign]
+
+
+def usage_error_line(exc: UsageError) -> str:
+    """typer's usage error as the one line every other error is: where, what, and the help."""
+    where = exc.ctx.command_path if exc.ctx is not None else "swingctl"
+    message = " ".join(exc.format_message().replace("Value error, ", "").split())
+    return f"{message} (see '{where} --help')"
+
+
+def main(argv: list[str] | None = None) -> None:
     try:
-        app()
-    except (UserError, BackendError) as exc:
+        code = app(args=argv, standalone_mode=False)
+    except NoArgsIsHelpError as exc:  # `swingctl` or a group alone: its help, as before
+        exc.show()
+        sys.exit(exc.exit_code)
+    except UsageError as exc:
+        error_line(usage_error_line(exc))
+        sys.exit(2)
+    except ClickException as exc:
+        error_line(" ".join(exc.format_message().split()))
+        sys.exit(exc.exit_code)
+    except UserError as exc:
         error_line(str(exc))
         sys.exit(2)
     except KeyboardInterrupt:
         error_line("interrupted")
         sys.exit(130)
+    except typer.Abort:
+        error_line("aborted")
+        sys.exit(1)
+    except RuntimeError as exc:
+        from backends.base import BackendError  # numpy: imported only when it is needed
+
+        if not isinstance(exc, BackendError):
+            raise
+        error_line(str(exc))
+        sys.exit(2)
+    sys.exit(code if isinstance(code, int) else 0)

@@ -65,10 +65,8 @@ class CollectSummary:
 def selected_trials(recipe: Recipe, objects: list[str] | None) -> list[TrialSpec]:
     trials = plan(recipe)
     if objects:
-        known = {s.object_id for s in recipe.object_specs()}
         for o in objects:
-            if o not in known:
-                raise UserError(f"unknown object {o!r} in recipe {recipe.name!r}")
+            recipe.object(o)  # an unknown id: refused, with its close matches
         trials = [t for t in trials if t.object.object_id in objects]
     return trials
 
@@ -82,7 +80,9 @@ def _manifest(req: CollectRequest, trials: list[TrialSpec], status: str, **extra
         "recipe_hash": req.recipe.digest(),
         "backend": req.backend,
         "sim_physics": _physics(req),
-        "objects": req.objects or [],
+        # the dataset's objects, in the recipe's order; the --objects selection (none: all)
+        "objects": list(dict.fromkeys(t.object.object_id for t in trials)),
+        "object_selection": req.objects or [],
         "trials_planned": len(trials),
         "shake_frames": req.recipe.shake.frames,
         "tilt_angles_deg": list(req.recipe.tilt.angles_deg),
@@ -116,9 +116,9 @@ def check_output(req: CollectRequest) -> set[int]:
     old = dataset.read_manifest(out)
     if not req.resume:
         raise UserError(f"{out}: holds a dataset already; pass --resume to continue it")
-    if old.get("recipe_hash") != req.recipe.digest() or old.get("objects", []) != (
-        req.objects or []
-    ):
+    # manifests before `object_selection` kept the selection in `objects`
+    selection = old.get("object_selection", old.get("objects", []))
+    if old.get("recipe_hash") != req.recipe.digest() or selection != (req.objects or []):
         raise UserError(
             f"{out}: holds a dataset of another recipe or object selection; not resuming"
         )

@@ -113,7 +113,10 @@ class Recipe(Settings):
         for s in self.object_specs():
             if s.object_id == object_id_:
                 return s
-        raise UserError(f"unknown object {object_id_!r} in recipe {self.name!r}")
+        from swingctl.object_table import unknown_object_message
+
+        known = [s.object_id for s in self.object_specs()]
+        raise UserError(unknown_object_message(object_id_, known, self.name))
 
     def as_dict(self) -> dict[str, Any]:
         return self.model_dump(mode="json")

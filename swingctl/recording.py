@@ -32,7 +32,6 @@ import re
 import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import pyarrow as pa
@@ -40,19 +39,13 @@ import rerun as rr
 
 from backends.base import FIELD_COLS, FIELD_ROWS, TactileReading, TrajectoryResult
 from swingctl.blueprint import blueprint_for
+from swingctl.record_levels import LEVEL_HELP, LEVELS, Level  # noqa: F401 (re-exported)
 
 APPLICATION_ID = "swingctl"  # prefix: each command records as swingctl-<command>
 TRIAL_SLOT_S = 5.0  # longer than any trial
 MARKER_PITCH_PX = 20.0  # drawing scale of the marker grid
 ARROW_GAIN = 8.0  # arrows are drawn this many times longer than the displacement
 FRAME_JPEG_QUALITY = 80  # a raw 240 x 280 frame is 200 kB; as JPEG about 20 kB
-Level = Literal["summary", "frames", "full"]
-LEVELS: tuple[str, ...] = ("summary", "frames", "full")
-LEVEL_HELP = {
-    "summary": "per trial: stage marks, the tilt fields, outcome, width, final angle",
-    "frames": "summary + every tactile field and the robot/object series of each stage",
-    "full": "frames + the 3D rig scene and the tactile frame images (costs time and space)",
-}
 STAGE_ORDER = ("grasp", "tilt", "shake", "swing")
 _ID_SAFE = re.compile(r"[^A-Za-z0-9_-]+")
 

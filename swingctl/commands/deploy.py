@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -31,7 +31,10 @@ def swing_command(
         typer.Option("--recipe", help="Recipe (default: the one that collected the run's data)"),
     ] = None,
     variant: Annotated[str | None, typer.Option(help="Refuse a run of another variant")] = None,
-    strategy: Annotated[str | None, typer.Option(help="closest (the paper) or confident")] = None,
+    strategy: Annotated[
+        Literal["closest", "confident"] | None,
+        typer.Option(help="closest (the paper) or confident (default: the recipe's \\[deploy])"),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Trial seed")] = 0,
     backend: Annotated[
         str | None, typer.Option(help="sim or hardware (default: the recipe's backend)")
@@ -88,7 +91,11 @@ def swing_command(
         up = swing_up(robot, r, obj, seed, target, predictor, settings)
     finally:
         robot.close()
-    result = result_dict(up, obj, settings.strategy) | {"variant": predictor.variant, "seed": seed}
+    result = result_dict(up, obj, settings.strategy) | {
+        "variant": predictor.variant,
+        "seed": seed,
+        "recording": str(rec.path) if rec.path else None,
+    }
     with rec:
         rec.log_trial(
             {
@@ -159,3 +166,5 @@ def eval_swing_command(
 
     console.out.print(markdown(summary))
     console.out.print(f"report: {report}")
+    if rec.path:
+        console.out.print(f"recording: {rec.path}")

@@ -45,7 +45,7 @@ app = typer.Typer(
 
 def _fail(message: str, code: int = 2) -> typer.Exit:
     """Print one line on stderr; the caller raises the returned Exit."""
-    print(f"error: {message}", file=sys.stderr)
+    print(f"swingctl: error: {message}", file=sys.stderr)
     return typer.Exit(code)
 
 

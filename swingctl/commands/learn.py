@@ -9,17 +9,21 @@ import json
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from stages.variants import BASELINES, VARIANTS
-from swingctl import recipe as recipes
+from stages.variants import BASELINES
+from swingctl.console import error_line
 from swingctl.errors import UserError
-from swingctl.splits import SPLITS, make_split
+
+# the choices shown in help; tests check them against stages.variants and swingctl.splits
+Variant = Literal["none", "pp", "tilt", "shake", "combined", "end-to-end"]
+Split = Literal["seen", "unseen"]
+SPLIT_NAMES = ("seen", "unseen")
 
 
 @contextlib.contextmanager
@@ -28,18 +32,26 @@ def _user_errors() -> Iterator[None]:
     try:
         yield
     except UserError as exc:
-        typer.echo(f"error: {exc}", err=True)
+        error_line(str(exc))
         raise typer.Exit(2) from None
 
 
-def _progress(console: Console) -> Progress:
-    return Progress(
+@contextlib.contextmanager
+def _progress(console: Console) -> Iterator[Progress]:
+    bar = Progress(
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
         console=console,
+        disable=not console.is_terminal,  # a log or a pipe gets the closing tables, no frames
     )
+    with bar:
+        try:
+            yield bar
+        except BaseException:
+            bar.live.transient = True  # an error leaves its one line, not an empty bar
+            raise
 
 
 def _consoles(as_json: bool) -> tuple[Console, Console]:
@@ -50,8 +62,8 @@ def _consoles(as_json: bool) -> tuple[Console, Console]:
 
 def train_command(
     dataset: Annotated[Path, typer.Argument(help="dataset folder (swingctl collect)")],
-    variant: Annotated[str, typer.Option(help=f"one of: {', '.join(VARIANTS)}")],
-    split: Annotated[str, typer.Option(help="seen or unseen")],
+    variant: Annotated[Variant, typer.Option(help="model variant (Table I, end-to-end: II)")],
+    split: Annotated[Split, typer.Option(help="seen: 90/10 per object; unseen: held-out objects")],
     out: Annotated[Path, typer.Option(help="run folder to write")],
     seed: Annotated[int | None, typer.Option(help="training seed (default: recipe)")] = None,
     epochs: Annotated[int | None, typer.Option(help="at most this many epochs")] = None,
@@ -66,6 +78,8 @@ def train_command(
 ) -> None:
     """Train one model variant on one split (never touches the test trials)."""
     from swingctl import learning
+    from swingctl import recipe as recipes
+    from swingctl.splits import make_split
 
     with _user_errors():
         learning.check_variant(variant)
@@ -128,11 +142,11 @@ def eval_command(
 def _eval_tables(console: Console, payload: dict[str, Any], out: Path, seconds: float) -> None:
     t = Table(title="Table I: final-angle MAE, deg (paper)")
     t.add_column("variant")
-    for s in SPLITS:
+    for s in SPLIT_NAMES:
         t.add_column(s, justify="right")
     for row in payload["table1_rows"]:
         cells = []
-        for s in SPLITS:
+        for s in SPLIT_NAMES:
             ours, paper = row[f"{s}_mae_deg"], row[f"{s}_paper_deg"]
             cells.append(
                 ("-" if ours is None else f"{ours:.1f}")

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from swingctl.recording import LEVEL_HELP, LEVELS, Recorder, default_path
+from swingctl.record_levels import LEVEL_HELP, LEVELS, Level
+
+if TYPE_CHECKING:
+    from swingctl.recording import Recorder
 
 RecordingOpt = Annotated[
     Path | None, typer.Option("--recording", help="Rerun file to write (default: recordings/...)")
@@ -21,7 +24,7 @@ ConnectOpt = Annotated[
     ),
 ]
 LevelOpt = Annotated[
-    str,
+    Level,
     typer.Option(
         "--record-level",
         help="What to record: " + "; ".join(f"{k}: {v}" for k, v in LEVEL_HELP.items()),
@@ -46,6 +49,7 @@ def open_recorder(
     """The command's recorder: a file unless --no-record, a live stream with --connect
     (both at once if both are given); `sim_time` on the sim, `hw_time` on the robot."""
     from swingctl.errors import UserError
+    from swingctl.recording import Recorder, default_path
 
     if level not in LEVELS:
         raise UserError(f"--record-level must be one of {', '.join(LEVELS)}, not {level!r}")

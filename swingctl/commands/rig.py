@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
-import numpy as np
 import typer
 
 from swingctl import console
@@ -24,6 +23,8 @@ DryRunOpt = typer.Option(
     "--dry-run", help="hardware: plan every motion and check every limit; move nothing"
 )
 STAGES = ("grasp", "tilt", "shake", "swing", "reset", "scene")
+Stage = Literal["grasp", "tilt", "shake", "swing", "reset", "scene"]
+DEFAULT_RECIPE = Path("recipes/smoke.toml")
 
 
 def load_recipe(path: Path, *, seed: int | None = None, trials_per_object: int | None = None):
@@ -129,6 +130,8 @@ def _stage_result(name: str, res) -> dict:
     if name == "grasp":
         return {"in_hand": res.in_hand, "width_mm": float(res.measured.gripper_width[-1] * 1000)}
     if name in ("tilt", "shake"):
+        import numpy as np
+
         mag = np.linalg.norm(res.fields, axis=-1)
         return {
             "frames": int(len(res.fields)),
@@ -139,11 +142,16 @@ def _stage_result(name: str, res) -> dict:
 
 
 def stage_command(
-    name: Annotated[str, typer.Argument(help=f"One of: {', '.join(STAGES)}")],
-    recipe: Annotated[Path, typer.Option("--recipe", help="Recipe TOML file")],
-    object_id: Annotated[str, typer.Option("--object", help="Object id from the recipe")],
+    name: Annotated[Stage, typer.Argument(help="The stage (scene: write the rig's MJCF)")],
+    recipe: Annotated[Path, typer.Option("--recipe", help="Recipe TOML file")] = DEFAULT_RECIPE,
+    object_id: Annotated[
+        str | None,
+        typer.Option("--object", help="Object id (`swingctl objects RECIPE`; default: the first)"),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Trial seed")] = 0,
-    width: Annotated[float | None, typer.Option(help="Swing width, mm")] = None,
+    width: Annotated[
+        float | None, typer.Option(help="Swing width, mm (needed by swing; the recipe's range)")
+    ] = None,
     out: Annotated[Path | None, typer.Option("--out", help="scene: MJCF file to write")] = None,
     backend_given: Annotated[str | None, BackendOpt] = None,
     dry_run: Annotated[bool, DryRunOpt] = False,
@@ -162,10 +170,13 @@ def stage_command(
         raise UserError(f"unknown stage {name!r} (one of: {', '.join(STAGES)})")
     r = load_recipe(recipe)
     backend_name = resolve_backend(r, backend_given)
-    spec = r.object(object_id)
+    spec = r.object(object_id) if object_id is not None else r.object_specs()[0]
+    object_id = spec.object_id
     if name == "scene":
         return _write_scene(r, spec, out)
     lo, hi = r.swing.width_range_mm
+    if name == "swing" and width is None:
+        raise UserError(f"stage swing needs --width MM (the recipe's range is {lo:g}-{hi:g} mm)")
     w = (lo + hi) / 2 if width is None else width
     if name == "swing" and not lo <= w <= hi:
         raise UserError(f"--width {w:g} mm is outside the recipe's range {lo:g}-{hi:g} mm")
@@ -219,6 +230,7 @@ def stage_command(
             "final_angle_deg": result.get("final_angle_deg", float("nan")),
         }
         rec.log_trial(row, stages)
+    result["recording"] = str(rec.path) if rec.path else None
     if json:
         console.print_json(result)
     else:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import typer
 from rich.table import Table
@@ -17,7 +17,9 @@ def register(app: typer.Typer) -> None:
 
 
 def sweep_command(
-    recipe: Annotated[Path, typer.Argument(help="Recipe TOML file (its [sweep] is the space)")],
+    recipe: Annotated[
+        Path, typer.Argument(help="Recipe TOML file (its \\[sweep] table is the space)")
+    ],
     study: Annotated[str, typer.Option("--study", help="Study name (workers join it by name)")],
     trials: Annotated[
         int, typer.Option("--trials", min=1, help="Finished trials the STUDY should hold")
@@ -26,7 +28,10 @@ def sweep_command(
         str | None,
         typer.Option(help="Study storage URL: postgresql://USER@HOST/DB (default: OUT/sweep.db)"),
     ] = None,
-    space: Annotated[str, typer.Option(help="What to tune: model, sampling or both")] = "model",
+    space: Annotated[
+        Literal["model", "sampling", "both"],
+        typer.Option(help="What to tune: the \\[train] model, the \\[deploy] sampling, or both"),
+    ] = "model",
     out: Annotated[Path | None, typer.Option(help="Output folder (runs/sweep-STUDY)")] = None,
     dataset: Annotated[
         Path | None, typer.Option(help="Dataset folder (default data/<recipe name>)")

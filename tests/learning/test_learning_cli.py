@@ -95,13 +95,11 @@ def test_bad_input_is_one_line_and_exit_2(app, small_dataset: Path, tmp_path) ->
     one_line_error(
         train(app, corrupt, "tilt", "seen", tmp_path / "r2", "--no-record"), "corrupt shard"
     )
-    one_line_error(
-        train(app, small_dataset, "lidar", "seen", tmp_path / "r3", "--no-record"),
-        "unknown variant 'lidar'",
-    )
-    one_line_error(
-        train(app, small_dataset, "tilt", "half", tmp_path / "r4", "--no-record"), "unknown split"
-    )
+    # a variant or split outside the choices is typer's usage error: one line through the real
+    # CLI (tests/test_cli_errors.py); here, on a bare app, exit 2 and the value named
+    for args, bad in ((("lidar", "seen"), "'lidar'"), (("tilt", "half"), "'half'")):
+        r = train(app, small_dataset, *args, tmp_path / "r3", "--no-record")
+        assert r.exit_code == 2 and bad in r.stderr, r.stderr
     missing = make_dataset(tmp_path / "missing", unseen=["tape-1.0g@1mm"])
     one_line_error(
         train(app, missing, "tilt", "unseen", tmp_path / "r5", "--no-record"), "tape-1.0g@1mm"

@@ -1,0 +1,45 @@
+"""`swingctl objects RECIPE` lists what the recipe's object ids are; the manifest lists them."""
+
+from __future__ import annotations
+
+import json
+
+from tests.conftest import RECIPES, run_cli
+
+
+def test_objects_lists_ids_properties_and_split(home) -> None:
+    r = run_cli(["objects", RECIPES / "smoke.toml", "--json"], home, timeout=60)
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)
+    ids = [row["object_id"] for row in rows]
+    assert ids == ["foam-7.3g@115mm", "foam-14.5g@160mm", "tape-7.3g@115mm", "tape-14.5g@160mm"]
+    by_id = {row["object_id"]: row for row in rows}
+    assert by_id["foam-14.5g@160mm"]["split"] == "unseen test"
+    assert by_id["tape-7.3g@115mm"]["split"] == "train"
+    assert by_id["tape-7.3g@115mm"]["material"] == "tape"
+    heavy, light = by_id["foam-14.5g@160mm"], by_id["foam-7.3g@115mm"]
+    assert heavy["mass_g"] > light["mass_g"] > 15.6  # the rack alone weighs 15.6 g
+    assert heavy["com_mm"] > light["com_mm"] and heavy["moi_gm2"] > light["moi_gm2"]
+    table = run_cli(["objects", RECIPES / "smoke.toml"], home, timeout=60)
+    assert table.returncode == 0 and all(i in table.stdout for i in ids)
+
+
+def test_close_matches_name_the_ids_a_typo_meant() -> None:
+    from swingctl.object_table import close_matches
+
+    known = ["foam-7.3g@115mm", "foam-14.5g@160mm", "tape-7.3g@115mm"]
+    assert close_matches("foam-7g", known)[0] == "foam-7.3g@115mm"
+    assert close_matches("tape-7.3g@115", known)[0] == "tape-7.3g@115mm"
+    assert close_matches("lidar", known) == []
+
+
+def test_the_manifest_lists_its_objects(tiny_dataset) -> None:
+    out, _ = tiny_dataset
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["objects"] == [
+        "foam-7.3g@115mm",
+        "foam-14.5g@160mm",
+        "tape-7.3g@115mm",
+        "tape-14.5g@160mm",
+    ]
+    assert manifest["object_selection"] == []
