@@ -15,8 +15,8 @@ from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageErro
 from typer.core import TyperOption
 
 from swingctl import __version__
-from swingctl.commands import deploy, hw, learn, objects, reproduce, rig, sweep, view
 from swingctl.commands import dataset as dataset_command
+from swingctl.commands import deploy, hw, learn, objects, reproduce, rig, sweep, view
 from swingctl.console import error_line
 from swingctl.errors import UserError
 
