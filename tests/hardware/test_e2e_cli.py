@@ -1,0 +1,377 @@
+"""The real path, end to end: recipe file -> `swingctl` as a subprocess -> dynamixel-sdk ->
+Protocol 2.0 packets on a pty -> the servo emulator (in this process), with the real GelSight
+Mini video as the tactile camera and rendered ArUco frames as the angle camera.
+
+Nothing here builds a HardwareConfig by hand: every setting comes from the recipe's
+[hardware] table (relative paths resolved against the recipe's folder; the CLI runs from
+another folder). The emulator's packet count tells whether the servos were touched at all.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from backends.hardware.angle import draw_tags
+from backends.hardware.calibration import Calibration
+from backends.hardware.emulator import ServoBusEmulator
+from tests.hardware.support import LATENCY_MS, ROOT
+
+OBJECT = "foam-7.3g@115mm"
+THETA_DEG = 63.0  # the angle camera's object tag turns by this after the rest frames
+OBSTACLE_M = 0.034  # the handle stops the closing fingers here
+REST_FRAMES = 2  # prepare sees the object, grasp zeroes the angle: both at rest
+
+
+def angle_video(path: Path, frames: int = 600) -> Path:
+    """Two tags, 100 px apart: gripper (id 0) fixed, object (id 1) at rest for REST_FRAMES,
+    then turned by THETA_DEG, as a camera looking along the grasp axis would see them."""
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (320, 240))
+    rest = draw_tags([(0, 160, 60, 0.1), (1, 160, 160, 0.1)], (240, 320), tag_px=60)
+    turned = draw_tags(
+        [(0, 160, 60, 0.1), (1, 160, 160, 0.1 + math.radians(THETA_DEG))], (240, 320), tag_px=60
+    )
+    for k in range(frames):
+        writer.write(cv2.cvtColor(rest if k < REST_FRAMES else turned, cv2.COLOR_GRAY2BGR))
+    writer.release()
+    return path
+
+
+def _toml(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return repr(value)
+
+
+def write_recipe(path: Path, data: dict) -> Path:
+    """A recipe dict as TOML: top-level scalars, then tables (one level of subtables)."""
+    lines = [f"{k} = {_toml(v)}" for k, v in data.items() if not isinstance(v, dict)]
+
+    def table(name: str, body: dict) -> None:
+        lines.append(f"\n[{name}]")
+        lines.extend(f"{k} = {_toml(v)}" for k, v in body.items() if not isinstance(v, dict))
+        for k, v in body.items():
+            if isinstance(v, dict):
+                table(f"{name}.{k}", v)
+
+    for k, v in data.items():
+        if isinstance(v, dict):
+            table(k, v)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def rig_recipe(folder: Path, port: str, video: Path, **hardware) -> dict:
+    """recipes/hardware.toml made small: two objects, 2 trials, a short shake; the rig's
+    settings point at the emulator and the cameras (relative paths: this folder)."""
+    data = tomllib.loads((ROOT / "recipes" / "hardware.toml").read_text())
+    data["trials_per_object"] = 2
+    data["objects"] = {"materials": ["foam", "tape"], "disks": [[7.3, 115]]}
+    data["splits"] = {"seen_test_fraction": 0.5, "unseen_test_objects": []}
+    data["shake"] |= {"frames": 20, "frame_hz": 50.0, "period_s": 0.4}
+    data["hardware"] |= {
+        "port": port,
+        "latency_ms": LATENCY_MS,
+        "calibration": "cal.json",
+        "camera": str(video),
+        "angle_camera": "angle.avi",
+        "move_speed_rad_s": 3.0,
+        "settle_s": 0.05,
+        "prepare_timeout_s": 2.0,
+        **hardware,
+    }
+    return data
+
+
+@pytest.fixture
+def rig(tmp_path: Path, emulator: ServoBusEmulator, gelsight_data: Path):
+    """(recipe path, emulator, folder to run from): a recipe folder with its calibration and
+    angle video, and an empty working folder elsewhere."""
+    emulator.servos[6].obstacle_tick = Calibration().gripper.width_to_tick(OBSTACLE_M)
+    folder = tmp_path / "lab"
+    folder.mkdir()
+    Calibration().save(folder / "cal.json")
+    angle_video(folder / "angle.avi")
+    recipe = write_recipe(
+        folder / "rig.toml",
+        rig_recipe(folder, emulator.port, gelsight_data / "mini_example.avi"),
+    )
+    cwd = tmp_path / "elsewhere"
+    cwd.mkdir()
+    return recipe, emulator, cwd
+
+
+def swingctl(*args: str, cwd: Path, timeout: float = 120, stdin: str | None = None):
+    env = os.environ | {"COLUMNS": "200", "PYTHONPATH": str(ROOT)}
+    return subprocess.run(
+        [sys.executable, "-m", "swingctl", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        input=stdin,
+    )
+
+
+def one_error_line(result) -> str:
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    assert len(lines) == 1 and lines[0].startswith("swingctl: error: "), result.stderr
+    assert "Traceback" not in result.stderr
+    return lines[0]
+
+
+def goal_writes(emu: ServoBusEmulator) -> int:
+    return sum(1 for p in emu.log if p.instruction == 0x83 and p.params[:2] == b"\x74\x00")
+
+
+def test_stage_tilt_and_swing_run_on_the_servos_from_the_recipe(rig):
+    recipe, emu, cwd = rig
+    common = ["--recipe", str(recipe), "--object", OBJECT, "--seed", "1", "--no-record", "--json"]
+    r = swingctl("stage", "tilt", *common, cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    tilt = json.loads(r.stdout)
+    assert tilt["frames"] == 3 and tilt["in_hand"] is True
+    # the GelSight video's fields: finite, and not all zero (the gel is pressed in the video)
+    assert all(np.isfinite(tilt["mean_displacement"]))
+    assert max(tilt["mean_displacement"]) > 0
+    assert goal_writes(emu) > 200  # the trajectory went to the servos, sample by sample
+    assert emu.servos[6].mode == 5  # the gripper in current-based position mode
+    assert all(v == 0 for v in emu.torque_enabled().values())  # closed: torque off
+
+    r = swingctl("stage", "swing", "--width", "37", *common, cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    swing = json.loads(r.stdout)
+    assert swing["outcome"] == "ok" and swing["width_mm"] == 37
+    # the angle camera's tags turned by THETA_DEG after the rest frames
+    assert swing["final_angle_deg"] == pytest.approx(THETA_DEG, abs=1.0)
+
+    # the same recipe with --backend sim runs the sim: the servos hear nothing
+    before = emu.packets_seen
+    r = swingctl("stage", "grasp", *common, "--backend", "sim", cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    assert emu.packets_seen == before
+
+
+def test_dry_run_plans_every_stage_and_moves_nothing(rig, tmp_path):
+    recipe, emu, cwd = rig
+    out = tmp_path / "never"
+    r = swingctl("collect", str(recipe), "--dry-run", "--json", "--out", str(out), cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    plan = json.loads(r.stdout)
+    names = [s["stage"] for s in plan["stages"]]
+    assert names == ["grasp", "tilt", "shake", "swing 35 mm", "swing 39.7 mm", "reset"]
+    for s in plan["stages"]:
+        assert s["duration_s"] > 0 and s["samples"] > 0 and 0 < s["limit_use"] <= 1
+    tilt = plan["stages"][1]
+    assert tilt["samples"] == round(tilt["duration_s"] * tilt["rate_hz"])
+    assert 0 < tilt["peak_joint_speed_rad_s"] <= 4.5
+    assert emu.packets_seen == 0 and not out.exists()
+
+    r = swingctl("stage", "swing", "--recipe", str(recipe), "--width", "36", "--dry-run", cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    assert "swing 35 mm" in r.stdout and "closest limit" in r.stdout
+
+    # the paper's sim-speed swing: refused before anything moves, with the stage named
+    data = tomllib.loads(recipe.read_text())
+    data["swing"] |= {"momentum_dps": 1200.0, "reverse_dps": -1200.0}
+    fast = write_recipe(recipe.parent / "fast.toml", data)
+    for args in (["collect", str(fast), "--dry-run"], ["collect", str(fast), "--out", str(out)]):
+        line = one_error_line(swingctl(*args, cwd=cwd))
+        assert "swing 35 mm" in line and "refused before the robot moves" in line
+    assert emu.packets_seen == 0 and not out.exists()
+
+
+def test_collect_interrupted_then_resumed(rig, tmp_path):
+    recipe, emu, cwd = rig
+    out = tmp_path / "dataset"
+    args = [
+        "collect",
+        str(recipe),
+        "--trials-per-object",
+        "2",
+        "--objects",
+        OBJECT,
+        "--out",
+        str(out),
+        "--no-record",
+        "--json",
+    ]
+    env = os.environ | {"COLUMNS": "200", "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "swingctl", *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    first = out / "shards" / "shard-00000.parquet"
+    deadline = time.monotonic() + 90
+    while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert first.exists(), proc.communicate(timeout=30)
+    time.sleep(0.5)  # well inside the second trial
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr
+    # typer turns Ctrl-C into exit 130 (swingctl.cli adds at most its one line)
+    assert len([ln for ln in stderr.splitlines() if ln.strip()]) <= 1, stderr
+    assert "Traceback" not in stderr
+    assert all(v == 0 for v in emu.torque_enabled().values())  # Ctrl-C left torque off
+    assert sorted(p.name for p in (out / "shards").glob("*.parquet")) == ["shard-00000.parquet"]
+
+    r = swingctl(*args, "--resume", cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["trials_run"] == 1 and summary["trials_skipped"] == 1
+    table = pq.read_table(out / "shards")
+    assert table.num_rows == 2
+    assert sorted(table.column("trial_id").to_pylist()) == [0, 1]
+    assert set(table.column("object_id").to_pylist()) == {OBJECT}
+    angles = table.column("final_angle_deg").to_pylist()
+    assert angles == pytest.approx([THETA_DEG] * 2, abs=1.0)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["backend"] == "hardware" and manifest["status"] == "complete"
+    assert all(v == 0 for v in emu.torque_enabled().values())
+
+
+def test_two_workers_on_hardware_are_refused(rig, tmp_path):
+    recipe, emu, cwd = rig
+    line = one_error_line(
+        swingctl("collect", str(recipe), "--workers", "2", "--out", str(tmp_path / "d"), cwd=cwd)
+    )
+    assert "--workers 2" in line and "one worker" in line
+    assert emu.packets_seen == 0 and not (tmp_path / "d").exists()
+
+
+def _with(recipe: Path, name: str, edit) -> Path:  # type: ignore[no-untyped-def]
+    data = tomllib.loads(recipe.read_text())
+    edit(data)
+    return write_recipe(recipe.parent / name, data)
+
+
+def test_bad_rig_settings_are_one_line_and_move_nothing(rig):
+    recipe, emu, cwd = rig
+    lab = recipe.parent
+    (lab / "broken.json").write_text("{ not json")
+    wide = json.loads((lab / "cal.json").read_text())
+    wide["joints"]["shoulder"]["max_rad"] = math.radians(130)
+    (lab / "wide.json").write_text(json.dumps(wide))
+    (lab / "garbage.avi").write_bytes(b"not a video" * 100)
+    empty = cv2.VideoWriter(str(lab / "empty.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 30, (64, 48))
+    empty.release()
+    cases = {
+        "unknown key": (lambda d: d["hardware"].update(porrt="/dev/x"), "hardware.porrt"),
+        "wrong type": (lambda d: d["hardware"].update(baudrate="fast"), "hardware.baudrate"),
+        "bad sign": (lambda d: d["hardware"].update(angle_sign=2), "hardware.angle_sign"),
+        "home key": (lambda d: d["hardware"]["home"].update(y_m=0.1), "hardware.home.y_m"),
+        "missing calibration": (
+            lambda d: d["hardware"].update(calibration="nope.json"),
+            "nope.json does not exist",
+        ),
+        "malformed calibration": (
+            lambda d: d["hardware"].update(calibration="broken.json"),
+            "broken.json is malformed",
+        ),
+        "wider calibration": (
+            lambda d: d["hardware"].update(calibration="wide.json"),
+            "shoulder limits",
+        ),
+        "garbage camera": (lambda d: d["hardware"].update(camera="garbage.avi"), "garbage.avi"),
+        "camera without frames": (
+            lambda d: d["hardware"].update(angle_camera="empty.avi"),
+            "empty.avi gives no frames",
+        ),
+    }
+    for name, (edit, expected) in cases.items():
+        bad = _with(recipe, "bad.toml", edit)
+        r = swingctl("stage", "grasp", "--recipe", str(bad), "--no-record", cwd=cwd)
+        line = one_error_line(r)
+        assert expected in line, (name, line)
+        assert emu.packets_seen == 0, name  # refused before the bus was opened
+
+
+def _prompt(proc: subprocess.Popen, starts: str) -> str:
+    while True:
+        line = proc.stdout.readline()
+        assert line, f"no prompt {starts!r}: {proc.stderr.read()}"
+        if line.startswith(starts):
+            return line
+
+
+def test_hw_calibrate_answers_from_stdin(tmp_path, emulator):
+    home = {1: 2040, 2: 2100, 3: 1990, 4: 2070, 5: 2011}
+    for i, tick in home.items():
+        emulator.servos[i].position = float(tick)
+    out = tmp_path / "cal" / "rx150.json"
+    env = os.environ | {"PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "swingctl", "hw", "calibrate", "--port", emulator.port]
+    cmd += ["--out", str(out), "--latency-ms", str(LATENCY_MS)]
+    proc = subprocess.Popen(
+        cmd,
+        env=env,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _prompt(proc, "1/3")
+    assert all(v == 0 for v in emulator.torque_enabled().values())  # the operator moves it
+    proc.stdin.write("\n")
+    proc.stdin.flush()
+    _prompt(proc, "2/3")
+    emulator.servos[6].position = 1450.0  # closed on the 31 mm block
+    proc.stdin.write("31\n")
+    proc.stdin.flush()
+    _prompt(proc, "3/3")
+    emulator.servos[6].position = 2650.0  # opened on the 70 mm block
+    proc.stdin.write("70\n")
+    proc.stdin.flush()
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 0, stderr
+    cal = Calibration.load(out)
+    names = ("waist", "shoulder", "elbow", "wrist_angle", "wrist_rotate")
+    assert {n: cal.joint(n).offset_tick for n in names} == dict(
+        zip(names, home.values(), strict=True)
+    )
+    g = cal.gripper
+    assert (g.closed_tick, g.open_tick, g.closed_width_m, g.open_width_m) == (
+        1450,
+        2650,
+        0.031,
+        0.070,
+    )
+    assert cal.joint("shoulder").max_rad == pytest.approx(math.radians(100))
+    # the waist's -180 deg no longer fits in ticks 0-4095 around its offset: narrowed
+    assert cal.joint("waist").min_rad > math.radians(-180)
+    assert not list(out.parent.glob("*.tmp"))  # written atomically
+    assert all(v == 0 for v in emulator.torque_enabled().values())
+
+    # a piped script: existing file refused; a width outside the RX150's; no answer at all
+    cmd_all = cmd[3:]
+    line = one_error_line(swingctl(*cmd_all, cwd=tmp_path, stdin="\n31\n70\n"))
+    assert "exists" in line and "--force" in line
+    before = out.read_text()
+    line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin="\n20\n70\n"))
+    assert "20 mm is outside the RX150's 30-74 mm" in line
+    line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin=""))
+    assert "no answer on stdin" in line
+    assert out.read_text() == before  # a refused calibration never costs the old one
