@@ -24,6 +24,7 @@ from swingctl.errors import UserError
 from swingctl.pipeline import TrialResult, TrialSpec, chunks, plan, run_trial
 from swingctl.recipe import Recipe, from_dict
 from swingctl.recording import Recorder
+from swingctl.run_meta import git_commit, package_versions
 
 
 @dataclass
@@ -80,6 +81,9 @@ def _manifest(req: CollectRequest, trials: list[TrialSpec], status: str, **extra
         "recipe_hash": req.recipe.digest(),
         "backend": req.backend,
         "sim_physics": _physics(req),
+        # the engine and the learning stack the data was made with (a resume must match mujoco)
+        "versions": {k: package_versions()[k] for k in ("mujoco", "numpy", "torch")},
+        "git_commit": git_commit(),
         # the dataset's objects, in the recipe's order; the --objects selection (none: all)
         "objects": list(dict.fromkeys(t.object.object_id for t in trials)),
         "object_selection": req.objects or [],
@@ -127,7 +131,18 @@ def check_output(req: CollectRequest) -> set[int]:
             f"{out}: holds a dataset of another simulation version "
             f"({old.get('sim_physics')} here, {_physics(req)} now); collect it into a new folder"
         )
+    old_mujoco = (old.get("versions") or {}).get("mujoco")
+    if req.backend == "sim" and old_mujoco is not None and old_mujoco != _mujoco():
+        raise UserError(
+            f"{out}: holds a dataset of another MuJoCo version ({old_mujoco} there, "
+            f"{_mujoco()} installed); collect it into a new folder, or install "
+            f"mujoco=={old_mujoco} (constraints.txt pins the measured one)"
+        )
     return dataset.completed_chunks(out)
+
+
+def _mujoco() -> str | None:
+    return package_versions()["mujoco"]
 
 
 # --- workers -------------------------------------------------------------------------------

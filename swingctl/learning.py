@@ -37,6 +37,7 @@ from swingctl import checkpoint
 from swingctl.dataset import Dataset, atomic_write_bytes, load
 from swingctl.errors import UserError
 from swingctl.recording import Recorder, log_embeddings
+from swingctl.run_meta import now, write_meta
 from swingctl.splits import SPLITS, Split, make_split
 
 EpochCallback = Callable[[int, float, float], None]
@@ -118,6 +119,7 @@ def train_run(
 
     `on_epoch(epoch, train_loss, val_loss)` may raise to stop (Optuna pruning).
     """
+    started = now()
     check_variant(variant)
     recorder = recorder or Recorder("train")
     arrays = to_arrays(data)
@@ -172,6 +174,7 @@ def train_run(
         )
         config["training"]["val_mae_deg"] = summary.get("val_mae_deg")
         checkpoint.save_run(run_dir, result.model, config, result.history)
+        write_meta(run_dir, started, [recorder.path], variant=variant, split=split.name)
     return summary
 
 
@@ -337,6 +340,7 @@ def evaluate(
 
     Returns the report as JSON-ready data (also written to REPORT/report.json).
     """
+    started = now()
     data = load_dataset(dataset_dir)
     runs = _find_runs(Path(runs_dir), int(data.shake.shape[1]))
     fp = checkpoint.dataset_fingerprint(data)
@@ -375,6 +379,7 @@ def evaluate(
     )
     _write_predictions(out / "predictions.parquet", rows)
     payload = report.write_report(res, out, figure)
+    write_meta(out, started, runs=str(runs_dir), dataset=str(dataset_dir))
     tick()
     return payload
 

@@ -40,6 +40,7 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
     assert by_seed["0"] == result["table1"]["unseen"]["combined"] != by_seed["1"]
     assert "by training seed" in (out / "report" / "report.md").read_text()
     assert (out / "recordings" / "collect.rrd").is_file()
+    check_meta(out, result, recipe)
     again = run_cli(
         ["reproduce", recipe, "--out", out, "--swing-trials", "1", "--json", "--no-record"],
         home,
@@ -49,3 +50,27 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
     second = json.loads(again.stdout)
     assert second["reused_dataset"] and second["runs_trained"] == 0
     assert second["table1"] == result["table1"]  # same data, same runs, same numbers
+
+
+def check_meta(out, result, recipe) -> None:
+    """meta.json in the experiment, the report and every run folder: what made them."""
+    from importlib import metadata
+
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta == result["meta"]
+    assert meta["command"].startswith("swingctl reproduce ") and str(recipe) in meta["command"]
+    assert meta["versions"]["mujoco"] == metadata.version("mujoco")
+    assert meta["versions"]["torch"] == metadata.version("torch")
+    assert set(meta["versions"]) >= {"mujoco", "torch", "rerun", "optuna", "numpy"}
+    assert meta["git_commit"] == "not a checkout" or len(meta["git_commit"]) >= 40
+    assert meta["started"] <= meta["ended"] and meta["host"]
+    assert str(out / "recordings" / "collect.rrd") in meta["recordings"]
+    assert str(out / "recordings" / "train-combined-unseen.rrd") in meta["recordings"]
+    report = json.loads((out / "report" / "meta.json").read_text())
+    assert report["recordings"] and "eval-swing" in report["recordings"][0]
+    assert report["earlier"][-1]["runs"]  # eval's own, kept when eval-swing wrote its own
+    for run in (out / "runs").glob("*-*/config.json"):
+        run_meta = json.loads((run.parent / "meta.json").read_text())
+        assert run_meta["variant"] in run.parent.name and run_meta["versions"]["torch"]
+    manifest = json.loads((out / "dataset" / "manifest.json").read_text())
+    assert manifest["versions"]["mujoco"] == metadata.version("mujoco")

@@ -135,8 +135,10 @@ def eval_swing_command(
 ) -> None:
     """Table III: every unseen test object, targets 45/90/135/180 deg, TRIALS trials each."""
     from swingctl import recipe as recipes
+    from swingctl.run_meta import now, write_meta
     from swingctl.table3 import methods, run_table3, summarise, table1_unseen, write_report
 
+    started = now()
     r = recipes.load(recipe)
     found = methods(runs)
     report = out or runs.parent / "report"
@@ -159,6 +161,7 @@ def eval_swing_command(
         )
     summary = summarise(rows, table1_unseen(report))
     write_report(report, rows, summary)
+    write_meta(report, started, [rec.path], runs=str(runs))
     if json:
         console.print_json(summary)
         return

@@ -37,8 +37,10 @@ def reproduce_command(
     from swingctl.commands.rig import load_recipe
     from swingctl.learning import evaluate, train_all, train_ensemble
     from swingctl.recording import Recorder, fresh_path
+    from swingctl.run_meta import make_meta, now, write_meta
     from swingctl.table3 import ENSEMBLE_DIR, run_table3, summarise, table1_unseen, write_report
 
+    started = now()
     r = load_recipe(recipe)
     data_dir, runs, report = out / "dataset", out / "runs", out / "report"
     recordings = None if no_record else out / "recordings"
@@ -55,10 +57,12 @@ def reproduce_command(
         check_output(req)
     t0 = time.perf_counter()
     timings = {}
+    written: list[Path | None] = []  # the recordings this run writes
     with console.progress(not json) as bar:
         if not reuse:
             task = bar.add_task(f"collect {r.name}", total=len(trials))
             rec_path = None if recordings is None else fresh_path(recordings / "collect.rrd")
+            written.append(rec_path)
             rec = Recorder(
                 "collect",
                 path=rec_path,
@@ -96,6 +100,7 @@ def reproduce_command(
             recipe_name=r.name,
             seed=r.seed,
         )
+        written.append(swing_rec.path)
         with swing_rec:
             rows = run_table3(
                 r,
@@ -106,6 +111,7 @@ def reproduce_command(
             )
         table3 = summarise(rows, table1_unseen(report))
         write_report(report, rows, table3)
+        write_meta(report, started, [swing_rec.path], runs=str(runs))
         timings["swing_s"] = time.perf_counter() - t
     result = {
         "out": str(out),
@@ -118,6 +124,12 @@ def reproduce_command(
         "seconds": {k: round(v, 1) for k, v in timings.items()}
         | {"total": round(time.perf_counter() - t0, 1)},
     }
+    if recordings is not None:  # train_all's: recordings/train-<variant>-<split>.rrd
+        trained = [s for s in summaries if not s.get("cached")]
+        written += [recordings / f"train-{s['variant']}-{s['split']}.rrd" for s in trained]
+    meta = make_meta(started, written)
+    result["meta"] = meta
+    write_meta(out, started, written)
     (out / "reproduce.json").write_text(jsonlib.dumps(result, indent=2, default=float) + "\n")
     if json:
         console.print_json(result)

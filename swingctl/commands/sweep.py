@@ -44,7 +44,9 @@ def sweep_command(
 ) -> None:
     """Tune by cross-validation over the training objects; write best.toml and plots."""
     from swingctl import sweep as sw
+    from swingctl.run_meta import now, write_meta
 
+    started = now()
     req = sw.SweepRequest(
         recipe_path=recipe,
         study=study,
@@ -68,6 +70,7 @@ def sweep_command(
 
         result = sw.run(req, sw.Hooks(on_progress=on_progress, on_epoch=on_epoch))
         bar.update(fold, visible=False)
+    write_meta(req.out, started, [result["files"].get("recording")], study=study)
     if json:
         console.print_json(result)
         return
