@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
 # Sets up swingctl on a fresh machine: a virtual environment in .venv with the CPU build of
 # PyTorch (installed first: a bare `torch` would pull a multi-GB CUDA build) and swingctl
-# itself with its development extras. With --services it also installs and starts what the
-# full test suite talks to: a PostgreSQL server on loopback and Debian's Chromium.
+# itself with its development extras, every package at the version constraints.txt pins.
+# With --services it also installs and starts what the full test suite talks to: a PostgreSQL
+# server on loopback and Debian's Chromium.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q torch==2.13.0
-.venv/bin/python -m pip install -q -e ".[dev]"
+# constraints.txt pins every package to what the README's numbers were measured with
+.venv/bin/python -m pip install -q -c constraints.txt torch==2.13.0
+.venv/bin/python -m pip install -q -c constraints.txt -e ".[dev]"
 if [ "${1:-}" = "--services" ]; then
   bash scripts/services.sh
 fi
