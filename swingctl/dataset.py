@@ -259,6 +259,8 @@ def write_manifest(root: Path, manifest: dict[str, Any], *, current_engine: bool
     manifest does not)."""
     from swingctl import dataset_card
 
+    if manifest.get("schema_version") == SCHEMA_VERSION:  # never a manifest of 3 over shards of 2
+        migrate(root)
     write_json(Path(root) / MANIFEST, manifest)
     dataset_card.write(Path(root), manifest, current_engine=current_engine)
 

@@ -147,11 +147,21 @@ def _final_angles(logged: dict) -> dict[int, float]:
     return angles
 
 
-def test_web_viewer_shows_a_collect_recording(tiny_dataset, home, tmp_path) -> None:
+@pytest.mark.parametrize("source", ["collect", "dataset"])
+def test_web_viewer_shows_a_collect_recording(source, tiny_dataset, home, tmp_path) -> None:
+    """`collect`: the collect's own recording; `dataset`: the one `swingctl view DIR` writes
+    from the dataset's stored fields alone."""
     _require_browser()
     from playwright.sync_api import sync_playwright
 
     data, recording = tiny_dataset
+    if source == "dataset":
+        recording = tmp_path / "dataset.rrd"
+        res = subprocess.run(
+            [*SWINGCTL, "view", str(data), "--save", str(recording)],
+            cwd=ROOT, env=clean_env(home), capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert res.returncode == 0, res.stderr
     table = pq.read_table(data / "shards").to_pydict()
     expected = dict(zip(table["trial_id"], table["final_angle_deg"], strict=True))
     t0 = time.monotonic()
