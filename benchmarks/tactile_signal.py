@@ -1,12 +1,16 @@
 """How much of the object the tilt fields carry, from simple field moments.
 
-    python benchmarks/tactile_signal.py runs/paper/dataset
+    python benchmarks/tactile_signal.py runs/paper/dataset [--all-objects]
 
 Per moment of the fields (mean shear right/down, torsion about the grid centre) at 0° and
 referenced to 0° at 20° and 45°: the ratio of its between-object to within-object variance.
 Then a linear fit of the referenced moments (the tilt encoder's input) on every other object's
 trials, scored on the left-out object: mass and centre of mass error as a share of their range
-(the 0-1 scale of Table II). No learning, so it measures the signal, not a model.
+(the 0-1 scale of Table II). Then the handle material from the fields by a linear classifier
+(20 principal components, each object left out in turn), from the referenced 20/45° fields
+(what the tilt encoder reads) and from the absolute 0/20/45° ones. No learning, so it measures
+the signal, not a model. The recipe's unseen test objects are left out unless --all-objects:
+physics is decided on the training objects alone.
 """
 
 from __future__ import annotations
@@ -15,7 +19,12 @@ import argparse
 
 import numpy as np
 
-from stages.evaluate import field_moments, leave_one_object_out, tilt_moments
+from stages.evaluate import (
+    classify_leave_one_object_out,
+    field_moments,
+    leave_one_object_out,
+    tilt_moments,
+)
 from swingctl.dataset import load
 
 
@@ -27,8 +36,12 @@ def variance_ratio(x: np.ndarray, objects: np.ndarray) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("dataset")
+    ap.add_argument("--all-objects", action="store_true", help="keep the unseen test objects")
     args = ap.parse_args()
     data = load(args.dataset, only_ok=True)
+    if not args.all_objects:
+        unseen = data.manifest["recipe"]["splits"]["unseen_test_objects"]
+        data = data.subset(~np.isin(data["object_id"], unseen))
     tilt = data.tilt.astype(np.float64)
     objects = data["object_id"]
     upright, referenced = field_moments(tilt[:, 0]), tilt_moments(tilt)
@@ -40,6 +53,10 @@ def main() -> None:
     print("linear fit on the referenced moments, each object left out (0-1 error)")
     for prop in ("mass_kg", "com_m"):
         print(f"  {prop:12s} {leave_one_object_out(referenced, data[prop], objects):.3f}")
+    print("material by a linear classifier, each object left out (accuracy)")
+    material = data["friction"]
+    for name, x in (("20/45 - 0", tilt[:, 1:] - tilt[:, :1]), ("0/20/45", tilt)):
+        print(f"  {name:12s} {classify_leave_one_object_out(x, material, objects):.3f}")
 
 
 if __name__ == "__main__":

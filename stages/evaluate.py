@@ -180,6 +180,31 @@ def leave_one_object_out(x: np.ndarray, y: np.ndarray, object_ids: np.ndarray) -
     return float(np.concatenate(errors).mean() / np.ptp(y))
 
 
+def classify_leave_one_object_out(
+    x: np.ndarray, labels: np.ndarray, object_ids: np.ndarray, components: int = 20
+) -> float:
+    """Accuracy of a linear classifier of `labels` from rows of `x`, each object predicted from
+    all the others: ridge regression on one-hot labels over the training fold's first
+    `components` principal axes (standardised), the largest score wins."""
+    x = np.asarray(x, np.float64).reshape(len(labels), -1)
+    classes, y = np.unique(labels, return_inverse=True)
+    onehot = np.eye(len(classes))[y]
+    hits = 0
+    for obj in np.unique(object_ids):
+        test = object_ids == obj
+        mean = x[~test].mean(0)
+        _, _, vt = np.linalg.svd(x[~test] - mean, full_matrices=False)
+        axes = vt[:components].T
+        train_scores = (x[~test] - mean) @ axes
+        scale = train_scores.std(0) + 1e-12
+        design = np.c_[train_scores / scale, np.ones(len(train_scores))]
+        ridge = np.eye(design.shape[1]) * 1e-3 * len(design)
+        coef = np.linalg.solve(design.T @ design + ridge, design.T @ onehot[~test])
+        test_design = np.c_[((x[test] - mean) @ axes) / scale, np.ones(test.sum())]
+        hits += int((np.argmax(test_design @ coef, 1) == y[test]).sum())
+    return hits / len(labels)
+
+
 def pca(x: np.ndarray, k: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Project rows of `x` on their first `k` principal axes: (scores (N, k), explained ratio)."""
     x = np.asarray(x, np.float64)

@@ -17,8 +17,8 @@ import numpy as np
 from mujoco import rollout
 
 from backends.base import ObjectSpec, TactileReading, Trajectory, TrajectoryResult
+from backends.sim import contact, rig
 from backends.sim import objects as obj
-from backends.sim import rig
 from backends.sim.gelsight import GelSettings, Loads, MarkerModel
 
 # qpos layout of the rig (fixed by rig.build_xml)
@@ -29,7 +29,7 @@ OPEN_WIDTH = 0.03  # m: fully open
 SAMPLE_RATE_HZ = 200.0  # trajectories of grasp and release
 # What a seed gives: bumped with every change to the rig, the stages' motions or the gel model
 # that changes the data, so that a dataset is never resumed across two physics.
-PHYSICS_VERSION = 5
+PHYSICS_VERSION = 6
 
 
 @dataclass(frozen=True)
@@ -93,9 +93,10 @@ def in_hand_angles(qpos: np.ndarray) -> np.ndarray:
     return world - qpos[..., Q_WRIST_ANGLE]
 
 
-def gel_loads(snapshots: np.ndarray) -> Loads:
+def gel_loads(snapshots: np.ndarray, friction: float = np.inf, edge_m: float = 0.0) -> Loads:
     """The handle's net load on the gel face from rows of `SimBackend._gel_snapshot`: the
-    time, then the sensors (the gel's and the handle's position and axes, the contacts).
+    time, then the sensors (the gel's and the handle's position and axes, the contacts);
+    `friction` and `edge_m` describe the contact patch (gelsight.Loads).
 
     The contact sensor reports the force that the gel (geom1) exerts on the handle in the
     contact frame; the gel feels the opposite. Everything goes into the pad's frame, whose x
@@ -127,6 +128,8 @@ def gel_loads(snapshots: np.ndarray) -> Loads:
         handle_centre=centre,
         handle_axes=handle_axes @ to_face,  # rows: the handle's axes on the face
         handle_half=(obj.HANDLE_HALF[0], obj.HANDLE_HALF[2]),
+        friction=friction,
+        edge_m=edge_m,
     )
 
 
@@ -162,6 +165,14 @@ class SimBackend:
             self._geom_handle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, rig.HANDLE_GEOM)
             self._body_names = [m.body(i).name for i in range(1, m.nbody)]
         self.spec = spec
+        gel, layer = self.config.gel, obj.MATERIALS[spec.material]
+        self._edge_m = contact.edge_length(
+            gel.thickness_m,
+            gel.young_modulus_pa,
+            gel.poisson,
+            layer.layer_thickness_m,
+            layer.layer_modulus_pa,
+        )
         self.rng = np.random.default_rng(seed)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
@@ -384,7 +395,8 @@ class SimBackend:
     ) -> list[TactileReading]:
         """The fields at `reads` (indices into `snapshots`; None: every snapshot is a read)."""
         times = snapshots[:, 0]
-        fields = self.markers.read(gel_loads(snapshots), times, self.rng, reads)
+        loads = gel_loads(snapshots, self.contact_mu, self._edge_m)
+        fields = self.markers.read(loads, times, self.rng, reads)
         read_times = times if reads is None else times[reads]
         out = [
             TactileReading(field=f, time_s=t - t0) for f, t in zip(fields, read_times, strict=True)

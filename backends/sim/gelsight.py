@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from backends.base import FIELD_COLS, FIELD_ROWS
+from backends.sim import contact
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,8 @@ class Loads:
     handle_centre: np.ndarray  # (F, 2) m, on the gel face
     handle_axes: np.ndarray  # (F, 2, 2) rows: the handle's width and length axes on the face
     handle_half: tuple[float, float]  # m: the handle face's half width and half length
+    friction: float = np.inf  # the contact's sliding friction (inf: the patch never slips)
+    edge_m: float = 0.0  # where the pressure falls off at the patch's edge (contact.edge_length)
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,7 @@ class MarkerModel:
 
     def __init__(self, half_x: float, half_z: float, settings: GelSettings = GelSettings()):
         self.settings = settings
+        self.half_x, self.half_z = half_x, half_z
         self.pitch_x = 2 * half_x / FIELD_COLS
         self.pitch_z = 2 * half_z / FIELD_ROWS
         # marker centres on the gel face; row 0 is the top of the pad (largest z)
@@ -111,9 +115,24 @@ class MarkerModel:
             w = t if w is None else np.multiply(w, t, out=w)
         return w
 
+    def edge_distances(self, loads: Loads) -> np.ndarray:
+        """(F, N, 4) m: each cell's distance to the contact patch's edges, two per axis: the
+        handle's width edges or the pad's side edges, the pad's top and bottom edges or the
+        handle's ends, whichever is nearer (the patch is where the two faces overlap)."""
+        rel = self.cells[None] - loads.handle_centre[:, None]  # (F, N, 2)
+        along = np.einsum("fnj,fkj->fnk", rel, loads.handle_axes)  # (F, N, 2) handle axes
+        out = np.empty((*along.shape[:2], 4))
+        pad = (self.half_x, self.half_z)
+        for k in range(2):
+            half = loads.handle_half[k]
+            out[..., 2 * k] = np.minimum(half + along[..., k], pad[k] + self.cells[:, k])
+            out[..., 2 * k + 1] = np.minimum(half - along[..., k], pad[k] - self.cells[:, k])
+        return out
+
     def cell_loads(self, loads: Loads) -> np.ndarray:
-        """The net wrench spread over the covered cells, per frame: (F, 3N), each cell's shear
-        (x, z) then each cell's pressure."""
+        """The net wrench distributed over the contact patch, per frame: (F, 3N), each cell's
+        shear (x, z) then each cell's pressure (backends.sim.contact: a thin bonded layer,
+        stick and slip under the friction limits)."""
         w = self.coverage(loads)
         n = w.shape[1]
         share = w / np.maximum(w.sum(-1, keepdims=True), 1e-12)
@@ -124,18 +143,14 @@ class MarkerModel:
         arm = loads.handle_centre - centroid
         shear = loads.tangential
         torque = loads.torsion + arm[:, 0] * shear[:, 1] - arm[:, 1] * shear[:, 0]
-        r2 = rel_x * rel_x
-        r2 += rel_z * rel_z
-        r2 *= w
-        polar = np.maximum(r2.sum(-1), 1e-12)
-        spin = w * (torque / polar)[:, None]  # the torsional shear per unit lever arm
+        pressure = contact.pressure_share(w, self.edge_distances(loads), loads.edge_m)
+        pressure *= np.maximum(loads.normal, 0.0)[:, None]
+        cap = None if np.isinf(loads.friction) else loads.friction * pressure
         out = np.empty((len(w), 3 * n))
-        shear_x, shear_z = out[:, 0 : 2 * n : 2], out[:, 1 : 2 * n : 2]
-        np.multiply(share, shear[:, :1], out=shear_x)
-        shear_x -= np.multiply(spin, rel_z, out=rel_z)
-        np.multiply(share, shear[:, 1:], out=shear_z)
-        shear_z += np.multiply(spin, rel_x, out=rel_x)
-        np.multiply(share, loads.normal[:, None], out=out[:, 2 * n :])
+        out[:, 0 : 2 * n : 2], out[:, 1 : 2 * n : 2] = contact.traction(
+            w, cap, rel_x, rel_z, shear, torque
+        )
+        out[:, 2 * n :] = pressure
         return out
 
     def _field(self, cell_loads: np.ndarray) -> np.ndarray:

@@ -32,17 +32,27 @@ DISK_HALF_THICKNESS = 0.002
 
 @dataclass(frozen=True)
 class Material:
-    """A handle surface: sliding friction, and how soft the surface layer is."""
+    """A handle surface: its friction against the gel, how soft the contact is in MuJoCo, and
+    the surface layer that shapes the pressure on the gel (backends.sim.contact)."""
 
     name: str
     mu: float
     solref_timeconst: float  # s: a larger time constant is a softer contact (foam)
+    layer_modulus_pa: float  # Young's modulus of the handle's surface layer
+    layer_thickness_m: float
 
 
+# The layers (the gel: E 0.15 MPa, 1.5 mm, GelSettings):
+# - foam: open-cell polyurethane foam tape, 1.6 mm (1/16 in, the common foam-tape gauge).
+#   Gibson & Ashby, Cellular Solids (2nd ed., ch. 5): E_foam / E_solid ~ (rho_foam/rho_solid)^2;
+#   at a relative density of 0.04 on a PU of E ~ 45 MPa that is 0.07 MPa, softer than the gel.
+# - plastic: the printed handle itself (PLA, E ~ 3.5 GPa, datasheets); its thickness hardly
+#   matters: next to the gel it is rigid.
+# - tape: PTFE ("slick") tape, 0.08 mm on the plastic, E ~ 0.5 GPa (PTFE datasheets): rigid.
 MATERIALS: dict[str, Material] = {
-    "foam": Material("foam", mu=0.7, solref_timeconst=0.008),
-    "plastic": Material("plastic", mu=0.5, solref_timeconst=0.004),
-    "tape": Material("tape", mu=0.3, solref_timeconst=0.004),
+    "foam": Material("foam", 0.7, 0.008, layer_modulus_pa=7e4, layer_thickness_m=0.0016),
+    "plastic": Material("plastic", 0.5, 0.004, layer_modulus_pa=3.5e9, layer_thickness_m=0.005),
+    "tape": Material("tape", 0.3, 0.004, layer_modulus_pa=5e8, layer_thickness_m=0.00008),
 }
 
 
