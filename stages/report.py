@@ -67,6 +67,32 @@ class Results:
     diagnostics: dict[str, float] = field(default_factory=dict)  # what explains a finding
     seed_mae: dict[str, float] = field(default_factory=dict)  # combined unseen, by train seed
     notes: list[str] = field(default_factory=list)
+    scale: dict[str, Any] = field(default_factory=dict)  # trials per object, combined's epochs
+
+
+# Below these, a run shows that the pipeline works, not whether the paper's claims hold.
+MIN_UNSEEN_OBJECTS = 2
+MIN_TRAIN_OBJECTS = 8
+MIN_TRIALS_PER_OBJECT = 20
+
+
+def too_small(r: Results) -> list[str]:
+    """Why this run is too small to test the paper's claims (empty: it is big enough)."""
+    why = []
+    unseen = r.split_sizes.get("unseen", {})
+    n_test, n_train = unseen.get("test_objects"), unseen.get("train_objects")
+    if n_test is not None and n_test < MIN_UNSEEN_OBJECTS:
+        why.append(f"{n_test} unseen test object (a claim about new objects needs several)")
+    if n_train is not None and n_train < MIN_TRAIN_OBJECTS:
+        why.append(f"{n_train} training objects on the unseen split (too few to interpolate)")
+    per = r.scale.get("trials_per_object")
+    if per is not None and per < MIN_TRIALS_PER_OBJECT:
+        why.append(f"{per} trials per object (the repeat spread alone is 3-10 deg)")
+    ep, best = r.scale.get("combined_unseen_epochs"), r.scale.get("combined_unseen_best_epoch")
+    cap = r.scale.get("combined_unseen_max_epochs")
+    if ep is not None and ep == cap and best is not None and best >= ep - 1:
+        why.append(f"combined-unseen trained {ep} epochs and was still improving")
+    return why
 
 
 def _get(d: dict, *keys: str) -> float | None:
@@ -249,6 +275,14 @@ def table2_rows(r: Results) -> list[dict[str, Any]]:
 
 def markdown(r: Results, figure: str | None) -> str:
     lines = ["# swingctl evaluation", ""]
+    small = too_small(r)
+    if small:
+        lines += [
+            "> **Too small to test the paper's claims**: " + "; ".join(small) + ". The numbers "
+            "below show that the pipeline runs, not whether the claims hold: run "
+            "`recipes/quick.toml` (minutes) or `recipes/paper.toml` for that.",
+            "",
+        ]
     lines += [
         "## Table I: final-angle error (MAE, degrees; paper in brackets)",
         "",
@@ -316,6 +350,7 @@ def write_report(r: Results, out: Path, figure: str | None) -> dict[str, Any]:
         "table2_rows": table2_rows(r),
         "findings": findings(r),
         "figure": figure,
+        "too_small": too_small(r),
     }
     (out / "report.json").write_text(json.dumps(payload, indent=2) + "\n")
     (out / "report.md").write_text(markdown(r, figure))

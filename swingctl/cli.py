@@ -16,7 +16,7 @@ from typer.core import TyperOption
 
 from swingctl import __version__
 from swingctl.commands import dataset as dataset_command
-from swingctl.commands import deploy, hw, learn, objects, reproduce, rig, sweep, view
+from swingctl.commands import deploy, learn, objects, reproduce, rig, sweep, view
 from swingctl.console import error_line
 from swingctl.errors import UserError
 
@@ -53,7 +53,20 @@ objects.register(app)
 sweep.register(app)
 view.register(app)
 dataset_command.register(app)
-app.add_typer(hw.app, name="hw")
+
+# `hw` brings numpy, OpenCV and dynamixel-sdk (a fifth of a second): mounted for real only when
+# the command line asks for it; otherwise a stand-in with the same help lists it.
+HW_HELP = "The real rig: the servo bus, calibration, GelSight marker tracking."
+
+
+def _mount_hw(argv: list[str]) -> None:
+    app.registered_groups = [g for g in app.registered_groups if g.name != "hw"]
+    if argv[:1] == ["hw"]:
+        from swingctl.commands import hw
+
+        app.add_typer(hw.app, name="hw")
+    else:
+        app.add_typer(typer.Typer(help=HW_HELP), name="hw")
 
 
 def _flag_type(self: TyperOption, ctx: Any) -> str | None:
@@ -73,6 +86,8 @@ def usage_error_line(exc: UsageError) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    _mount_hw(argv)
     try:
         code = app(args=argv, standalone_mode=False)
     except NoArgsIsHelpError as exc:  # `swingctl` or a group alone: its help, as before

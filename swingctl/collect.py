@@ -150,11 +150,18 @@ _worker: dict[str, Any] = {}
 
 
 def _init_worker(
-    recipe: dict, backend: str, keep_stages: bool, poses: bool = False, frames: bool = False
+    recipe: dict,
+    backend: str,
+    keep_stages: bool,
+    poses: bool = False,
+    frames: bool = False,
+    done: Any = None,
 ) -> None:
+    """`done`: told of every finished trial (a callable in-process, a queue in a worker)."""
     r = from_dict(recipe)
     robot = make_backend(r, backend, record_poses=poses, render_frames=frames)
-    _worker.update(recipe=r, backend=robot, keep=keep_stages)
+    tell = done.put if hasattr(done, "put") else done
+    _worker.update(recipe=r, backend=robot, keep=keep_stages, tell=tell)
 
 
 def _run_chunk(job: tuple[int, list[TrialSpec]]) -> tuple[int, list[TrialResult]]:
@@ -169,12 +176,17 @@ def _run_chunk(job: tuple[int, list[TrialSpec]]) -> tuple[int, list[TrialResult]
             if not _worker["keep"]:
                 res.stages = {}
             out.append(res)
+            if _worker.get("tell") is not None:
+                _worker["tell"](1)  # per trial: the progress bar's rate and ETA are real
     return chunk, out
 
 
 def _results(
-    req: CollectRequest, jobs: list[tuple[int, list[TrialSpec]]]
+    req: CollectRequest,
+    jobs: list[tuple[int, list[TrialSpec]]],
+    on_trial: Callable[[int], None] = lambda n: None,
 ) -> Iterator[tuple[int, list[TrialResult]]]:
+    """Each chunk's results as it is done; `on_trial(1)` as each trial is done, in the parent."""
     args = (
         req.recipe.as_dict(),
         req.backend,
@@ -183,7 +195,7 @@ def _results(
         req.render_frames,
     )
     if req.workers <= 1:
-        _init_worker(*args)
+        _init_worker(*args, on_trial)
         try:
             yield from map(_run_chunk, jobs)
         finally:
@@ -191,8 +203,23 @@ def _results(
         return
     # spawn, not fork: the parent holds Rerun's threads, which a fork would copy half-alive
     ctx = mp.get_context("spawn")
-    with ctx.Pool(req.workers, initializer=_init_worker, initargs=args) as pool:
-        yield from pool.imap_unordered(_run_chunk, jobs)
+    done = ctx.SimpleQueue()
+
+    def drain() -> None:
+        while not done.empty():
+            on_trial(done.get())
+
+    with ctx.Pool(req.workers, initializer=_init_worker, initargs=(*args, done)) as pool:
+        results = pool.imap_unordered(_run_chunk, jobs)
+        for _ in jobs:
+            while True:  # wait for the next chunk, passing each finished trial on meanwhile
+                try:
+                    item = results.next(timeout=0.2)
+                    break
+                except mp.TimeoutError:
+                    drain()
+            drain()
+            yield item
 
 
 def _chunks(req: CollectRequest, trials: list[TrialSpec]) -> list[tuple[int, list[TrialSpec]]]:
@@ -208,7 +235,10 @@ def collect(
     recorder: Recorder,
     on_trials: Callable[[int], None] = lambda n: None,
 ) -> CollectSummary:
-    """Run every missing chunk, write its shard, log its trials; finish the manifest."""
+    """Run every missing chunk, write its shard, log its trials; finish the manifest.
+
+    `on_trials(n)`: n more trials are done (the ones a resume finds there, at once; then
+    one call per trial as it finishes, whichever worker runs it: the bar's ETA is real)."""
     trials = selected_trials(req.recipe, req.objects)
     done = check_output(req)
     jobs = [(c, ts) for c, ts in _chunks(req, trials) if c not in done]
@@ -217,13 +247,14 @@ def collect(
     dataset.write_manifest(req.out, _manifest(req, trials, "incomplete"))
     t0 = time.perf_counter()
     run = steps_run = 0
-    for chunk, results in _results(req, jobs):
+    if skipped:
+        on_trials(skipped)
+    for chunk, results in _results(req, jobs, on_trials):
         dataset.write_shard(req.out, chunk, [r.row for r in results], req.recipe.shake.frames)
         for r in results:
             recorder.log_trial(r.row, r.stages)
         run += len(results)
         steps_run += sum(r.row["steps"] for r in results)
-        on_trials(len(results))
     wall = time.perf_counter() - t0
     table = dataset.read_table(req.out, columns=["outcome", "steps"]) if trials else None
     outcomes = dict(Counter(table.column("outcome").to_pylist())) if table is not None else {}

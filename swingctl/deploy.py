@@ -7,6 +7,7 @@ strategy). Everything that can be refused is refused before the robot moves.
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,6 +122,76 @@ def result_dict(up: deploy.SwingUp, obj: ObjectSpec, strategy: str) -> dict[str,
         "outcome": up.outcome,
         "candidates": int(len(up.widths_mm)),
     }
+
+
+BEYOND_MODEL = "beyond the model's predictions"
+BEYOND_DATA = "beyond what the training data reached"
+
+
+@functools.cache
+def _training_ranges(root: str, unseen: tuple[str, ...]) -> dict[str, tuple[float, float]]:
+    """(lowest, highest) final angle of the swings that ended in hand in a dataset's training
+    objects (the unseen test objects left out): per object id and per handle material."""
+    from swingctl.dataset import read_table
+
+    try:
+        t = read_table(Path(root), columns=["object_id", "friction", "final_angle_deg", "outcome"])
+    except UserError:
+        return {}
+    cols = {c: np.asarray(t.column(c).to_pylist()) for c in t.column_names}
+    keep = (cols["outcome"] == "ok") & ~np.isin(cols["object_id"], list(unseen))
+    out: dict[str, tuple[float, float]] = {}
+    for key in ("object_id", "friction"):
+        for k in np.unique(cols[key][keep]):
+            a = cols["final_angle_deg"][keep & (cols[key] == k)].astype(float)
+            out[str(k)] = (float(a.min()), float(a.max()))
+    return out
+
+
+def reach(up: deploy.SwingUp, obj: ObjectSpec, predictor: Predictor) -> dict[str, Any]:
+    """Why a target is unreachable: beyond what the model predicts for this object anywhere in
+    the width range, or beyond what the object (an unseen one: its material's training objects)
+    reached in the training data, which no model can promise."""
+    lo, hi = float(np.min(up.predictions_deg)), float(np.max(up.predictions_deg))
+    out: dict[str, Any] = {"predicted_range_deg": [round(lo, 1), round(hi, 1)]}
+    root = predictor.config.get("dataset", {}).get("root")
+    unseen: tuple[str, ...] = ()
+    manifest = Path(str(root)) / "manifest.json"
+    if predictor.config.get("split") == "unseen" and manifest.is_file():
+        recipe = json.loads(manifest.read_text()).get("recipe", {})
+        unseen = tuple(recipe.get("splits", {}).get("unseen_test_objects", ()))
+    ranges = _training_ranges(str(root), unseen) if root else {}
+    key, of = (
+        (obj.object_id, "this object")
+        if obj.object_id in ranges
+        else (obj.material, f"the {obj.material} training objects")
+    )
+    span = ranges.get(key)
+    out["training_range_deg"] = [round(span[0], 1), round(span[1], 1)] if span else None
+    out["training_range_of"] = of if span else None
+    if up.decision.reachable:
+        out["unreachable_because"] = None
+    elif span is not None and not span[0] <= up.target_deg <= span[1]:
+        out["unreachable_because"] = BEYOND_DATA
+    else:
+        out["unreachable_because"] = BEYOND_MODEL
+    return out
+
+
+def unreachable_message(target: float, obj: ObjectSpec, why: dict[str, Any]) -> str:
+    lo, hi = why["predicted_range_deg"]
+    text = f"target {target:g} deg looks unreachable for {obj.object_id}: "
+    if why["unreachable_because"] == BEYOND_DATA:
+        a, b = why["training_range_deg"]
+        return text + (
+            f"{BEYOND_DATA} for {why['training_range_of']} ({a:.0f}-{b:.0f} deg); "
+            f"the model predicts {lo:.0f}-{hi:.0f} deg over the width range"
+        )
+    seen = ""
+    if why["training_range_deg"] is not None:
+        a, b = why["training_range_deg"]
+        seen = f", though {why['training_range_of']} reached {a:.0f}-{b:.0f} deg in training"
+    return text + f"{BEYOND_MODEL} ({lo:.0f}-{hi:.0f} deg over the width range){seen}"
 
 
 def log_decision(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:

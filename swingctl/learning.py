@@ -370,6 +370,7 @@ def evaluate(
         tick()
     if figure is None:
         res.notes.append("Fig. 6 needs a combined run on the unseen split; none was found.")
+    res.scale = _scale(data, runs)
     members = Path(runs_dir) / ENSEMBLE_DIR
     if "unseen" in splits and members.is_dir():
         res.seed_mae = _seed_errors(data, members)
@@ -382,6 +383,20 @@ def evaluate(
     write_meta(out, started, runs=str(runs_dir), dataset=str(dataset_dir))
     tick()
     return payload
+
+
+def _scale(data: Dataset, runs: dict[tuple[str, str], tuple[Any, dict, Path]]) -> dict[str, Any]:
+    """How big the experiment was: what says whether it can test the paper's claims."""
+    scale: dict[str, Any] = {
+        "trials_per_object": data.manifest.get("recipe", {}).get("trials_per_object"),
+    }
+    combined = runs.get(("combined", "unseen"))
+    if combined is not None:
+        config = combined[1]
+        scale["combined_unseen_epochs"] = config["training"]["epochs"]
+        scale["combined_unseen_best_epoch"] = config["training"]["best_epoch"]
+        scale["combined_unseen_max_epochs"] = config["settings"]["epochs"]
+    return scale
 
 
 def _evaluate_split(
@@ -406,6 +421,7 @@ def _evaluate_split(
         "val": len(split.val),
         "test": len(split.test),
         "test_objects": len(set(data["object_id"][split.test])),
+        "train_objects": len(set(data["object_id"][np.union1d(split.train, split.val)])),
     }
     if split_name == "unseen":  # on the training objects only, like everything that explains
         known = np.setdiff1d(np.arange(len(data)), split.test)

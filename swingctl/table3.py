@@ -18,11 +18,14 @@ import pyarrow.parquet as pq
 from swingctl.backend_factory import make_backend
 from swingctl.dataset import atomic_write_bytes, write_json
 from swingctl.deploy import (
+    BEYOND_DATA,
+    BEYOND_MODEL,
     PAPER_TABLE3_MEAN_DEG,
     TARGETS_DEG,
     deploy_seed,
     load_predictor,
     log_decision,
+    reach,
     result_dict,
     swing_up,
 )
@@ -77,6 +80,8 @@ def run_table3(
                             backend, r, obj, deploy_seed(r, k), target, predictor, settings
                         )
                         row = result_dict(up, obj, strategy) | {"method": f"{label}/{strategy}"}
+                        why = reach(up, obj, predictor)
+                        row["unreachable_because"] = why["unreachable_because"]
                         rows.append(row)
                         if recorder is not None:
                             row_log = {
@@ -119,11 +124,17 @@ def summarise(
         }
         out["methods"][method] = {
             "mean_error_deg": float(np.mean(ok)) if ok else float("nan"),
+            "mean_error_reachable_deg": _mean_ok([r for r in mine if r["reachable"]]),
             "per_object": per_object,
             "per_target": per_target,
+            "per_object_reach": _reach_counts(mine, "object_id"),
+            "per_target_reach": _reach_counts(mine, "target_deg"),
             "swings": len(mine),
             "dropped": sum(r["outcome"] != "ok" for r in mine),
             "unreachable": sum(not r["reachable"] for r in mine),
+            "unreachable_beyond_data": sum(
+                r.get("unreachable_because") == BEYOND_DATA for r in mine
+            ),
         }
     m = out["methods"]
     checks = {}
@@ -143,6 +154,30 @@ def summarise(
     return out
 
 
+def _mean_ok(rows: list[dict[str, Any]]) -> float:
+    errs = [r["error_deg"] for r in rows if r["outcome"] == "ok"]
+    return float(np.mean(errs)) if errs else float("nan")
+
+
+def _reach_counts(rows: list[dict[str, Any]], key: str) -> dict[str, dict[str, Any]]:
+    """Per object or target: swings whose target was reachable (a candidate's prediction within
+    15 deg) or not, why not, and the mean error over all of them and over the reachable ones."""
+    out = {}
+    for k in dict.fromkeys(r[key] for r in rows):
+        mine = [r for r in rows if r[key] == k]
+        reachable = [r for r in mine if r["reachable"]]
+        name = str(int(k)) if key == "target_deg" else str(k)
+        out[name] = {
+            "reachable": len(reachable),
+            "unreachable": len(mine) - len(reachable),
+            "beyond_data": sum(r.get("unreachable_because") == BEYOND_DATA for r in mine),
+            "beyond_model": sum(r.get("unreachable_because") == BEYOND_MODEL for r in mine),
+            "mean_error_deg": _mean_ok(mine),
+            "mean_error_reachable_deg": _mean_ok(reachable),
+        }
+    return out
+
+
 def _why(methods: dict[str, Any], table1_unseen: dict[str, float]) -> dict[str, str]:
     """Where the swing-up error above 1.3x Table I comes from: its worst target, and the ratio
     over the others (a target the rig cannot reach for some objects shows up here)."""
@@ -158,10 +193,44 @@ def _why(methods: dict[str, Any], table1_unseen: dict[str, float]) -> dict[str, 
     }
 
 
+def _reach_cell(c: dict[str, Any] | None) -> str:
+    if c is None:
+        return "-"
+    n = c["reachable"] + c["unreachable"]
+    return f"{c['mean_error_reachable_deg']:.1f} ({c['reachable']}/{n})"
+
+
+def _reach_lines(summary: dict[str, Any], part: str, label: str) -> list[str]:
+    methods_ = list(summary["methods"])
+    keys = list(next(iter(summary["methods"].values())).get(part, {}))
+    if not keys:
+        return []
+    lines = ["", f"| {label} | " + " | ".join(methods_) + " |", "|---|" + "---|" * len(methods_)]
+    for k in keys:
+        cells = [_reach_cell(summary["methods"][m].get(part, {}).get(k)) for m in methods_]
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown(summary: dict[str, Any]) -> str:
     methods_ = list(summary["methods"])
     objects = list(next(iter(summary["methods"].values()))["per_object"])
     lines = ["# Table III: swing-up error on unseen objects (deg)", ""]
+    reach = [
+        (m, s["unreachable"], s["swings"], s.get("unreachable_beyond_data", 0))
+        for m, s in summary["methods"].items()
+    ]
+    if any(u for _, u, _, _ in reach):
+        lines += [
+            "**Unreachable targets** (no candidate width's prediction within 15 deg): "
+            + "; ".join(
+                f"{m} {u} of {n} swings ({d} beyond what the training data reached, "
+                f"{u - d} beyond the model's predictions)"
+                for m, u, n, d in reach
+            )
+            + ". The error over reachable targets alone is below each table.",
+            "",
+        ]
     lines.append("| object | " + " | ".join(methods_) + " |")
     lines.append("|---|" + "---|" * len(methods_))
     for i, obj in enumerate(objects, 1):
@@ -169,6 +238,11 @@ def markdown(summary: dict[str, Any]) -> str:
         lines.append(f"| {i}: {obj} | " + " | ".join(vals) + " |")
     means = [f"**{summary['methods'][m]['mean_error_deg']:.1f}**" for m in methods_]
     lines.append("| mean | " + " | ".join(means) + " |")
+    means_r = [
+        f"{summary['methods'][m].get('mean_error_reachable_deg', float('nan')):.1f}"
+        for m in methods_
+    ]
+    lines.append("| mean over reachable targets | " + " | ".join(means_r) + " |")
     drops = [str(summary["methods"][m]["dropped"]) for m in methods_]
     lines.append("| dropped swings | " + " | ".join(drops) + " |")
     targets = sorted(next(iter(summary["methods"].values()))["per_target"], key=float)
@@ -177,6 +251,13 @@ def markdown(summary: dict[str, Any]) -> str:
     for t in targets:
         vals = [f"{summary['methods'][m]['per_target'][t]:.1f}" for m in methods_]
         lines.append(f"| {t} | " + " | ".join(vals) + " |")
+    lines += [
+        "",
+        "Reachable targets only: mean error (reachable swings / all swings), per object and "
+        "per target:",
+    ]
+    lines += _reach_lines(summary, "per_object_reach", "object")
+    lines += _reach_lines(summary, "per_target_reach", "target (deg)")
     lines += ["", f"Paper (combined, real robot): {summary['paper_mean_deg']} deg.", ""]
     lines.append(
         "Errors are means over swings that ended in hand; dropped swings are counted apart."

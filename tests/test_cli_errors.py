@@ -86,7 +86,9 @@ def test_no_help_text_is_eaten_as_markup() -> None:
     """Every `[word]` in a help text is escaped (`\\[word]`), or rich drops it as a style."""
     from typer.main import get_command
 
-    from swingctl.cli import app
+    from swingctl.cli import _mount_hw, app
+
+    _mount_hw(["hw"])  # the real `hw` group, as `swingctl hw ...` mounts it
 
     def walk(cmd, path):
         for p in cmd.params:
@@ -97,3 +99,4 @@ def test_no_help_text_is_eaten_as_markup() -> None:
             walk(sub, f"{path} {name}")
 
     walk(get_command(app), "swingctl")
+    _mount_hw([])

@@ -41,13 +41,19 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
     assert "by training seed" in (out / "report" / "report.md").read_text()
     assert (out / "recordings" / "collect.rrd").is_file()
     check_meta(out, result, recipe)
+    # a tiny run says at the top of its report that it cannot test the claims, and why
+    assert any("unseen test object" in why for why in result["too_small"])
+    report_md = (out / "report" / "report.md").read_text()
+    assert report_md.splitlines()[2].startswith("> **Too small to test the paper's claims**")
     again = run_cli(
-        ["reproduce", recipe, "--out", out, "--swing-trials", "1", "--json", "--no-record"],
+        ["reproduce", recipe, "--out", out, "--swing-trials", "1", "--no-record"],
         home,
         timeout=900,
     )
     assert again.returncode == 0, again.stderr
-    second = json.loads(again.stdout)
+    assert "Too small to test the paper's claims" in again.stdout  # and its findings, printed
+    assert "Findings (the paper's claims, here)" in again.stdout and "holds" in again.stdout
+    second = json.loads((out / "reproduce.json").read_text())
     assert second["reused_dataset"] and second["runs_trained"] == 0
     assert second["table1"] == result["table1"]  # same data, same runs, same numbers
 

@@ -46,3 +46,33 @@ def test_means_per_object_and_target_leave_dropped_swings_out():
     assert summarise(ROWS, {"combined": 20.0})["why"] == {}  # the check holds: nothing to explain
     table = markdown(s)
     assert "| 45 | 6.0 | 25.0 |" in table and "| 180 | 30.0 | 55.0 |" in table
+
+
+def test_reachable_and_unreachable_targets_are_counted_per_target_and_object():
+    from swingctl.deploy import BEYOND_DATA, BEYOND_MODEL
+
+    rows = [
+        swing("combined/closest", "a", 45, 4.0),
+        swing("combined/closest", "a", 180, 40.0) | {"reachable": False},
+        swing("combined/closest", "b", 45, 6.0),
+        swing("combined/closest", "b", 180, 20.0),
+    ]
+    rows[1]["unreachable_because"] = BEYOND_DATA
+    rows.append(
+        swing("combined/closest", "b", 135, 30.0)
+        | {"reachable": False, "unreachable_because": BEYOND_MODEL}
+    )
+    c = summarise(rows)["methods"]["combined/closest"]
+    assert c["mean_error_deg"] == pytest.approx((4 + 40 + 6 + 20 + 30) / 5)
+    assert c["mean_error_reachable_deg"] == pytest.approx((4 + 6 + 20) / 3)
+    assert c["unreachable"] == 2 and c["unreachable_beyond_data"] == 1
+    t180 = c["per_target_reach"]["180"]
+    assert (t180["reachable"], t180["unreachable"], t180["beyond_data"]) == (1, 1, 1)
+    assert t180["mean_error_deg"] == pytest.approx(30.0)
+    assert t180["mean_error_reachable_deg"] == pytest.approx(20.0)
+    b = c["per_object_reach"]["b"]
+    assert (b["reachable"], b["unreachable"], b["beyond_model"]) == (2, 1, 1)
+    table = markdown(summarise(rows))
+    assert "combined/closest 2 of 5 swings (1 beyond what the training data reached" in table
+    assert "| mean over reachable targets | 10.0 |" in table
+    assert "| 180 | 20.0 (1/2) |" in table and "| a | 4.0 (1/2) |" in table

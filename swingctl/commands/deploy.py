@@ -53,9 +53,11 @@ def swing_command(
         check_target,
         load_predictor,
         log_decision,
+        reach,
         recipe_of,
         result_dict,
         swing_up,
+        unreachable_message,
     )
 
     check_target(target)
@@ -91,11 +93,16 @@ def swing_command(
         up = swing_up(robot, r, obj, seed, target, predictor, settings)
     finally:
         robot.close()
-    result = result_dict(up, obj, settings.strategy) | {
-        "variant": predictor.variant,
-        "seed": seed,
-        "recording": str(rec.path) if rec.path else None,
-    }
+    why = reach(up, obj, predictor)
+    result = (
+        result_dict(up, obj, settings.strategy)
+        | why
+        | {
+            "variant": predictor.variant,
+            "seed": seed,
+            "recording": str(rec.path) if rec.path else None,
+        }
+    )
     with rec:
         rec.log_trial(
             {
@@ -109,10 +116,10 @@ def swing_command(
         )
         log_decision(rec, up, 0)
     if not up.decision.reachable:
-        console.err.print(
-            f"[yellow]target {target:g} deg looks unreachable for {obj.object_id}: "
-            f"the closest prediction is {up.decision.predicted_angle_deg:.1f} deg[/]"
-        )
+        from rich.markup import escape
+
+        message = unreachable_message(target, obj, why)
+        console.err.print(f"[yellow]{escape(message)}[/]")
     if json:
         console.print_json(result)
     else:

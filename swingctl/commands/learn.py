@@ -13,6 +13,7 @@ from typing import Annotated, Any, Literal
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -163,6 +164,11 @@ def _eval_tables(console: Console, payload: dict[str, Any], out: Path, seconds: 
             item["claim"], {True: "yes", False: "NO", None: "-"}[item["holds"]], item["evidence"]
         )
     console.print(f)
+    if payload.get("too_small"):
+        console.print(
+            "[bold yellow]Too small to test the paper's claims:[/] "
+            + escape("; ".join(payload["too_small"]))
+        )
     console.print(f"report in {out} ({seconds:.1f} s)")
 
 

@@ -37,7 +37,7 @@ def reproduce_command(
     from swingctl.commands.rig import load_recipe
     from swingctl.learning import evaluate, train_all, train_ensemble
     from swingctl.recording import Recorder, fresh_path
-    from swingctl.run_meta import make_meta, now, write_meta
+    from swingctl.run_meta import now, write_meta
     from swingctl.table3 import ENSEMBLE_DIR, run_table3, summarise, table1_unseen, write_report
 
     started = now()
@@ -119,6 +119,7 @@ def reproduce_command(
         "runs_trained": sum(not s.get("cached") for s in summaries),
         "table1": payload.get("table1"),
         "findings": payload.get("findings"),
+        "too_small": payload.get("too_small", []),
         "table3": {m: s["mean_error_deg"] for m, s in table3["methods"].items()},
         "table3_checks": table3["checks"],
         "seconds": {k: round(v, 1) for k, v in timings.items()}
@@ -127,9 +128,7 @@ def reproduce_command(
     if recordings is not None:  # train_all's: recordings/train-<variant>-<split>.rrd
         trained = [s for s in summaries if not s.get("cached")]
         written += [recordings / f"train-{s['variant']}-{s['split']}.rrd" for s in trained]
-    meta = make_meta(started, written)
-    result["meta"] = meta
-    write_meta(out, started, written)
+    result["meta"] = jsonlib.loads(write_meta(out, started, written).read_text())
     (out / "reproduce.json").write_text(jsonlib.dumps(result, indent=2, default=float) + "\n")
     if json:
         console.print_json(result)
@@ -141,4 +140,26 @@ def reproduce_command(
     rows_ |= {f"Table III {k}": v for k, v in result["table3"].items()}
     rows_ |= {k: v for k, v in result["seconds"].items()}
     console.out.print(console.summary_table(f"reproduce {r.name} -> {out}", rows_))
+    print_findings(result["findings"] or [], result["too_small"])
     console.out.print(f"report: {report / 'report.md'} and {report / 'table3.md'}")
+
+
+def print_findings(findings: list[dict], too_small: list[str]) -> None:
+    """What the run says of the paper's claims, and whether it is big enough to say it."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    if too_small:
+        console.out.print(
+            "[bold yellow]Too small to test the paper's claims:[/] "
+            + escape("; ".join(too_small))
+            + " (recipes/quick.toml is the smallest run that can)"
+        )
+    t = Table(title="Findings (the paper's claims, here)", title_justify="left")
+    t.add_column("claim")
+    t.add_column("holds")
+    t.add_column("evidence")
+    for f in findings:
+        mark = {True: "yes", False: "NO", None: "-"}[f["holds"]]
+        t.add_row(escape(f["claim"]), mark, escape(f["evidence"]))
+    console.out.print(t)
