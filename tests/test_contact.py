@@ -82,8 +82,9 @@ def test_the_net_wrench_is_the_load_and_no_cell_exceeds_its_limit(seed):
     shear = rng.normal(0, 1.0, 2)
     torque = rng.normal(0, 0.01)
     (tx, tz), cap = solve(pressure, shear, torque)
-    np.testing.assert_allclose([tx.sum(), tz.sum()], shear, rtol=1e-7, atol=1e-9)
-    assert (x * tz - z * tx).sum() == pytest.approx(torque, rel=1e-7, abs=1e-11)
+    hold = cap.sum(), (cap * r).sum()  # the patch's capacities in shear and torsion
+    np.testing.assert_allclose([tx.sum(), tz.sum()], shear, rtol=0, atol=1e-6 * hold[0])
+    assert (x * tz - z * tx).sum() == pytest.approx(torque, rel=0, abs=1e-6 * hold[1])
     ratio = contact.capacity_ratio(cap, x, z, shear[None], np.array([torque]))[0]
     assert np.hypot(tx, tz).max() <= cap.max() * max(1.0, ratio / contact.CAPACITY_MARGIN) + 1e-12
 

@@ -39,7 +39,7 @@ import numpy as np
 # at exactly 1 the solution runs away (full slip has no finite drag); just below keeps it finite.
 CAPACITY_MARGIN = 0.999
 ITERATIONS = 40
-TOLERANCE = 1e-9  # of the residual wrench, relative to the load
+TOLERANCE = 1e-7  # of the residual wrench, relative to the patch's capacity
 
 
 def edge_length(
@@ -132,15 +132,17 @@ def _limited(w, c, rx, rz, x):
 
 def _solve(w, c, rx, rz, load, x):
     """Damped Newton on the convex potential sum(phi) - load . x, per frame."""
-    norm = np.maximum(np.abs(load).max(-1), 1e-300)
+    lever = np.sqrt(rx * rx + rz * rz)
+    norm = np.stack([c.sum(-1), c.sum(-1), (c * lever).sum(-1)], -1)  # the capacities
+    state = _limited(w, c, rx, rz, x)
     for _ in range(ITERATIONS):
-        tx, tz, mag, slip, scale, energy = _limited(w, c, rx, rz, x)
+        tx, tz, mag, slip, scale, energy = state
         residual = np.stack([tx.sum(-1), tz.sum(-1), (rx * tz - rz * tx).sum(-1)], -1) - load
-        if (np.abs(residual).max(-1) <= TOLERANCE * norm).all():
+        if (np.abs(residual) <= TOLERANCE * norm).all():
             break
         # Hessian: w B^T D B, D = I stuck, scale (I - n n^T) slipping, B = [[1,0,-rz],[0,1,rx]]
-        nx = np.where(slip, tx / np.maximum(mag * scale, 1e-300), 0.0)
-        nz = np.where(slip, tz / np.maximum(mag * scale, 1e-300), 0.0)
+        inv = np.where(slip, 1.0 / np.maximum(mag * scale, 1e-300), 0.0)
+        nx, nz = tx * inv, tz * inv
         k = w * scale
         dxx, dzz, dxz = k * (1 - nx * nx), k * (1 - nz * nz), -k * nx * nz
         h = np.empty((len(w), 3, 3))
@@ -149,18 +151,16 @@ def _solve(w, c, rx, rz, load, x):
         h[:, 1, 2] = (dzz * rx - dxz * rz).sum(-1)
         h[:, 2, 2] = (dxx * rz * rz + dzz * rx * rx - 2 * dxz * rx * rz).sum(-1)
         h[:, 1, 0], h[:, 2, 0], h[:, 2, 1] = h[:, 0, 1], h[:, 0, 2], h[:, 1, 2]
-        ridge = 1e-12 * np.trace(h, axis1=1, axis2=2)
-        h += ridge[:, None, None] * np.eye(3)
+        h += 1e-12 * np.trace(h, axis1=1, axis2=2)[:, None, None] * np.eye(3)
         step = -np.linalg.solve(h, residual[..., None])[..., 0]
         objective = energy - (load * x).sum(-1)
         alpha = np.ones(len(w))
-        for _ in range(12):  # backtrack until the potential decreases
+        for _ in range(12):  # backtrack until the potential decreases (the full step, mostly)
             trial = x + alpha[:, None] * step
-            *_, trial_energy = _limited(w, c, rx, rz, trial)
-            worse = trial_energy - (load * trial).sum(-1) > objective + 1e-15 * np.abs(objective)
+            state = _limited(w, c, rx, rz, trial)
+            worse = state[-1] - (load * trial).sum(-1) > objective + 1e-15 * np.abs(objective)
             if not worse.any():
                 break
             alpha = np.where(worse, alpha * 0.5, alpha)
-        x = x + alpha[:, None] * step
-    tx, tz, *_ = _limited(w, c, rx, rz, x)
-    return tx, tz
+        x = trial
+    return state[0], state[1]

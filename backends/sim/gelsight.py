@@ -19,7 +19,7 @@ superposition of (here analytic, not calibrated) kernels.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,6 +39,22 @@ class Loads:
     handle_half: tuple[float, float]  # m: the handle face's half width and half length
     friction: float = np.inf  # the contact's sliding friction (inf: the patch never slips)
     edge_m: float = 0.0  # where the pressure falls off at the patch's edge (contact.edge_length)
+
+    def take(self, frames: np.ndarray) -> Loads:
+        """The loads of the given frames."""
+        return replace(
+            self,
+            normal=self.normal[frames],
+            tangential=self.tangential[frames],
+            torsion=self.torsion[frames],
+            handle_centre=self.handle_centre[frames],
+            handle_axes=self.handle_axes[frames],
+        )
+
+
+# How far back (in lag time constants) a read looks: older loads weigh < exp(-10) = 5e-5, far below
+# the marker noise's share of a field.
+MEMORY = 10.0
 
 
 @dataclass(frozen=True)
@@ -94,20 +110,28 @@ class MarkerModel:
         q = np.ascontiguousarray(cerruti.transpose(0, 2, 1, 3).reshape(2 * n, 2 * n))
         return q, np.ascontiguousarray(boussinesq.transpose(0, 2, 1).reshape(2 * n, n))
 
-    def coverage(self, loads: Loads) -> np.ndarray:
-        """(F, N) share of each gel cell under the handle's face, with soft edges one pitch
-        wide, so the patch moves smoothly with the grasp offset and the in-hand angle."""
+    def _along(self, loads: Loads) -> list[np.ndarray]:
+        """(F, N) each cell's distance from the handle's centre along its width and length."""
         dx = self.cells[:, 0] - loads.handle_centre[:, :1]  # (F, N)
         dz = self.cells[:, 1] - loads.handle_centre[:, 1:]
+        out = []
+        for k in range(2):
+            t = dx * loads.handle_axes[:, k, :1]
+            t += dz * loads.handle_axes[:, k, 1:]
+            out.append(t)
+        return out
+
+    def coverage(self, loads: Loads, along: list[np.ndarray] | None = None) -> np.ndarray:
+        """(F, N) share of each gel cell under the handle's face, with soft edges one pitch
+        wide, so the patch moves smoothly with the grasp offset and the in-hand angle."""
         w = None
         # per handle axis k (width, length): clip((half - |distance along k|) / pitch + 0.5),
         # in place: this runs on every 5 ms sample of a reading trajectory
         pitches = (self.pitch_x, self.pitch_z)
-        for k, (half, pitch) in enumerate(zip(loads.handle_half, pitches, strict=True)):
-            axis = loads.handle_axes[:, k]
-            t = dx * axis[:, :1]
-            t += dz * axis[:, 1:]
-            np.abs(t, out=t)
+        for t, half, pitch in zip(
+            along or self._along(loads), loads.handle_half, pitches, strict=True
+        ):
+            t = np.abs(t)
             np.subtract(half, t, out=t)
             t /= pitch
             t += 0.5
@@ -115,25 +139,25 @@ class MarkerModel:
             w = t if w is None else np.multiply(w, t, out=w)
         return w
 
-    def edge_distances(self, loads: Loads) -> np.ndarray:
+    def edge_distances(self, loads: Loads, along: list[np.ndarray] | None = None) -> np.ndarray:
         """(F, N, 4) m: each cell's distance to the contact patch's edges, two per axis: the
         handle's width edges or the pad's side edges, the pad's top and bottom edges or the
         handle's ends, whichever is nearer (the patch is where the two faces overlap)."""
-        rel = self.cells[None] - loads.handle_centre[:, None]  # (F, N, 2)
-        along = np.einsum("fnj,fkj->fnk", rel, loads.handle_axes)  # (F, N, 2) handle axes
-        out = np.empty((*along.shape[:2], 4))
+        along = along or self._along(loads)
+        out = np.empty((*along[0].shape, 4))
         pad = (self.half_x, self.half_z)
-        for k in range(2):
+        for k, t in enumerate(along):
             half = loads.handle_half[k]
-            out[..., 2 * k] = np.minimum(half + along[..., k], pad[k] + self.cells[:, k])
-            out[..., 2 * k + 1] = np.minimum(half - along[..., k], pad[k] - self.cells[:, k])
+            np.minimum(half + t, pad[k] + self.cells[:, k], out=out[..., 2 * k])
+            np.minimum(half - t, pad[k] - self.cells[:, k], out=out[..., 2 * k + 1])
         return out
 
     def cell_loads(self, loads: Loads) -> np.ndarray:
         """The net wrench distributed over the contact patch, per frame: (F, 3N), each cell's
         shear (x, z) then each cell's pressure (backends.sim.contact: a thin bonded layer,
         stick and slip under the friction limits)."""
-        w = self.coverage(loads)
+        along = self._along(loads)
+        w = self.coverage(loads, along)
         n = w.shape[1]
         share = w / np.maximum(w.sum(-1, keepdims=True), 1e-12)
         centroid = share @ self.cells
@@ -143,7 +167,7 @@ class MarkerModel:
         arm = loads.handle_centre - centroid
         shear = loads.tangential
         torque = loads.torsion + arm[:, 0] * shear[:, 1] - arm[:, 1] * shear[:, 0]
-        pressure = contact.pressure_share(w, self.edge_distances(loads), loads.edge_m)
+        pressure = contact.pressure_share(w, self.edge_distances(loads, along), loads.edge_m)
         pressure *= np.maximum(loads.normal, 0.0)[:, None]
         cap = None if np.isinf(loads.friction) else loads.friction * pressure
         out = np.empty((len(w), 3 * n))
@@ -190,7 +214,9 @@ class MarkerModel:
         age = elapsed[rows, None] - elapsed[None, :]
         weights = alphas * np.exp(-np.maximum(age, 0.0) / s.lag_s)
         weights[np.arange(frames)[None, :] > rows[:, None]] = 0.0  # a read sees no future
-        lagged = weights @ self.cell_loads(loads)
+        # a load older than MEMORY lags before every read weighs < exp(-MEMORY): left out
+        recent = np.flatnonzero(((age >= 0) & (age <= MEMORY * s.lag_s)).any(0))
+        lagged = weights[:, recent] @ self.cell_loads(loads.take(recent))
         lagged += np.exp(-elapsed[rows] / s.lag_s)[:, None] * self.state
         self.state, self.time = lagged[-1].copy(), float(times[-1])
         u = self._field(lagged[:-1])
