@@ -364,14 +364,20 @@ def figure6(
     widths: np.ndarray,
     angles: np.ndarray,
     explained: np.ndarray,
-) -> None:
-    """(a) PCA of the combined embedding of unseen test trials, (b) width vs final angle."""
+    curves: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+) -> Any:
+    """(a) PCA of the combined embedding of unseen test trials, one colour per object, with a
+    legend; (b) width vs final angle: each object's measured trials as dots and, where `curves`
+    gives it (object -> (widths, predicted angles)), the model's predicted curve as a line of
+    the same colour, as the paper's Fig. 6b pairs them. Returns the figure (for tests)."""
     # The object API with the Agg canvas: no pyplot, so no global backend switch for callers.
     from matplotlib import colormaps
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import MaxNLocator
 
-    fig = Figure(figsize=(11, 4.5))
+    fig = Figure(figsize=(12, 5))
     FigureCanvasAgg(fig)
     a, b = fig.subplots(1, 2)
     colours = colormaps["tab10"]
@@ -380,9 +386,23 @@ def figure6(
         label = f"{k + 1}: {name}"
         a.scatter(scores[m, 0], scores[m, 1], s=14, color=colours(k % 10), label=label)
         b.scatter(widths[m], angles[m], s=14, color=colours(k % 10), label=label)
+        if curves and name in curves:
+            grid, pred = curves[name]
+            b.plot(grid, pred, color=colours(k % 10), linewidth=1.6)
     ev = [f"{100 * e:.0f}%" for e in explained] + ["-", "-"]
     a.set(title="(a) combined embedding, PCA", xlabel=f"PC1 ({ev[0]})", ylabel=f"PC2 ({ev[1]})")
-    b.set(title="(b) test trials", xlabel="gripper width (mm)", ylabel="final angle (deg)")
-    b.legend(fontsize=7, loc="best")
+    b.set(title="(b) unseen test trials", xlabel="gripper width (mm)", ylabel="final angle (deg)")
+    for ax in (a, b):  # few, short tick labels: they never collide
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=6))
+        ax.tick_params(labelsize=8)
+        ax.grid(alpha=0.3)
+    a.legend(fontsize=7, loc="best", title="object", title_fontsize=7)
+    kinds = [
+        Line2D([], [], marker="o", linestyle="", color="grey", label="measured"),
+        Line2D([], [], color="grey", label="predicted (combined)"),
+    ]
+    b.legend(handles=kinds if curves else kinds[:1], fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+    return fig

@@ -518,10 +518,35 @@ def _disentangle(
     return _table2_row(*predict_head(head, e_test), test, lo, hi)
 
 
+def _predicted_curves(
+    model: Any, stats: Stats, emb: np.ndarray, objects: np.ndarray, widths_mm: np.ndarray
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per object: the predicted final angle over the width range, the mean of the curves that
+    each of its explorations (test trials) gives: what the model expects of that object."""
+    import torch
+
+    grid = np.linspace(float(widths_mm.min()), float(widths_mm.max()), 60)
+    w = torch.from_numpy(((grid - stats.width_mean) / stats.width_std).astype(np.float32))
+    out = {}
+    model.eval()
+    with torch.no_grad():
+        for name in sorted(set(objects.tolist())):
+            e = torch.from_numpy(np.asarray(emb[objects == name], dtype=np.float32))
+            per_trial = [
+                model.predict(e_i.expand(len(w), -1), w[:, None]).numpy().reshape(-1) for e_i in e
+            ]
+            pred = np.mean(per_trial, axis=0) * stats.angle_std + stats.angle_mean
+            out[str(name)] = (grid, pred.astype(np.float64))
+    return out
+
+
 def _figure(model: Any, stats: Stats, test: Arrays, objects: np.ndarray, out: Path) -> str:
     emb = embed_tensors(model, to_tensors(test, stats, "combined"))
     scores, explained = metrics.pca(emb, 2)
-    report.figure6(out / "fig6.png", scores, objects, test.width_mm, test.angle_deg, explained)
+    curves = _predicted_curves(model, stats, emb, objects, test.width_mm)
+    report.figure6(
+        out / "fig6.png", scores, objects, test.width_mm, test.angle_deg, explained, curves
+    )
     log_embeddings(out / "fig6.rrd", emb, objects, scores)  # the same points, in Rerun
     return "fig6.png"
 
