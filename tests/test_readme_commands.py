@@ -3,9 +3,11 @@ README.md (and of docs/*.md, where the README is being split to) is parsed again
 and those that run on the sim in seconds are run, on a smoke-sized recipe in place of the one
 written (recipes/*.toml), in a scratch folder.
 
-Parsed only, not run: commands that need a robot (`hw`, `--backend hardware`), a display or a
-server (`view`, `--storage postgresql://...`), or an hour (`sweep`): their flags and values are
-still checked, so a renamed option or a bad choice fails here.
+Run: the commands that need nothing but a recipe (reproduce, collect, objects, stage), each
+distinct command line once. Parsed only, not run: those that need an earlier command's output
+(train, eval, swing, ...), a robot (`hw`, `--backend hardware`), a display or a server (`view`,
+`--storage postgresql://...`), or an hour (`sweep`): their flags and values are still checked,
+so a renamed option or a bad choice fails here.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import pytest
 from tests.conftest import ROOT, run_cli
 
 FENCE = re.compile(r"```(?:bash|sh|console)\n(.*?)```", re.S)
-PARSE_ONLY = {"sweep", "view", "hw"}
+RUN = {"reproduce", "collect", "objects", "stage"}
 
 
 def _docs() -> list[Path]:
@@ -44,6 +46,12 @@ def readme_commands() -> list[tuple[str, list[str]]]:
                     if words and Path(words[0]).name == "swingctl":
                         found.append((f"{doc.name}: {part.strip()}", words[1:]))
     return found
+
+
+def _key(args: list[str]) -> tuple[str, ...]:
+    """A command line less its output folder: two docs showing the same run, run once."""
+    out = [a for i, a in enumerate(args) if a != "--out" and (i == 0 or args[i - 1] != "--out")]
+    return tuple(re.sub(r"recipes/[\w.-]+\.toml", "RECIPE", a) for a in out)
 
 
 COMMANDS = readme_commands()
@@ -101,10 +109,11 @@ def _parse(args: list[str]) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize(("where", "args"), COMMANDS, ids=[w for w, _ in COMMANDS])
 def test_readme_command(where, args, small_recipe, tmp_path, home) -> None:
-    args = _substitute(args, small_recipe)
+    orig, args = args, _substitute(args, small_recipe)
     _parse(args)  # every command: its options exist, its values are valid
     needs_more = any(a.startswith(("postgresql://", "/dev/")) or a == "hardware" for a in args)
-    if args[0] in PARSE_ONLY or needs_more:
+    first = next(i for i, (_, a) in enumerate(COMMANDS) if _key(a) == _key(orig))
+    if args[0] not in RUN or needs_more or COMMANDS[first][0] != where:
         return
     r = run_cli(args, home, cwd=tmp_path, timeout=600)
     assert r.returncode == 0, (where, r.stderr[-2000:])
