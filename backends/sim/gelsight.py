@@ -3,11 +3,10 @@
 MuJoCo resolves a flat box-on-box contact into a few corner points whose share of the load
 jumps from step to step; a gel sees a pressure patch instead. So the model takes from the
 contacts only what is physical and robust, the net wrench (normal force, shear, and torque
-about the pad's normal), and spreads it over the part of the gel the handle covers: uniform
-pressure and shear, and a torsional shear proportional to the distance from the patch's
-centroid that carries the torque. The gel is discretised at the marker pitch, and each cell's
-load displaces the markers by the surface solutions of an elastic half-space (Johnson,
-Contact Mechanics, 3.2 and 3.4):
+about the pad's normal), and distributes it over the contact patch (backends.sim.contact: the
+pressure of a thin bonded gel layer, stick and slip under local friction limits). The gel is
+discretised at the marker pitch, and each cell's load displaces the markers by the surface
+solutions of an elastic half-space (Johnson, Contact Mechanics, 3.2 and 3.4):
 - Cerruti, a tangential point load Q:  u = (1+v)/(pi E) [(1-v) Q/r + v (Q.d) d/r^3]
 - Boussinesq, a normal point load P, in-plane part: u = -(1-2v)(1+v) P/(2 pi E) d/r^2
 with r regularised by the gel's thickness (a point load on a layer has no singularity). The
