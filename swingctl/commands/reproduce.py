@@ -142,6 +142,8 @@ def reproduce_command(
     console.out.print(console.summary_table(f"reproduce {r.name} -> {out}", rows_))
     print_findings(result["findings"] or [], result["too_small"])
     console.out.print(f"report: {report / 'report.md'} and {report / 'table3.md'}")
+    if result["meta"]["recordings"]:
+        console.out.print(f"recordings: {', '.join(result['meta']['recordings'])}")
 
 
 def print_findings(findings: list[dict], too_small: list[str]) -> None:
