@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -211,6 +212,84 @@ def _cached(
     }
 
 
+@dataclass(frozen=True)
+class TrainJob:
+    """One training run of `train_all` / `train_ensemble`, runnable in another process."""
+
+    dataset_dir: str
+    variant: str
+    split: str
+    settings: dict[str, Any]
+    run_dir: str
+    recording: str | None
+    force: bool
+
+
+_job_data: dict[str, Dataset] = {}
+
+
+def _run_job(job: TrainJob, threads: int | None = None) -> dict[str, Any]:
+    """Train one job (in this process or a pool worker; a worker loads the dataset once)."""
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
+    data = _job_data.get(job.dataset_dir)
+    if data is None:
+        data = _job_data.setdefault(job.dataset_dir, load_dataset(job.dataset_dir))
+    s = TrainSettings(**job.settings)
+    split = make_split(data, job.split, s.val_fraction_for(job.split))
+    path = Path(job.recording) if job.recording is not None else None
+    with recorder(data, s, path) as rec:
+        return train_run(
+            data, job.variant, split, s, Path(job.run_dir), force=job.force, recorder=rec
+        )
+
+
+def _pool_init(device: str) -> None:
+    from stages.train import set_default_device
+
+    set_default_device(device)
+
+
+def run_jobs(
+    jobs: list[TrainJob],
+    parallel: int,
+    on_done: Callable[[int], None] = lambda i: None,
+    run_one: Callable[[TrainJob], dict[str, Any]] | None = None,
+) -> list[dict[str, Any]]:
+    """Every job's summary, in the jobs' order. With `parallel` > 1 the runs go side by side in
+    that many processes of `auto_threads(parallel)` threads each: the runs are independent,
+    and on 2 cores two one-thread runs beat one two-thread run (whose threads wait for each
+    other). `run_one`: the in-process runner (keeps the progress bar's per-epoch view)."""
+    from stages.train import auto_threads, default_device
+
+    if parallel <= 1 or len(jobs) <= 1:
+        out = []
+        for i, job in enumerate(jobs):
+            out.append((run_one or _run_job)(job))
+            on_done(i)
+        return out
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    threads = auto_threads(parallel)
+    results: dict[int, dict[str, Any]] = {}
+    # spawn, not fork: the parent holds torch's and Rerun's threads
+    with cf.ProcessPoolExecutor(
+        min(parallel, len(jobs)),
+        mp_context=mp.get_context("spawn"),
+        initializer=_pool_init,
+        initargs=(default_device(),),
+    ) as pool:
+        futures = {pool.submit(_run_job, job, threads): i for i, job in enumerate(jobs)}
+        for fut in cf.as_completed(futures):
+            i = futures[fut]
+            results[i] = fut.result()  # a run's UserError reaches the command as itself
+            on_done(i)
+    return [results[i] for i in range(len(jobs))]
+
+
 def train_all(
     dataset_dir: Path | str,
     runs_dir: Path | str,
@@ -222,12 +301,14 @@ def train_all(
     recordings_dir: Path | None = None,
     force: bool = False,
     reuse: bool = True,
+    parallel: int = 1,
 ) -> list[dict[str, Any]]:
     """Train every variant on every split into RUNS/<variant>-<split>/.
 
     `settings` defaults to the recipe's [train]. A run folder that already holds the identical
     run (same variant, split, settings and dataset) is kept when `reuse`; `random` has nothing
     to train and is skipped. Recordings go to `recordings_dir`/train-<variant>-<split>.rrd.
+    `parallel`: runs side by side in that many processes (see `run_jobs`).
     """
     data = load_dataset(dataset_dir)
     settings = settings or settings_for(data)
@@ -236,31 +317,60 @@ def train_all(
         check_variant(v)
     splits = list(splits)
     overall = progress.add_task("train all", total=len(todo) * len(splits)) if progress else None
-    summaries = []
+    summaries: list[dict[str, Any] | None] = []
+    jobs: list[TrainJob] = []
+    where: list[int] = []
     for split_name in splits:
-        split = make_split(data, split_name, settings.val_fraction_for(split_name))
         for variant in todo:
             run_dir = Path(runs_dir) / f"{variant}-{split_name}"
             summary = _cached(run_dir, data, variant, split_name, settings) if reuse else None
-            if summary is None:
-                path = None
-                if recordings_dir is not None:
-                    path = Path(recordings_dir) / f"train-{variant}-{split_name}.rrd"
-                with recorder(data, settings, path) as rec:
-                    summary = train_run(
-                        data,
-                        variant,
-                        split,
-                        settings,
-                        run_dir,
-                        force=force,
-                        recorder=rec,
-                        progress=progress,
-                    )
             summaries.append(summary)
-            if progress is not None:
-                progress.advance(overall)
-    return summaries
+            if summary is not None:
+                if progress is not None:
+                    progress.advance(overall)
+                continue
+            path = None
+            if recordings_dir is not None:
+                path = str(Path(recordings_dir) / f"train-{variant}-{split_name}.rrd")
+            where.append(len(summaries) - 1)
+            jobs.append(
+                TrainJob(
+                    str(dataset_dir),
+                    variant,
+                    split_name,
+                    settings.model_dump(mode="json"),
+                    str(run_dir),
+                    path,
+                    force,
+                )
+            )
+    _job_data[str(dataset_dir)] = data  # the in-process runs reuse what is loaded
+
+    def one(job: TrainJob) -> dict[str, Any]:
+        split = make_split(data, job.split, settings.val_fraction_for(job.split))
+        path = Path(job.recording) if job.recording is not None else None
+        with recorder(data, settings, path) as rec:
+            return train_run(
+                data,
+                job.variant,
+                split,
+                settings,
+                Path(job.run_dir),
+                force=force,
+                recorder=rec,
+                progress=progress,
+            )
+
+    def done(_: int) -> None:
+        if progress is not None:
+            progress.advance(overall)
+
+    try:
+        for i, summary in zip(where, run_jobs(jobs, parallel, done, one), strict=True):
+            summaries[i] = summary
+    finally:
+        _job_data.pop(str(dataset_dir), None)
+    return [s for s in summaries if s is not None]
 
 
 def train_ensemble(
@@ -273,10 +383,13 @@ def train_ensemble(
     progress: Progress | None = None,
     *,
     force: bool = False,
+    reuse_from: Path | None = None,
 ) -> list[dict[str, Any]]:
     """K training seeds of one variant into OUT/seed-<k>/ (load with `load_ensemble(OUT)`).
 
     The split and its validation carve stay the recipe's; only the weights' seed changes.
+    A seed whose identical run is already in `reuse_from` (reproduce: the recipe's own
+    combined-unseen run) is copied from there instead of trained again.
     """
     data = load_dataset(dataset_dir)
     base = settings or settings_for(data)
@@ -286,6 +399,13 @@ def train_ensemble(
         s = base.model_copy(update={"seed": int(seed)})
         run_dir = Path(out_dir) / f"seed-{seed}"
         summary = _cached(run_dir, data, variant, split, s)
+        same = reuse_from is not None and _cached(Path(reuse_from), data, variant, split, s)
+        if summary is None and same:
+            import shutil
+
+            shutil.rmtree(run_dir, ignore_errors=True)
+            shutil.copytree(Path(reuse_from), run_dir)  # type: ignore[arg-type]
+            summary = _cached(run_dir, data, variant, split, s)
         out.append(
             summary or train_run(data, variant, sp, s, run_dir, force=force, progress=progress)
         )

@@ -34,6 +34,12 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
     ):
         assert (out / "report" / name).is_file(), name
     assert len(list((out / "runs" / "combined-unseen-ensemble").iterdir())) == 2
+    # the ensemble's seed 0 is the recipe's own combined-unseen run, copied, not trained again
+    sha = [
+        json.loads((out / "runs" / d / "config.json").read_text())["weights_sha256"]
+        for d in ("combined-unseen", "combined-unseen-ensemble/seed-0")
+    ]
+    assert sha[0] == sha[1]
     # every ensemble seed's own unseen error; seed 0 is the recipe's, Table I's run
     by_seed = json.loads((out / "report" / "report.json").read_text())["seed_mae"]
     assert set(by_seed) == {"0", "1"}

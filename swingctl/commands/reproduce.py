@@ -86,6 +86,7 @@ def reproduce_command(
             seeds=range(r.deploy.ensemble),
             settings=r.train,
             progress=bar,
+            reuse_from=runs / "combined-unseen",  # the recipe's seed: trained just above
         )
         timings["train_s"] = time.perf_counter() - t
         t = time.perf_counter()
