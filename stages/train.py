@@ -8,7 +8,7 @@ Normalisation statistics come from the training arrays only and travel with the 
 from __future__ import annotations
 
 import contextlib
-import copy
+import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -31,6 +31,61 @@ from stages.train_settings import TrainSettings
 from stages.variants import FRICTIONS, PROPERTIES
 
 EpochCallback = Callable[[int, float, float], None]
+DEVICES = ("auto", "cpu", "cuda")
+_default_device = "cpu"
+
+
+def resolve_device(name: str) -> str:
+    """ "auto": CUDA when torch sees a GPU, else the CPU. "cuda" without a GPU: ValueError."""
+    if name not in DEVICES:
+        raise ValueError(f"unknown device {name!r}; choose one of: {', '.join(DEVICES)}")
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError(
+            f"--device cuda: torch {torch.__version__} sees no CUDA GPU here "
+            f"(a CPU-only build, or no driver); use --device cpu or auto"
+        )
+    return name
+
+
+def set_default_device(name: str) -> str:
+    """The device that `fit` trains on when it is given none (a command's --device)."""
+    global _default_device
+    _default_device = resolve_device(name)
+    if _default_device == "cuda":
+        # deterministic cuBLAS needs a fixed workspace (set before the first CUDA call)
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+    return _default_device
+
+
+def default_device() -> str:
+    return _default_device
+
+
+def cpu_cores() -> int:
+    """The cores this process may run on."""
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, n or 1)
+
+
+def idle_cores() -> int:
+    """Cores this process may use that other processes do not load now (at least 1).
+
+    Measured on the 2-core machine under load 8 (benchmarks/bench_train.py): one combined
+    training step took 275 ms on one thread and 750-2600 ms on two, whose OpenMP threads spin
+    waiting for each other when other processes hold the cores."""
+    cores = cpu_cores()
+    try:
+        busy = os.getloadavg()[0]
+    except OSError:
+        return cores
+    return max(1, min(cores, int(cores - busy + 0.5)))
+
+
+def auto_threads(jobs: int = 1) -> int:
+    """Intra-op threads for one of `jobs` trainings side by side on the idle cores."""
+    return max(1, idle_cores() // max(1, jobs))
 
 
 @dataclass
@@ -154,14 +209,32 @@ def _batch(t: dict[str, torch.Tensor], idx: torch.Tensor) -> dict[str, torch.Ten
 
 @contextlib.contextmanager
 def deterministic(seed: int) -> Iterator[torch.Generator]:
-    """Seed torch and turn on deterministic kernels for the block; restore the flag after."""
+    """Seed torch and turn on deterministic kernels for the block; restore the flags after.
+
+    Deterministic mode would also fill every new tensor with NaN (5 % of a training step in
+    the profile): every buffer here is written before it is read, so that fill is off."""
     was = torch.are_deterministic_algorithms_enabled()
+    fill = torch.utils.deterministic.fill_uninitialized_memory
     torch.manual_seed(seed)
     torch.use_deterministic_algorithms(True)
+    torch.utils.deterministic.fill_uninitialized_memory = False
     try:
         yield torch.Generator().manual_seed(seed)
     finally:
         torch.use_deterministic_algorithms(was)
+        torch.utils.deterministic.fill_uninitialized_memory = fill
+
+
+@contextlib.contextmanager
+def threads(n: int | None) -> Iterator[None]:
+    """torch's intra-op threads for the block (None: leave them)."""
+    was = torch.get_num_threads()
+    if n is not None:
+        torch.set_num_threads(max(1, n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(was)
 
 
 @contextlib.contextmanager
@@ -190,11 +263,11 @@ def _loss(model: nn.Module, b: dict[str, torch.Tensor], settings: TrainSettings)
 @torch.no_grad()
 def _mean_loss(model: nn.Module, t: dict[str, torch.Tensor], settings: TrainSettings) -> float:
     n = len(t["width"])
-    total = 0.0
-    for start in range(0, n, 256):
-        idx = torch.arange(start, min(n, start + 256))
-        total += float(_loss(model, _batch(t, idx), settings)) * len(idx)
-    return total / max(n, 1)
+    total = torch.zeros((), device=t["width"].device)
+    for start in range(0, n, 256):  # slices: views, no copy
+        part = {k: v[start : start + 256] for k, v in t.items()}
+        total += _loss(model, part, settings) * len(part["width"])
+    return float(total) / max(n, 1)  # one device sync per evaluation
 
 
 @dataclass
@@ -214,19 +287,31 @@ def fit(
     val: Arrays,
     settings: TrainSettings,
     on_epoch: EpochCallback | None = None,
+    *,
+    device: str | None = None,
+    num_threads: int | None = None,
 ) -> FitResult:
-    """Train `variant` with early stopping on `val`; returns the best-on-val weights.
+    """Train `variant` with early stopping on `val`; returns the best-on-val weights, on the CPU.
 
     `on_epoch(epoch, train_loss, val_loss)` runs after every epoch (epochs count from 1); it
-    may raise (an Optuna pruner does) to abandon the run.
+    may raise (an Optuna pruner does) to abandon the run. `device`: "cpu" or "cuda" (default:
+    `default_device()`); the weights are initialised on the CPU either way, so a seed starts
+    from the same model everywhere. `num_threads`: torch's CPU threads (default: the idle
+    cores, `auto_threads()`).
+
+    The data path is built once: every input normalised into one tensor on the device, each
+    batch one gather by index; the shake CNN sees all frames of a batch at once.
     """
     if len(train) == 0 or len(val) == 0:
         raise ValueError("fit needs at least one training and one validation trial")
     start = time.perf_counter()
+    dev = torch.device(device or default_device())
     stats = compute_stats(train)
-    tr, va = to_tensors(train, stats, variant), to_tensors(val, stats, variant)
-    with deterministic(settings.seed) as gen:
-        model = build_model(variant, settings.dims())
+    tr = {k: v.to(dev) for k, v in to_tensors(train, stats, variant).items()}
+    va = {k: v.to(dev) for k, v in to_tensors(val, stats, variant).items()}
+    n_threads = num_threads if num_threads is not None else auto_threads()
+    with threads(n_threads), deterministic(settings.seed) as gen:
+        model = build_model(variant, settings.dims()).to(dev)
         opt = torch.optim.AdamW(
             model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay
         )
@@ -235,21 +320,21 @@ def fit(
             opt, factor=0.5, patience=settings.lr_patience
         )
         result = FitResult(model, stats)
-        best_state = copy.deepcopy(model.state_dict())
+        best_state = _cpu_state(model)
         n = len(train)
         for epoch in range(1, settings.epochs + 1):
             model.train()
-            perm = torch.randperm(n, generator=gen)
-            total = 0.0
+            perm = torch.randperm(n, generator=gen).to(dev)  # the CPU generator: same batches
+            total = torch.zeros((), device=dev)
             for s in range(0, n, settings.batch_size):
                 idx = perm[s : s + settings.batch_size]
                 loss = _loss(model, _batch(tr, idx), settings)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
-                total += loss.item() * len(idx)
+                total += loss.detach() * len(idx)  # no per-batch sync with the device
             model.eval()
-            train_loss, val_loss = total / n, _mean_loss(model, va, settings)
+            train_loss, val_loss = float(total) / n, _mean_loss(model, va, settings)
             plateau.step(val_loss)
             result.history.append(
                 {
@@ -261,16 +346,20 @@ def fit(
             )
             if val_loss < result.best_val_loss:
                 result.best_val_loss, result.best_epoch = val_loss, epoch
-                best_state = copy.deepcopy(model.state_dict())
+                best_state = _cpu_state(model)
             if on_epoch is not None:
                 on_epoch(epoch, train_loss, val_loss)
             if epoch - result.best_epoch >= settings.patience:
                 result.stopped_early = True
                 break
-        model.load_state_dict(best_state)
+        model.to("cpu").load_state_dict(best_state)
         model.eval()
     result.seconds = time.perf_counter() - start
     return result
+
+
+def _cpu_state(model: nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().to("cpu", copy=True) for k, v in model.state_dict().items()}
 
 
 # --- inference -------------------------------------------------------------------------------
@@ -280,11 +369,18 @@ def fit(
 def embed(
     model: SwingNet | PropertyNet, t: dict[str, torch.Tensor], batch: int = 256
 ) -> np.ndarray:
-    """Physical embeddings (N, E) of prepared tensors, in eval mode."""
+    """Physical embeddings (N, E) of prepared tensors, in eval mode, on the model's device."""
     model.eval()
+    dev = model_device(model)
     n = len(t["width"])
-    parts = [model.embed(_batch(t, torch.arange(s, min(n, s + batch)))) for s in range(0, n, batch)]
-    return torch.cat(parts).numpy() if parts else np.zeros((0, 0), np.float32)
+    parts = [
+        model.embed({k: v[s : s + batch].to(dev) for k, v in t.items()}) for s in range(0, n, batch)
+    ]
+    return torch.cat(parts).cpu().numpy() if parts else np.zeros((0, 0), np.float32)
+
+
+def model_device(model: nn.Module) -> torch.device:
+    return next(model.parameters()).device
 
 
 @torch.no_grad()
@@ -292,8 +388,9 @@ def predict_angles(model: SwingNet, stats: Stats, a: Arrays) -> np.ndarray:
     """Final angles in degrees for every trial of `a` at its own width."""
     model.eval()
     t = to_tensors(a, stats, model.variant)
-    emb = torch.from_numpy(embed(model, t))
-    pred = model.predict(emb, t["width"]).numpy().astype(np.float64)
+    dev = model_device(model)
+    emb = torch.from_numpy(embed(model, t)).to(dev)
+    pred = model.predict(emb, t["width"].to(dev)).cpu().numpy().astype(np.float64)
     return pred * stats.angle_std + stats.angle_mean
 
 
@@ -322,7 +419,9 @@ def predict_widths(
     model.eval()
     emb = torch.from_numpy(embed(model, to_tensors(one, stats, model.variant)))
     w = torch.from_numpy(((widths_mm - stats.width_mean) / stats.width_std).astype(np.float32))
-    pred = model.predict(emb.expand(len(w), -1), w[:, None]).numpy().astype(np.float64)
+    dev = model_device(model)
+    emb, w = emb.to(dev), w.to(dev)
+    pred = model.predict(emb.expand(len(w), -1), w[:, None]).cpu().numpy().astype(np.float64)
     return pred * stats.angle_std + stats.angle_mean
 
 
@@ -333,7 +432,7 @@ def predict_properties(
     """End-to-end network: properties (N, 3) in physical units and friction classes (N,)."""
     model.eval()
     t = to_tensors(a, stats, model.variant)
-    emb = torch.from_numpy(embed(model, t))
+    emb = torch.from_numpy(embed(model, t)).to(model_device(model))
     return _decode(model.head, emb, stats)
 
 
@@ -342,7 +441,7 @@ def _decode(
 ) -> tuple[np.ndarray, np.ndarray]:
     p01, logits = head(emb)
     lo, hi = np.array(stats.props_min), np.array(stats.props_max)
-    return lo + p01.numpy().astype(np.float64) * (hi - lo), logits.argmax(1).numpy()
+    return lo + p01.cpu().numpy().astype(np.float64) * (hi - lo), logits.argmax(1).cpu().numpy()
 
 
 # --- Table II: the disentangle head on a frozen embedding -----------------------------------

@@ -57,10 +57,13 @@ class Predictor:
         return checkpoint.predict_ensemble(self.runs, tilt, shake, widths)
 
 
-def load_predictor(path: Path, variant: str | None = None) -> Predictor:
+def load_predictor(path: Path, variant: str | None = None, device: str = "cpu") -> Predictor:
+    """The run (or ensemble) at `path`, its models on `device` (checkpoints load on the CPU)."""
     if not path.exists():
         raise UserError(f"{path}: no such run folder")
     runs = checkpoint.load_ensemble(path)
+    for model, _ in runs:
+        model.to(device)
     got = runs[0][1]["variant"]
     if variant is not None and got != variant:
         raise UserError(f"{path} holds a {got!r} model, not {variant!r}")

@@ -384,17 +384,21 @@ def train_ensemble(
     *,
     force: bool = False,
     reuse_from: Path | None = None,
+    parallel: int = 1,
 ) -> list[dict[str, Any]]:
     """K training seeds of one variant into OUT/seed-<k>/ (load with `load_ensemble(OUT)`).
 
     The split and its validation carve stay the recipe's; only the weights' seed changes.
     A seed whose identical run is already in `reuse_from` (reproduce: the recipe's own
-    combined-unseen run) is copied from there instead of trained again.
+    combined-unseen run) is copied from there instead of trained again. `parallel`: the
+    seeds left to train go side by side in that many processes (see `run_jobs`).
     """
     data = load_dataset(dataset_dir)
     base = settings or settings_for(data)
     sp = make_split(data, split, base.val_fraction_for(split))
-    out = []
+    out: list[dict[str, Any] | None] = []
+    jobs: list[TrainJob] = []
+    where: list[int] = []
     for seed in seeds:
         s = base.model_copy(update={"seed": int(seed)})
         run_dir = Path(out_dir) / f"seed-{seed}"
@@ -406,10 +410,21 @@ def train_ensemble(
             shutil.rmtree(run_dir, ignore_errors=True)
             shutil.copytree(Path(reuse_from), run_dir)  # type: ignore[arg-type]
             summary = _cached(run_dir, data, variant, split, s)
-        out.append(
-            summary or train_run(data, variant, sp, s, run_dir, force=force, progress=progress)
-        )
-    return out
+        out.append(summary)
+        if summary is None:
+            where.append(len(out) - 1)
+            settings_json = s.model_dump(mode="json")
+            jobs.append(
+                TrainJob(str(dataset_dir), variant, split, settings_json, str(run_dir), None, force)
+            )
+
+    def one(job: TrainJob) -> dict[str, Any]:
+        s = TrainSettings(**job.settings)
+        return train_run(data, variant, sp, s, Path(job.run_dir), force=force, progress=progress)
+
+    for i, summary in zip(where, run_jobs(jobs, parallel, run_one=one), strict=True):
+        out[i] = summary
+    return [s for s in out if s is not None]
 
 
 def recorder(data: Dataset, settings: TrainSettings, path: Path | None) -> Recorder:

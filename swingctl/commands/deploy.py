@@ -8,7 +8,15 @@ from typing import Annotated, Literal
 import typer
 
 from swingctl import console
-from swingctl.commands.options import ConnectOpt, JsonOpt, NoRecordOpt, RecordingOpt, open_recorder
+from swingctl.commands.options import (
+    ConnectOpt,
+    DeviceOpt,
+    JsonOpt,
+    NoRecordOpt,
+    RecordingOpt,
+    open_recorder,
+    use_device,
+)
 from swingctl.errors import UserError
 
 
@@ -46,6 +54,7 @@ def swing_command(
     no_record: NoRecordOpt = False,
     connect: ConnectOpt = None,
     json: JsonOpt = False,
+    device: DeviceOpt = "auto",
 ) -> None:
     """Explore an object, choose the width whose predicted angle is closest to TARGET, swing."""
     from swingctl.backend_factory import backend_name, make_backend
@@ -61,7 +70,7 @@ def swing_command(
     )
 
     check_target(target)
-    predictor = load_predictor(run, variant)
+    predictor = load_predictor(run, variant, device=use_device(device))
     r = recipe_of(predictor, recipe)
     obj = (
         r.object(object_id)

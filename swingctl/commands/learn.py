@@ -18,6 +18,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from stages.variants import BASELINES
+from swingctl.commands.options import DeviceOpt, use_device
 from swingctl.console import error_line
 from swingctl.errors import UserError
 
@@ -76,6 +77,7 @@ def train_command(
     no_record: Annotated[bool, typer.Option("--no-record", help="write no recording")] = False,
     force: Annotated[bool, typer.Option("--force", help="replace another run in --out")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    device: DeviceOpt = "auto",
 ) -> None:
     """Train one model variant on one split (never touches the test trials)."""
     from swingctl import learning
@@ -83,6 +85,7 @@ def train_command(
     from swingctl.splits import make_split
 
     with _user_errors():
+        use_device(device)
         learning.check_variant(variant)
         if variant in BASELINES:
             raise UserError(f"{variant!r} is a baseline with nothing to train")

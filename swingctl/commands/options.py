@@ -77,3 +77,25 @@ def open_recorder(
         )
     except RuntimeError as exc:  # the SDK's refusal of a URL or a file
         raise UserError(f"cannot record: {exc}") from None
+
+
+DeviceOpt = Annotated[
+    str,
+    typer.Option(
+        "--device",
+        help="Where torch runs: auto (CUDA when there is a GPU), cpu or cuda",
+        case_sensitive=False,
+    ),
+]
+
+
+def use_device(name: str) -> str:
+    """Make `name` the device that training runs on; a bad or missing one is a UserError."""
+    from swingctl.errors import UserError
+
+    try:
+        from stages.train import set_default_device
+
+        return set_default_device(name.lower())
+    except ValueError as exc:
+        raise UserError(str(exc)) from None

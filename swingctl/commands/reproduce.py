@@ -13,7 +13,7 @@ from typing import Annotated
 import typer
 
 from swingctl import console
-from swingctl.commands.options import JsonOpt, NoRecordOpt
+from swingctl.commands.options import DeviceOpt, JsonOpt, NoRecordOpt, use_device
 from swingctl.errors import UserError
 
 
@@ -30,8 +30,16 @@ def reproduce_command(
     ] = 5,
     no_record: NoRecordOpt = False,
     json: JsonOpt = False,
+    device: DeviceOpt = "auto",
+    train_jobs: Annotated[
+        int,
+        typer.Option(
+            min=0, max=64, help="Training runs side by side (0: one per CPU core; 1 on a GPU)"
+        ),
+    ] = 0,
 ) -> None:
     """Collect, train all variants on seen and unseen, evaluate, and run the swing-up table."""
+    from stages.train import cpu_cores
     from swingctl import dataset
     from swingctl.collect import CollectRequest, check_output, collect, selected_trials
     from swingctl.commands.rig import load_recipe
@@ -41,6 +49,9 @@ def reproduce_command(
     from swingctl.table3 import ENSEMBLE_DIR, run_table3, summarise, table1_unseen, write_report
 
     started = now()
+    dev = use_device(device)
+    # independent runs side by side, one thread each: on 2 cores twice one run's throughput
+    parallel = train_jobs or (1 if dev == "cuda" else cpu_cores())
     r = load_recipe(recipe)
     data_dir, runs, report = out / "dataset", out / "runs", out / "report"
     recordings = None if no_record else out / "recordings"
@@ -78,7 +89,12 @@ def reproduce_command(
         t = time.perf_counter()
         # the recipe's [train], not the dataset's: a tuned best.toml reuses the same data
         summaries = train_all(
-            data_dir, runs, settings=r.train, progress=bar, recordings_dir=recordings
+            data_dir,
+            runs,
+            settings=r.train,
+            progress=bar,
+            recordings_dir=recordings,
+            parallel=parallel,
         )
         train_ensemble(
             data_dir,
@@ -86,6 +102,7 @@ def reproduce_command(
             seeds=range(r.deploy.ensemble),
             settings=r.train,
             progress=bar,
+            parallel=parallel,
             reuse_from=runs / "combined-unseen",  # the recipe's seed: trained just above
         )
         timings["train_s"] = time.perf_counter() - t

@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 
 from swingctl import console
-from swingctl.commands.options import JsonOpt, NoRecordOpt
+from swingctl.commands.options import DeviceOpt, JsonOpt, NoRecordOpt, use_device
 
 
 def register(app: typer.Typer) -> None:
@@ -41,11 +41,13 @@ def sweep_command(
     ] = None,
     no_record: NoRecordOpt = False,
     json: JsonOpt = False,
+    device: DeviceOpt = "auto",
 ) -> None:
     """Tune by cross-validation over the training objects; write best.toml and plots."""
     from swingctl import sweep as sw
     from swingctl.run_meta import now, write_meta
 
+    use_device(device)  # every fold's fit trains there
     started = now()
     req = sw.SweepRequest(
         recipe_path=recipe,
