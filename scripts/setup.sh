@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up swingctl on a fresh machine: a virtual environment in .venv with the CPU build of
 # PyTorch (installed first: a bare `torch` would pull a multi-GB CUDA build) and swingctl
-# itself with its development extras, every package at the version constraints.txt pins.
+# itself with its development extras and the ray extra (collect --ray: its test runs in CI),
+# every package at the version constraints.txt pins.
 # With --services it also installs and starts what the full test suite talks to: a PostgreSQL
 # server on loopback and Debian's Chromium.
 set -euo pipefail
@@ -11,7 +12,7 @@ PY=${PYTHON:-python3}
 .venv/bin/python -m pip install -q --upgrade pip
 # constraints.txt pins every package to what the README's numbers were measured with
 .venv/bin/python -m pip install -q -c constraints.txt torch==2.13.0
-.venv/bin/python -m pip install -q -c constraints.txt -e ".[dev]"
+.venv/bin/python -m pip install -q -c constraints.txt -e ".[dev,ray]"
 if [ "${1:-}" = "--services" ]; then
   bash scripts/services.sh
 fi

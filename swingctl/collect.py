@@ -38,6 +38,7 @@ class CollectRequest:
     keep_stages: bool = False  # send stage signals back for the recording
     record_poses: bool = False  # body poses for the 3D scene (recording level full)
     render_frames: bool = False  # tactile images (recording level full)
+    ray: str | None = None  # a Ray cluster's address: each chunk a Ray task (swingctl.ray_collect)
 
 
 @dataclass
@@ -101,6 +102,10 @@ def _physics(req: CollectRequest) -> int | None:
 
 def check_output(req: CollectRequest) -> set[int]:
     """Refuse an output folder that holds something else; return the chunks already done."""
+    if req.ray is not None and req.backend == "hardware":
+        raise UserError("--ray: the hardware backend drives one robot; collect on it locally")
+    if req.ray is not None and req.workers > 1:
+        raise UserError("--ray and --workers: the cluster's CPUs are the workers; pass one")
     if req.backend == "hardware" and req.workers > 1:
         raise UserError(
             f"--workers {req.workers}: the hardware backend drives one robot; collect on it "
@@ -194,6 +199,13 @@ def _results(
         req.record_poses,
         req.render_frames,
     )
+    if req.ray is not None:
+        from swingctl import ray_collect
+
+        yield from ray_collect.results(
+            req.ray, args, req.out, req.recipe.shake.frames, jobs, on_trial
+        )
+        return
     if req.workers <= 1:
         _init_worker(*args, on_trial)
         try:
@@ -249,8 +261,13 @@ def collect(
     run = steps_run = 0
     if skipped:
         on_trials(skipped)
+    if req.ray is not None:
+        from swingctl import ray_collect
+
+        ray_collect.connect(req.ray)  # an unreachable cluster: refused before any manifest
     for chunk, results in _results(req, jobs, on_trials):
-        dataset.write_shard(req.out, chunk, [r.row for r in results], req.recipe.shake.frames)
+        if req.ray is None:  # a Ray task has written its shard on its node already
+            dataset.write_shard(req.out, chunk, [r.row for r in results], req.recipe.shake.frames)
         for r in results:
             recorder.log_trial(r.row, r.stages)
         run += len(results)

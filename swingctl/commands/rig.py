@@ -70,6 +70,15 @@ def collect_command(
     connect: ConnectOpt = None,
     record_level: LevelOpt = "frames",
     json: JsonOpt = False,
+    ray: Annotated[
+        str | None,
+        typer.Option(
+            "--ray",
+            metavar="ADDRESS",
+            help="Run each chunk as a task on this Ray cluster (HOST:PORT or auto); --out "
+            "must be a folder every node shares (docs/scale.md)",
+        ),
+    ] = None,
 ) -> None:
     """Run grasp, tilt, shake, swing (random width) and reset for every trial of RECIPE."""
     from swingctl.backend_factory import backend_name
@@ -84,11 +93,16 @@ def collect_command(
         objects=_object_ids(objects),
         resume=resume,
         backend=backend,
+        ray=ray,
     )
     trials = selected_trials(r, req.objects)  # validates --objects before anything runs
     check_output(req)  # refuses a folder holding something else before anything runs
     if dry_run:
         return show_plan(r, backend, None, json)
+    if ray is not None:  # Ray missing or the cluster unreachable: refused before any file
+        from swingctl import ray_collect
+
+        ray_collect.connect(ray)
     rec = open_recorder(
         "collect",
         r.name,
