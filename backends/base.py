@@ -7,8 +7,9 @@ straight down from the grasp point.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Self
 
 import numpy as np
 
@@ -92,41 +93,92 @@ class TrajectoryResult:
     object_angle: np.ndarray  # (N,) rad, in-hand angle (continuous, not wrapped)
     tactile: list[TactileReading]  # one per index of Trajectory.tactile_at
     in_hand: bool  # False if the object left the hand during the trajectory
-    steps: int = 0  # simulation steps taken (0 on hardware)
-    poses: dict[str, np.ndarray] | None = None  # body name -> (N, 7) pos+quat (wxyz), sim only
+    # body name -> (N, 7) pos+quat (wxyz), where the backend knows its bodies' poses (the sim
+    # when asked for them: SimConfig.record_poses); None elsewhere
+    poses: dict[str, np.ndarray] | None = None
 
 
-class Backend(Protocol):
-    """The verbs that stages use. Both backends implement all of them."""
+@dataclass(frozen=True)
+class TrialState:
+    """What the backend knows of the trial since the last `prepare`; NaN or 0 where it cannot
+    know it (the real rig does not measure where the handle sits, nor its friction)."""
+
+    grasp_offset_mm: float = float("nan")  # the handle's random offset from the nominal grasp
+    contact_mu: float = float("nan")  # this grasp's friction coefficient at the pad
+    steps: int = 0  # simulation steps taken since `prepare` (0 on hardware)
+
+
+class Backend(ABC):
+    """The verbs that stages use; both backends implement them, a stage never asks which.
+
+    Lifecycle: `connect()` opens the robot (hardware: cameras, then the bus and torque; the
+    sim: nothing to open); the first verb on a backend not yet connected connects it. `close()`
+    shuts down safely and may be called any number of times; any verb after it is refused
+    with a BackendError. `with backend:` connects and closes around a block.
+    """
 
     name: str
+    _connected: bool = False
+    _closed: bool = False
 
+    # --- lifecycle -------------------------------------------------------------------
+    def connect(self) -> None:
+        """Open the robot; refused after `close()`, nothing to do when already open."""
+        if self._closed:
+            raise BackendError(f"the {self.name} backend is closed; cannot connect")
+        if not self._connected:
+            self._connect()
+            self._connected = True
+
+    def close(self) -> None:
+        """Shut down safely (hardware: torque off on every servo). Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._connected:
+            self._disconnect()
+
+    def __enter__(self) -> Self:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _require_open(self, what: str) -> None:
+        """Refuse a verb after `close()`; connect a backend not yet connected."""
+        if self._closed:
+            raise BackendError(f"the {self.name} backend is closed; cannot {what}")
+        self.connect()
+
+    @abstractmethod
+    def _connect(self) -> None:
+        """Open what the backend drives (called once, by `connect`)."""
+
+    @abstractmethod
+    def _disconnect(self) -> None:
+        """Shut down what `_connect` opened (called once, by `close`)."""
+
+    # --- the verbs -------------------------------------------------------------------
+    @abstractmethod
     def prepare(self, obj: ObjectSpec, seed: int) -> None:
         """Present `obj` at the pick-up pose (sim: build or re-seat it; hardware: wait)."""
 
+    @abstractmethod
     def grasp(self, width_m: float, force_n: float) -> TrajectoryResult:
         """Close the gripper to `width_m` with the force limit `force_n` and hold."""
 
-    def release(self) -> TrajectoryResult:
-        """Open the gripper fully."""
-
+    @abstractmethod
     def execute(self, trajectory: Trajectory) -> TrajectoryResult:
         """Run a whole trajectory and return what was measured along it."""
 
-    def read_tactile(self) -> TactileReading:
-        """Read the tactile marker field now."""
-
-    def object_angle(self) -> float:
-        """The object's in-hand angle now, rad."""
-
-    def object_in_hand(self) -> bool:
-        """Whether the object is still held between the pads."""
-
+    @abstractmethod
     def reset(self) -> bool:
         """Drop the object into the recycle box and return it to the pick-up pose.
 
         Returns whether the object reached the box (a reset that found the object
         already gone still succeeds)."""
 
-    def close(self) -> None:
-        """Shut down safely (hardware: torque off on every servo)."""
+    @abstractmethod
+    def trial_state(self) -> TrialState:
+        """What the backend knows of the trial since the last `prepare`."""

@@ -66,7 +66,6 @@ def run_trial(backend: Backend, recipe: Recipe, trial: TrialSpec) -> TrialResult
     """One trial end to end. An object that leaves the hand is an outcome, not a crash."""
     g, obj = recipe.grasp, trial.object
     grip_w, force = g.width_mm / 1000.0, g.force_n
-    steps0 = getattr(backend, "steps", 0)
     backend.prepare(obj, trial.seed)
     stages: dict[str, TrajectoryResult] = {}
     tilt_fields = np.zeros((len(recipe.tilt.angles_deg), 12, 14, 2), np.float32)
@@ -85,6 +84,7 @@ def run_trial(backend: Backend, recipe: Recipe, trial: TrialSpec) -> TrialResult
             stages["swing"] = sw.measured
             final, outcome = sw.final_angle_deg, sw.outcome
     reset.run(backend)
+    state = backend.trial_state()
     row = {
         "trial_id": trial.trial_id,
         "object_id": obj.object_id,
@@ -97,9 +97,9 @@ def run_trial(backend: Backend, recipe: Recipe, trial: TrialSpec) -> TrialResult
         "width_mm": trial.width_mm,
         "final_angle_deg": final,
         "outcome": outcome,
-        "grasp_offset_mm": float(getattr(backend, "grasp_offset_mm", float("nan"))),
-        "contact_mu": float(getattr(backend, "contact_mu", float("nan"))),
-        "steps": getattr(backend, "steps", 0) - steps0,
+        "grasp_offset_mm": float(state.grasp_offset_mm),
+        "contact_mu": float(state.contact_mu),
+        "steps": state.steps,
         "tilt": tilt_fields,
         "shake": shake_fields,
     }

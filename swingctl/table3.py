@@ -65,10 +65,9 @@ def run_table3(
     objects = [r.object(o) for o in r.splits.unseen_test_objects]
     if not objects:
         raise UserError(f"recipe {r.name!r} names no unseen test objects")
-    backend = make_backend(r)
     rows: list[dict[str, Any]] = []
     trial = 0
-    try:
+    with make_backend(r) as backend:
         for label, strategy, path in methods(runs):
             predictor = load_predictor(path)
             settings = r.deploy.model_copy(update={"strategy": strategy})
@@ -96,8 +95,6 @@ def run_table3(
                         k += 1
                         trial += 1
                         on_swing()
-    finally:
-        backend.close()
     return rows
 
 

@@ -5,6 +5,8 @@ bus failure, a hardware error, a camera, Ctrl-C) disables torque on every servo 
 before it propagates as a BackendError (KeyboardInterrupt propagates as itself, after the
 torque is off). The one exception is LimitError: a command refused before anything was sent
 leaves the rig exactly as it was, so it stays powered and the caller may go on.
+Nothing is opened by the constructor: `connect()` (or `with`, or the first verb) opens the
+cameras, then the bus, and configures and powers the servos.
 `close()` (also registered with atexit) moves the arm to its sleep pose
 when the rig is healthy, then disables torque. The gripper's current is capped twice: the
 servo's Current Limit register, and a refusal of any command above it before it is sent.
@@ -23,7 +25,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from backends.base import BackendError, ObjectSpec, TactileReading, Trajectory, TrajectoryResult
+from backends.base import (
+    Backend,
+    BackendError,
+    ObjectSpec,
+    TactileReading,
+    Trajectory,
+    TrajectoryResult,
+    TrialState,
+)
 from backends.hardware import control_table as ct
 from backends.hardware.angle import ArucoAngleSensor
 from backends.hardware.bus import DynamixelBus
@@ -59,7 +69,7 @@ def _weak_close(ref: weakref.ReferenceType) -> None:
         backend.close()
 
 
-class HardwareBackend:
+class HardwareBackend(Backend):
     name = "hardware"
 
     def __init__(
@@ -80,13 +90,16 @@ class HardwareBackend:
         )
         self.gripper_id = JOINT_IDS[GRIPPER]
         self.last_timing: TimingStats | None = None
-        self._closed = False
         self._healthy = False
         self._grasp_width: float | None = None
         self.gelsight = gelsight
         self.angle_sensor = angle_sensor
         self._angle_frames = angle_frames
         self._angle_capture = None
+
+    # -- lifecycle --
+    def _connect(self) -> None:
+        config = self.config
         try:
             # the cameras first: one that gives no frames is refused before a servo is powered
             if self.gelsight is None and config.camera is not None:
@@ -144,8 +157,7 @@ class HardwareBackend:
 
     @contextlib.contextmanager
     def _guarded(self, what: str) -> Iterator[None]:
-        if self._closed:
-            raise BackendError(f"hardware backend is closed; cannot {what}")
+        self._require_open(what)
         try:
             yield
         except LimitError:
@@ -162,10 +174,7 @@ class HardwareBackend:
                 raise type(exc)(f"{exc}{note}") from exc
             raise BackendError(f"{what}: {exc}{note}") from exc
 
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
+    def _disconnect(self) -> None:
         failed = self._shutdown(sleep=self._healthy and self.config.sleep_on_close)
         if failed:
             log.error("torque could not be disabled on IDs %s", failed)
@@ -322,6 +331,10 @@ class HardwareBackend:
         return True
 
     # -- the Backend verbs --
+    def trial_state(self) -> TrialState:
+        """The real rig measures neither the grasp offset nor the contact's friction."""
+        return TrialState()
+
     def prepare(self, obj: ObjectSpec, seed: int) -> None:
         """Open the gripper at the pick-up pose, then wait for the object to be presented."""
         with self._guarded("prepare"):

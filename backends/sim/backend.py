@@ -16,15 +16,21 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from backends.base import ObjectSpec, TactileReading, Trajectory, TrajectoryResult
+from backends.base import (
+    Backend,
+    ObjectSpec,
+    TactileReading,
+    Trajectory,
+    TrajectoryResult,
+    TrialState,
+)
 from backends.sim import contact, rig
 from backends.sim import objects as obj
 from backends.sim.gelsight import GelSettings, Loads, MarkerModel
 
-# qpos layout of the rig (fixed by rig.build_xml)
-Q_WRIST_Z, Q_WRIST_ANGLE, Q_GRIP_GEL, Q_GRIP_RIGID = 0, 1, 2, 3
-Q_OBJ_POS = slice(4, 7)
-Q_OBJ_QUAT = slice(7, 11)
+# the rig's joints and actuators by name (rig.build_xml); MjData is read through them
+WRIST_Z, WRIST_ANGLE, GRIP_GEL, GRIP_RIGID = "wrist_z", "wrist_angle", "grip_gel", "grip_rigid"
+OBJECT_FREE = "object_free"  # the object's free joint: position (3) then quaternion (4, wxyz)
 OPEN_WIDTH = 0.03  # m: fully open
 SAMPLE_RATE_HZ = 200.0  # trajectories of grasp and release
 # What a seed gives: bumped with every change to the rig, the stages' motions or the gel model
@@ -86,11 +92,23 @@ def render_frame(field: np.ndarray, size_hw: tuple[int, int] = FRAME_HW) -> np.n
     return render_markers(positions, size_hw=size_hw)
 
 
-def in_hand_angles(qpos: np.ndarray) -> np.ndarray:
-    """In-hand angle (rad) of the object about the grasp axis, from rows of qpos."""
-    w, x, y, z = (qpos[..., 7 + i] for i in range(4))
+@dataclass
+class SimTrajectoryResult(TrajectoryResult):
+    """A TrajectoryResult with the simulation steps it took."""
+
+    steps: int = 0
+
+
+def in_hand_angles(object_quat: np.ndarray, wrist_angle: np.ndarray) -> np.ndarray:
+    """In-hand angle (rad) of the object about the grasp axis, from (rows of) the object's
+    quaternion (wxyz, `..., 4`) and the wrist's angle."""
+    w, x, y, z = (object_quat[..., i] for i in range(4))
     world = np.arctan2(2 * (x * z + w * y), 1 - 2 * (x * x + y * y))
-    return world - qpos[..., Q_WRIST_ANGLE]
+    return world - wrist_angle
+
+
+def _qpos_address(m: mujoco.MjModel, joint: str) -> int:
+    return int(m.jnt_qposadr[m.joint(joint).id])
 
 
 def gel_loads(snapshots: np.ndarray, friction: float = np.inf, edge_m: float = 0.0) -> Loads:
@@ -133,7 +151,7 @@ def gel_loads(snapshots: np.ndarray, friction: float = np.inf, edge_m: float = 0
     )
 
 
-class SimBackend:
+class SimBackend(Backend):
     """The simulated rig. One instance serves any number of trials and objects."""
 
     name = "sim"
@@ -144,7 +162,8 @@ class SimBackend:
         self.model: mujoco.MjModel | None = None
         self.data: mujoco.MjData | None = None
         self.rng = np.random.default_rng(0)
-        self.steps = 0
+        self.steps = 0  # every step this backend took
+        self._steps_at_prepare = 0
         self.spec: ObjectSpec | None = None
         self.grasp_offset_mm = 0.0
         self.contact_mu = float("nan")
@@ -153,7 +172,22 @@ class SimBackend:
         self.control_log: list[tuple[np.ndarray, np.ndarray, int, float]] | None = None
 
     # --- lifecycle -------------------------------------------------------------------
+    def _connect(self) -> None:
+        """Nothing to open: models are compiled per object by `prepare`."""
+
+    def _disconnect(self) -> None:
+        self.model = self.data = None
+        self._models.clear()
+
+    def trial_state(self) -> TrialState:
+        return TrialState(
+            grasp_offset_mm=self.grasp_offset_mm,
+            contact_mu=self.contact_mu,
+            steps=self.steps - self._steps_at_prepare,
+        )
+
     def prepare(self, spec: ObjectSpec, seed: int) -> None:
+        self._require_open("prepare")
         if spec.object_id not in self._models:
             self._models[spec.object_id] = rig.compile_model(spec, self.config.gains)
         if self.model is not self._models[spec.object_id]:
@@ -164,6 +198,13 @@ class SimBackend:
             self._geom_rigid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, rig.RIGID_GEOM)
             self._geom_handle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, rig.HANDLE_GEOM)
             self._body_names = [m.body(i).name for i in range(1, m.nbody)]
+            self._grip_actuators = [m.actuator(GRIP_GEL).id, m.actuator(GRIP_RIGID).id]
+            # columns of qpos rows (the states that `mujoco.rollout` returns)
+            self._q_wrist_z = _qpos_address(m, WRIST_Z)
+            self._q_wrist_angle = _qpos_address(m, WRIST_ANGLE)
+            self._q_grip = [_qpos_address(m, GRIP_GEL), _qpos_address(m, GRIP_RIGID)]
+            q_obj = _qpos_address(m, OBJECT_FREE)
+            self._q_obj_quat = slice(q_obj + 3, q_obj + 7)
         self.spec = spec
         gel, layer = self.config.gel, obj.MATERIALS[spec.material]
         self._edge_m = contact.edge_length(
@@ -174,6 +215,7 @@ class SimBackend:
             layer.layer_modulus_pa,
         )
         self.rng = np.random.default_rng(seed)
+        self._steps_at_prepare = self.steps
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         self._seat_object()
@@ -189,16 +231,15 @@ class SimBackend:
         self.grasp_offset_mm = float(dz * 1000.0)
         self.contact_mu = self.spec.mu * max(0.5, 1.0 + self.rng.normal(0.0, n.friction_std))
         self.model.geom_friction[self._geom_handle] = rig.handle_friction(self.contact_mu)
-        d.qpos[Q_GRIP_GEL] = d.qpos[Q_GRIP_RIGID] = obj.HANDLE_HALF[1] + 0.003  # open
-        d.qpos[Q_OBJ_POS] = (dx, 0.0, rig.HOME_Z + dz)
-        d.qpos[Q_OBJ_QUAT] = (np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0)
-        d.ctrl[:] = (0.0, 0.0, d.qpos[Q_GRIP_GEL], d.qpos[Q_GRIP_RIGID])
+        gel, rigid, free = d.joint(GRIP_GEL), d.joint(GRIP_RIGID), d.joint(OBJECT_FREE)
+        gel.qpos[0] = rigid.qpos[0] = obj.HANDLE_HALF[1] + 0.003  # open
+        free.qpos[:3] = (dx, 0.0, rig.HOME_Z + dz)
+        free.qpos[3:] = (np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0)
+        d.actuator(WRIST_Z).ctrl[0] = d.actuator(WRIST_ANGLE).ctrl[0] = 0.0
+        d.actuator(GRIP_GEL).ctrl[0] = gel.qpos[0]
+        d.actuator(GRIP_RIGID).ctrl[0] = rigid.qpos[0]
         # the object is held up by the box's return mechanism until the pads close on it
         self._hold_object = True
-
-    def close(self) -> None:
-        self.model = self.data = None
-        self._models.clear()
 
     # --- motion ----------------------------------------------------------------------
     def _noisy(self, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -233,7 +274,8 @@ class SimBackend:
             out[i] = level
         return out
 
-    def execute(self, traj: Trajectory) -> TrajectoryResult:
+    def execute(self, traj: Trajectory) -> SimTrajectoryResult:
+        self._require_open("execute a trajectory")
         m, d = self.model, self.data
         m.opt.timestep = rig.COARSE_TIMESTEP if traj.quasi_static else rig.TIMESTEP
         nstep = max(1, round(1.0 / (traj.rate_hz * m.opt.timestep)))
@@ -256,12 +298,14 @@ class SimBackend:
         tactile = []
         if len(traj.tactile_at):
             tactile = self._fields(np.c_[states[:, :1], sensors], t0, traj.tactile_at)
-        angles = np.unwrap(in_hand_angles(qpos))
-        return TrajectoryResult(
+        wrist_angle = qpos[:, self._q_wrist_angle]
+        angles = np.unwrap(in_hand_angles(qpos[:, self._q_obj_quat], wrist_angle))
+        gel, rigid = self._q_grip
+        return SimTrajectoryResult(
             time_s=states[:, 0] - t0,
-            wrist_z=qpos[:, Q_WRIST_Z].copy(),
-            wrist_angle=qpos[:, Q_WRIST_ANGLE].copy(),
-            gripper_width=qpos[:, Q_GRIP_GEL] + qpos[:, Q_GRIP_RIGID],
+            wrist_z=qpos[:, self._q_wrist_z].copy(),
+            wrist_angle=wrist_angle.copy(),
+            gripper_width=qpos[:, gel] + qpos[:, rigid],
             object_angle=angles,
             tactile=tactile,
             in_hand=self.object_in_hand(),
@@ -287,7 +331,7 @@ class SimBackend:
             d.ctrl[:] = ctrl[i]
             if force[i] != last_force:
                 last_force = force[i]
-                m.actuator_forcerange[2:4] = (-last_force, last_force)
+                m.actuator_forcerange[self._grip_actuators] = (-last_force, last_force)
             if self._hold_object:
                 self._hold_object = self._support_until_gripped()
             mujoco.mj_step(m, d, nstep)
@@ -313,7 +357,7 @@ class SimBackend:
         start = np.empty(mujoco.mj_stateSize(m, spec))
         cuts = [0, *(np.flatnonzero(np.diff(force)) + 1), len(ctrl)]
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-            m.actuator_forcerange[2:4] = (-force[a], force[a])
+            m.actuator_forcerange[self._grip_actuators] = (-force[a], force[a])
             mujoco.mj_getState(m, d, start, spec)
             state, sensed = rollout.rollout(
                 m,
@@ -330,43 +374,47 @@ class SimBackend:
         d = self.data
         if self._pad_contacts() == (True, True):
             return False
-        d.qvel[4:10] = 0.0
-        d.qacc_warmstart[4:10] = 0.0
+        free = d.joint(OBJECT_FREE)
+        free.qvel[:] = 0.0
+        free.qacc_warmstart[:] = 0.0
         return True
 
     def _ramp(self, width: float, force: float, seconds: float, hold: float) -> Trajectory:
         d = self.data
-        start = d.qpos[Q_GRIP_GEL] + d.qpos[Q_GRIP_RIGID]
+        start = d.joint(GRIP_GEL).qpos[0] + d.joint(GRIP_RIGID).qpos[0]
         n_ramp = max(1, int(seconds * SAMPLE_RATE_HZ))
         n_hold = int(hold * SAMPLE_RATE_HZ)
         w = np.concatenate([np.linspace(start, width, n_ramp), np.full(n_hold, width)])
         n = len(w)
         return Trajectory(
             rate_hz=SAMPLE_RATE_HZ,
-            wrist_z=np.full(n, d.ctrl[0]),
-            wrist_angle=np.full(n, d.ctrl[1]),
+            wrist_z=np.full(n, d.actuator(WRIST_Z).ctrl[0]),
+            wrist_angle=np.full(n, d.actuator(WRIST_ANGLE).ctrl[0]),
             gripper_width=w,
             gripper_force=np.full(n, force),
             quasi_static=True,
         )
 
-    def grasp(self, width_m: float, force_n: float) -> TrajectoryResult:
+    def grasp(self, width_m: float, force_n: float) -> SimTrajectoryResult:
+        self._require_open("grasp")
         return self.execute(self._ramp(width_m, force_n, 0.08, 0.12))
 
-    def release(self) -> TrajectoryResult:
+    def release(self) -> SimTrajectoryResult:
         return self.execute(self._ramp(OPEN_WIDTH, 5.0, 0.05, 0.0))
 
     def reset(self) -> bool:
         """Open the gripper and let the object fall into the recycle box."""
+        self._require_open("reset")
         self._hold_object = False
         self.release()
         m, d = self.model, self.data
         m.opt.timestep = rig.COARSE_TIMESTEP  # a free fall: nothing to resolve
         per_check = round(0.01 / m.opt.timestep)
+        height = d.joint(OBJECT_FREE).qpos[2:3]  # a view: follows the steps
         for _ in range(40):  # at most 0.4 s of fall
             mujoco.mj_step(m, d, per_check)
             self.steps += per_check
-            if d.qpos[6] < rig.HOME_Z - 0.1:
+            if height[0] < rig.HOME_Z - 0.1:
                 return True
         return False
 
@@ -383,7 +431,8 @@ class SimBackend:
         return any(self._pad_contacts())
 
     def object_angle(self) -> float:
-        return float(in_hand_angles(self.data.qpos))
+        d = self.data
+        return float(in_hand_angles(d.joint(OBJECT_FREE).qpos[3:], d.joint(WRIST_ANGLE).qpos[0]))
 
     def _gel_snapshot(self) -> np.ndarray:
         """What the marker model needs of this instant: the time and the sensors."""

@@ -97,11 +97,8 @@ def swing_command(
         seed=seed,
         backend=backend,
     )
-    robot = make_backend(r, backend)
-    try:
+    with make_backend(r, backend) as robot:
         up = swing_up(robot, r, obj, seed, target, predictor, settings)
-    finally:
-        robot.close()
     why = reach(up, obj, predictor)
     result = (
         result_dict(up, obj, settings.strategy)

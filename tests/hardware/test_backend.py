@@ -77,6 +77,7 @@ def assert_follows(measured: np.ndarray, goal: np.ndarray, tol: float) -> None:
 def rig(emulator, gelsight_data):
     emulator.servos[6].obstacle_tick = Calibration().gripper.width_to_tick(OBSTACLE_M)
     backend = HardwareBackend(config(emulator, camera=str(gelsight_data / "mini_example.avi")))
+    backend.connect()
     yield backend, emulator
     backend.close()
 
@@ -217,6 +218,7 @@ def test_ctrl_c_mid_trajectory_turns_torque_off(rig):
 
 def test_close_goes_to_the_sleep_pose_then_torque_off(emulator):
     backend = HardwareBackend(config(emulator))
+    backend.connect()
     backend.close()
     cal = Calibration()
     for name, q in SLEEP_POSE.items():
@@ -226,10 +228,10 @@ def test_close_goes_to_the_sleep_pose_then_torque_off(emulator):
     assert all(v == 0 for v in emulator.torque_enabled().values())
 
 
-def test_a_missing_servo_fails_construction_with_its_id():
+def test_a_missing_servo_fails_connect_with_its_id():
     servos = rx150_servos()
     with ServoBusEmulator(servos) as emu:
         emu.silence([5])
         with pytest.raises(BackendError, match=r"ID 5 \(wrist_rotate\) did not answer"):
-            HardwareBackend(config(emu))
+            HardwareBackend(config(emu)).connect()
         assert all(v == 0 for v in emu.torque_enabled().values())
