@@ -17,8 +17,9 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from backends.base import Backend, BackendError, ObjectSpec, TrajectoryResult
-from stages import grasp, reset, shake, swing, tilt
+from stages import trial
 from stages.settings import Settings
+from stages.trial import Exploration, TrialRecord, TrialSettings
 
 
 class DeploySettings(Settings):
@@ -101,6 +102,7 @@ class SwingUp:
     tilt: np.ndarray
     shake: np.ndarray
     stages: dict[str, TrajectoryResult]
+    record: TrialRecord | None = None  # the trial it ran (None: a swing-up made by hand)
 
     @property
     def error_deg(self) -> float:
@@ -109,45 +111,39 @@ class SwingUp:
 
 def run(
     backend: Backend,
+    settings: TrialSettings,
+    deploy_settings: DeploySettings,
     obj: ObjectSpec,
     seed: int,
     target_deg: float,
     predictor: Predictor,
-    settings: DeploySettings,
-    *,
-    grasp_settings: grasp.GraspSettings,
-    tilt_settings: tilt.TiltSettings,
-    shake_settings: shake.ShakeSettings,
-    swing_settings: swing.SwingSettings,
 ) -> SwingUp:
-    """Grasp, explore (tilt, shake), predict over the candidates in one batch, choose, swing."""
+    """The trial (stages.trial) with the width chosen from its exploration: predict over the
+    candidates in one batch, choose, swing. A failed grasp is a BackendError."""
     rng = np.random.default_rng([seed, 7])
-    widths = candidate_widths(settings, swing_settings.width_range_mm, rng)
-    grip, force = grasp_settings.width_mm / 1000.0, grasp_settings.force_n
-    backend.prepare(obj, seed)
-    held = grasp.run(backend, grasp_settings)
-    if not held.in_hand:
+    widths = candidate_widths(deploy_settings, settings.swing.width_range_mm, rng)
+    chosen: list[tuple[np.ndarray, np.ndarray | None, Decision]] = []
+
+    def decide(explored: Exploration) -> float:
+        mean, spread = predictor(explored.tilt, explored.shake, widths)
+        decision = choose(widths, mean, target_deg, deploy_settings, spread)
+        chosen.append((mean, spread, decision))
+        return decision.width_mm
+
+    record = trial.run(backend, settings, obj, seed, decide)
+    if not chosen:
         raise BackendError("the grasp failed: the object is not between the pads")
-    t = tilt.run(backend, tilt_settings, grip, force)
-    s = shake.run(backend, shake_settings, grip, force)
-    mean, spread = predictor(t.fields, s.fields, widths)
-    decision = choose(widths, mean, target_deg, settings, spread)
-    sw = swing.run(backend, swing_settings, decision.width_mm, grip, force)
-    reset.run(backend)
+    mean, spread, decision = chosen[0]
     return SwingUp(
         target_deg=target_deg,
         widths_mm=widths,
         predictions_deg=mean,
         spread_deg=spread,
         decision=decision,
-        achieved_deg=sw.final_angle_deg,
-        outcome=sw.outcome,
-        tilt=t.fields,
-        shake=s.fields,
-        stages={
-            "grasp": held.measured,
-            "tilt": t.measured,
-            "shake": s.measured,
-            "swing": sw.measured,
-        },
+        achieved_deg=record.final_angle_deg,
+        outcome=record.outcome,
+        tilt=record.exploration.tilt,
+        shake=record.exploration.shake,
+        stages=record.stages,
+        record=record,
     )

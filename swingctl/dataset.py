@@ -24,13 +24,16 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from swingctl.errors import UserError
+
+if TYPE_CHECKING:
+    from stages.trial import TrialRecord
 
 SCHEMA_VERSION = 3  # 2: contact_mu; 3: tensors as nested fixed-size lists
 READABLE_VERSIONS = (2, 3)  # 2 is read as it is and migrated on resume
@@ -175,6 +178,30 @@ def write_json(path: Path, payload: dict[str, Any]) -> None:
 
 def shard_path(root: Path, chunk: int) -> Path:
     return root / SHARDS / f"shard-{chunk:05d}.parquet"
+
+
+def trial_row(record: TrialRecord) -> dict[str, Any]:
+    """The dataset row of a trial (SCALAR_COLUMNS and TENSOR_COLUMNS): the one place a row is
+    made."""
+    obj, state = record.object, record.state
+    return {
+        "trial_id": record.trial_id,
+        "object_id": obj.object_id,
+        "seed": record.seed,
+        "friction": obj.material,
+        "mu": obj.mu,
+        "mass_kg": obj.mass_kg,
+        "com_m": obj.com_m,
+        "moi_kgm2": obj.moi_kgm2,
+        "width_mm": record.width_mm,
+        "final_angle_deg": record.final_angle_deg,
+        "outcome": record.outcome,
+        "grasp_offset_mm": float(state.grasp_offset_mm),
+        "contact_mu": float(state.contact_mu),
+        "steps": state.steps,
+        "tilt": record.exploration.tilt,
+        "shake": record.exploration.shake,
+    }
 
 
 def write_shard(root: Path, chunk: int, rows: list[dict[str, Any]], shake_frames: int) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import functools
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ from backends.base import ObjectSpec
 from stages import deploy
 from swingctl import checkpoint
 from swingctl import recipe as recipes
+from swingctl.dataset import trial_row
 from swingctl.errors import UserError
 from swingctl.pipeline import trial_seed
 from swingctl.recipe import Recipe
@@ -96,18 +97,7 @@ def swing_up(
         raise UserError(
             f"the model expects {frames} shake frames, the recipe makes {r.shake.frames}"
         )
-    return deploy.run(
-        backend,
-        obj,
-        seed,
-        target_deg,
-        predictor,
-        settings or r.deploy,
-        grasp_settings=r.grasp,
-        tilt_settings=r.tilt,
-        shake_settings=r.shake,
-        swing_settings=r.swing,
-    )
+    return deploy.run(backend, r, settings or r.deploy, obj, seed, target_deg, predictor)
 
 
 def result_dict(up: deploy.SwingUp, obj: ObjectSpec, strategy: str) -> dict[str, Any]:
@@ -195,6 +185,13 @@ def unreachable_message(target: float, obj: ObjectSpec, why: dict[str, Any]) -> 
         a, b = why["training_range_deg"]
         seen = f", though {why['training_range_of']} reached {a:.0f}-{b:.0f} deg in training"
     return text + f"{BEYOND_MODEL} ({lo:.0f}-{hi:.0f} deg over the width range){seen}"
+
+
+def log_swing(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
+    """The swing-up in the recording: its trial (as the dataset's row) and its decision."""
+    if up.record is not None:
+        rec.log_trial(trial_row(replace(up.record, trial_id=trial_id)), up.stages)
+    log_decision(rec, up, trial_id)
 
 
 def log_decision(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:

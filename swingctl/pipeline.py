@@ -1,4 +1,4 @@
-"""The pipeline runner: composes the stages into trials and trials into a dataset.
+"""The pipeline runner: plans the trials of a recipe and runs each (stages.trial) as a row.
 
 A trial is grasp -> tilt -> shake -> swing -> reset on one object with one seed. Every
 trial's randomness (its grasp offset, its actuation noise, its width) comes from its own seed,
@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from backends.base import Backend, ObjectSpec, TrajectoryResult
-from stages import grasp, reset, shake, swing, tilt
+from stages.trial import run as trial_run
+from swingctl.dataset import trial_row
 from swingctl.recipe import Recipe
 
 CHUNK_TRIALS = 25  # trials per shard: the unit of parallel work and of resume
@@ -63,44 +64,8 @@ class TrialResult:
 
 
 def run_trial(backend: Backend, recipe: Recipe, trial: TrialSpec) -> TrialResult:
-    """One trial end to end. An object that leaves the hand is an outcome, not a crash."""
-    g, obj = recipe.grasp, trial.object
-    grip_w, force = g.width_mm / 1000.0, g.force_n
-    backend.prepare(obj, trial.seed)
-    stages: dict[str, TrajectoryResult] = {}
-    tilt_fields = np.zeros((len(recipe.tilt.angles_deg), 12, 14, 2), np.float32)
-    shake_fields = np.zeros((recipe.shake.frames, 12, 14, 2), np.float32)
-    final, outcome = float("nan"), "grasp_failed"
-    held = grasp.run(backend, g)
-    stages["grasp"] = held.measured
-    if held.in_hand:
-        t = tilt.run(backend, recipe.tilt, grip_w, force)
-        s = shake.run(backend, recipe.shake, grip_w, force)
-        stages["tilt"], stages["shake"] = t.measured, s.measured
-        tilt_fields, shake_fields = t.fields, s.fields
-        outcome = "dropped_in_exploration"
-        if t.measured.in_hand and s.measured.in_hand:
-            sw = swing.run(backend, recipe.swing, trial.width_mm, grip_w, force)
-            stages["swing"] = sw.measured
-            final, outcome = sw.final_angle_deg, sw.outcome
-    reset.run(backend)
-    state = backend.trial_state()
-    row = {
-        "trial_id": trial.trial_id,
-        "object_id": obj.object_id,
-        "seed": trial.seed,
-        "friction": obj.material,
-        "mu": obj.mu,
-        "mass_kg": obj.mass_kg,
-        "com_m": obj.com_m,
-        "moi_kgm2": obj.moi_kgm2,
-        "width_mm": trial.width_mm,
-        "final_angle_deg": final,
-        "outcome": outcome,
-        "grasp_offset_mm": float(state.grasp_offset_mm),
-        "contact_mu": float(state.contact_mu),
-        "steps": state.steps,
-        "tilt": tilt_fields,
-        "shake": shake_fields,
-    }
-    return TrialResult(row, stages)
+    """One trial end to end (stages.trial), as the dataset's row and the stages' signals."""
+    record = trial_run(
+        backend, recipe, trial.object, trial.seed, trial.width_mm, trial_id=trial.trial_id
+    )
+    return TrialResult(trial_row(record), record.stages)

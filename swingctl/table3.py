@@ -24,7 +24,7 @@ from swingctl.deploy import (
     TARGETS_DEG,
     deploy_seed,
     load_predictor,
-    log_decision,
+    log_swing,
     reach,
     result_dict,
     swing_up,
@@ -83,15 +83,7 @@ def run_table3(
                         row["unreachable_because"] = why["unreachable_because"]
                         rows.append(row)
                         if recorder is not None:
-                            row_log = {
-                                "trial_id": trial,
-                                "object_id": obj.object_id,
-                                "outcome": up.outcome,
-                                "width_mm": up.decision.width_mm,
-                                "final_angle_deg": up.achieved_deg,
-                            }
-                            recorder.log_trial(row_log, up.stages)
-                            log_decision(recorder, up, trial)
+                            log_swing(recorder, up, trial)
                         k += 1
                         trial += 1
                         on_swing()

@@ -61,7 +61,7 @@ def swing_command(
     from swingctl.deploy import (
         check_target,
         load_predictor,
-        log_decision,
+        log_swing,
         reach,
         recipe_of,
         result_dict,
@@ -110,17 +110,7 @@ def swing_command(
         }
     )
     with rec:
-        rec.log_trial(
-            {
-                "trial_id": 0,
-                "object_id": obj.object_id,
-                "outcome": up.outcome,
-                "width_mm": up.decision.width_mm,
-                "final_angle_deg": up.achieved_deg,
-            },
-            up.stages,
-        )
-        log_decision(rec, up, 0)
+        log_swing(rec, up, 0)
     if not up.decision.reachable:
         from rich.markup import escape
 

@@ -140,19 +140,29 @@ def show_plan(r, backend: str, stage: str | None, as_json: bool) -> None:
     print_plan(hardware_plan(r, stage), r.name, as_json)
 
 
-def _stage_result(name: str, res) -> dict:
+def _stage_result(name: str, record) -> dict:
+    """What `stage NAME` prints of the trial that ran it."""
+    grasp = record.stages["grasp"]
     if name == "grasp":
-        return {"in_hand": res.in_hand, "width_mm": float(res.measured.gripper_width[-1] * 1000)}
+        return {"in_hand": grasp.in_hand, "width_mm": float(grasp.gripper_width[-1] * 1000)}
     if name in ("tilt", "shake"):
         import numpy as np
 
-        mag = np.linalg.norm(res.fields, axis=-1)
+        fields = getattr(record.exploration, name)
+        mag = np.linalg.norm(fields, axis=-1)
+        measured = record.stages.get(name, grasp)
         return {
-            "frames": int(len(res.fields)),
+            "frames": int(len(fields)),
             "mean_displacement": [round(float(x), 5) for x in mag.mean(axis=(1, 2))],
-            "in_hand": res.measured.in_hand,
+            "in_hand": measured.in_hand,
         }
-    return {}
+    if name == "swing":
+        return {
+            "width_mm": record.width_mm,
+            "final_angle_deg": record.final_angle_deg,
+            "outcome": record.outcome,
+        }
+    return {"reached_box": record.reached_box}
 
 
 def stage_command(
@@ -176,9 +186,10 @@ def stage_command(
     json: JsonOpt = False,
 ) -> None:
     """Run one stage alone on one object (after the grasp it needs), or write the scene."""
-    from stages import grasp, reset, shake, swing, tilt
+    from stages import trial
     from swingctl.backend_factory import backend_name as resolve_backend
     from swingctl.backend_factory import make_backend
+    from swingctl.dataset import trial_row
 
     if name not in STAGES:
         raise UserError(f"unknown stage {name!r} (one of: {', '.join(STAGES)})")
@@ -209,41 +220,12 @@ def stage_command(
         backend=backend_name,
     )
     full = rec.enabled and rec.level == "full"
-    backend = make_backend(r, backend_name, record_poses=full, render_frames=full)
-    g = r.grasp
-    try:
-        backend.prepare(spec, seed)
-        held = grasp.run(backend, g)
-        stages = {"grasp": held.measured}
-        result: dict = {"stage": name, "object_id": object_id, "seed": seed}
-        if name == "grasp":
-            result |= _stage_result("grasp", held)
-        elif name in ("tilt", "shake"):
-            mod = tilt if name == "tilt" else shake
-            res = mod.run(backend, getattr(r, name), g.width_mm / 1000, g.force_n)
-            stages[name] = res.measured
-            result |= _stage_result(name, res)
-        elif name == "swing":
-            res = swing.run(backend, r.swing, w, g.width_mm / 1000, g.force_n)
-            stages["swing"] = res.measured
-            result |= {
-                "width_mm": w,
-                "final_angle_deg": res.final_angle_deg,
-                "outcome": res.outcome,
-            }
-        else:
-            result |= {"reached_box": reset.run(backend)}
-    finally:
-        backend.close()
+    with make_backend(r, backend_name, record_poses=full, render_frames=full) as backend:
+        record = trial.run(backend, r, spec, seed, w, only={"grasp", name})
+    result = {"stage": name, "object_id": object_id, "seed": seed}
+    result |= _stage_result(name, record)
     with rec:
-        row = {
-            "trial_id": 0,
-            "object_id": object_id,
-            "outcome": result.get("outcome", name),
-            "width_mm": w,
-            "final_angle_deg": result.get("final_angle_deg", float("nan")),
-        }
-        rec.log_trial(row, stages)
+        rec.log_trial(trial_row(record), record.stages)
     result["recording"] = str(rec.path) if rec.path else None
     if json:
         console.print_json(result)
