@@ -63,6 +63,15 @@ def default_device() -> str:
     return _default_device
 
 
+_default_threads: int | None = None
+
+
+def set_default_threads(n: int | None) -> None:
+    """The threads `fit` uses when it is given none (None: `auto_threads()` at each fit)."""
+    global _default_threads
+    _default_threads = n
+
+
 def cpu_cores() -> int:
     """The cores this process may run on."""
     n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
@@ -309,7 +318,7 @@ def fit(
     stats = compute_stats(train)
     tr = {k: v.to(dev) for k, v in to_tensors(train, stats, variant).items()}
     va = {k: v.to(dev) for k, v in to_tensors(val, stats, variant).items()}
-    n_threads = num_threads if num_threads is not None else auto_threads()
+    n_threads = num_threads or _default_threads or auto_threads()
     with threads(n_threads), deterministic(settings.seed) as gen:
         model = build_model(variant, settings.dims()).to(dev)
         opt = torch.optim.AdamW(

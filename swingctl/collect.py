@@ -255,16 +255,16 @@ def collect(
     done = check_output(req)
     jobs = [(c, ts) for c, ts in _chunks(req, trials) if c not in done]
     skipped = len(trials) - sum(len(ts) for _, ts in jobs)
+    if req.ray is not None:
+        from swingctl import ray_collect
+
+        ray_collect.connect(req.ray)  # an unreachable cluster: refused before any file
     req.out.mkdir(parents=True, exist_ok=True)
     dataset.write_manifest(req.out, _manifest(req, trials, "incomplete"))
     t0 = time.perf_counter()
     run = steps_run = 0
     if skipped:
         on_trials(skipped)
-    if req.ray is not None:
-        from swingctl import ray_collect
-
-        ray_collect.connect(req.ray)  # an unreachable cluster: refused before any manifest
     for chunk, results in _results(req, jobs, on_trials):
         if req.ray is None:  # a Ray task has written its shard on its node already
             dataset.write_shard(req.out, chunk, [r.row for r in results], req.recipe.shake.frames)

@@ -230,10 +230,10 @@ _job_data: dict[str, Dataset] = {}
 
 def _run_job(job: TrainJob, threads: int | None = None) -> dict[str, Any]:
     """Train one job (in this process or a pool worker; a worker loads the dataset once)."""
-    if threads is not None:
-        import torch
+    if threads is not None:  # a pool worker: its share of the cores, whatever the load says
+        from stages.train import set_default_threads
 
-        torch.set_num_threads(threads)
+        set_default_threads(threads)
     data = _job_data.get(job.dataset_dir)
     if data is None:
         data = _job_data.setdefault(job.dataset_dir, load_dataset(job.dataset_dir))

@@ -83,6 +83,7 @@ DeviceOpt = Annotated[
     str,
     typer.Option(
         "--device",
+        metavar="auto|cpu|cuda",
         help="Where torch runs: auto (CUDA when there is a GPU), cpu or cuda",
         case_sensitive=False,
     ),
