@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from backends.base import FIELD_COLS, FIELD_ROWS
 from stages.models import build_model
 from stages.train import Stats, TrainSettings, predict_widths
 
@@ -45,8 +46,8 @@ def main() -> None:
     else:
         model, stats, frames = untrained(65)
     rng = np.random.default_rng(0)
-    tilt = rng.normal(0, 0.05, (3, 12, 14, 2)).astype(np.float32)
-    shake = rng.normal(0, 0.05, (frames, 12, 14, 2)).astype(np.float32)
+    tilt = rng.normal(0, 0.05, (3, FIELD_ROWS, FIELD_COLS, 2)).astype(np.float32)
+    shake = rng.normal(0, 0.05, (frames, FIELD_ROWS, FIELD_COLS, 2)).astype(np.float32)
     widths = np.linspace(5.0, 9.7, args.candidates)
     predict_widths(model, stats, tilt, shake, widths)  # warm up
     times = []

@@ -85,7 +85,7 @@ def choose(
     )
 
 
-Predictor = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray | None]]
+PredictAngles = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray | None]]
 
 
 @dataclass
@@ -116,7 +116,7 @@ def run(
     obj: ObjectSpec,
     seed: int,
     target_deg: float,
-    predictor: Predictor,
+    predictor: PredictAngles,
 ) -> SwingUp:
     """The trial (stages.trial) with the width chosen from its exploration: predict over the
     candidates in one batch, choose, swing. A failed grasp is a BackendError."""

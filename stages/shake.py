@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from backends.base import Backend, Trajectory, TrajectoryResult
-from stages import motion
+from stages import profiles
 from stages.settings import Settings
 
 
@@ -33,7 +33,7 @@ class ShakeResult:
 
 def trajectory(settings: ShakeSettings, grip_width_m: float, force_n: float) -> Trajectory:
     rate = settings.rate_hz
-    loosen = motion.segment(
+    loosen = profiles.segment(
         grip_width_m, settings.loosen_width_mm / 1000.0, settings.loosen_s, rate
     )
     per_frame = max(1, round(rate / settings.frame_hz))
@@ -42,7 +42,7 @@ def trajectory(settings: ShakeSettings, grip_width_m: float, force_n: float) -> 
     # a triangle-like wave, rounded: quick switches between forward and backward rotation
     wave = np.clip(1.4 * np.sin(2 * np.pi * t / settings.period_s), -1.0, 1.0)
     shake = np.deg2rad(settings.amplitude_deg) * wave
-    tighten = motion.segment(
+    tighten = profiles.segment(
         settings.loosen_width_mm / 1000.0, grip_width_m, settings.loosen_s, rate
     )
     angle = np.concatenate([np.zeros(len(loosen)), shake, np.zeros(len(tighten))])

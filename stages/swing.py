@@ -11,7 +11,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from backends.base import Backend, Trajectory, TrajectoryResult
-from stages import motion
+from stages import profiles
 from stages.settings import Settings
 
 
@@ -57,9 +57,9 @@ def _profile(peak: float, reverse: float, s: SwingSettings) -> np.ndarray:
     rate = s.rate_hz
     return np.concatenate(
         [
-            motion.blend(0.0, peak, s.momentum_s, rate),
-            motion.blend(peak, reverse, s.impulse_s, rate),
-            motion.blend(reverse, 0.0, s.stop_s, rate),
+            profiles.blend(0.0, peak, s.momentum_s, rate),
+            profiles.blend(peak, reverse, s.impulse_s, rate),
+            profiles.blend(reverse, 0.0, s.stop_s, rate),
         ]
     )
 
@@ -68,8 +68,8 @@ def trajectory(
     settings: SwingSettings, width_mm: float, grip_width_m: float, force_n: float
 ) -> Trajectory:
     s, rate = settings, settings.rate_hz
-    z = motion.integrate(_profile(s.lift_mps, s.drop_mps, s), rate)
-    angle = motion.integrate(
+    z = profiles.integrate(_profile(s.lift_mps, s.drop_mps, s), rate)
+    angle = profiles.integrate(
         _profile(np.deg2rad(s.momentum_dps), np.deg2rad(s.reverse_dps), s), rate
     )
     n_momentum = round(s.momentum_s * rate)
@@ -79,7 +79,7 @@ def trajectory(
         [
             np.full(n_momentum, grip_width_m),
             np.full(n_open, open_w),
-            motion.segment(open_w, grip_width_m, s.close_s, rate),
+            profiles.segment(open_w, grip_width_m, s.close_s, rate),
         ]
     )
     n = max(len(z), len(width)) + round(s.settle_s * rate)

@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import Field
 
 from backends.base import Backend, Trajectory, TrajectoryResult
-from stages import motion
+from stages import profiles
 from stages.settings import Settings
 
 
@@ -45,7 +45,7 @@ def trajectory(settings: TiltSettings, width_m: float, force_n: float) -> Trajec
     angles, reads, at = [], [], 0.0
     for target in np.deg2rad(settings.angles_deg):
         angles.append(_move(settings, at, target))
-        angles.append(motion.hold(target, settings.settle_s + settings.average_s, rate))
+        angles.append(profiles.hold(target, settings.settle_s + settings.average_s, rate))
         end = sum(map(len, angles))
         reads.extend(range(end - frames, end))
         at = target
@@ -68,7 +68,7 @@ def _move(settings: TiltSettings, start: float, end: float) -> np.ndarray:
     if start == end:
         return np.empty(0)
     seconds = settings.move_s * np.sqrt(abs(end - start) / np.deg2rad(45.0))
-    return motion.segment(start, end, seconds, settings.rate_hz)
+    return profiles.segment(start, end, seconds, settings.rate_hz)
 
 
 def frames_per_angle(settings: TiltSettings) -> int:

@@ -16,7 +16,7 @@ from typer.core import TyperOption
 
 from swingctl import __version__
 from swingctl.commands import dataset as dataset_command
-from swingctl.commands import deploy, learn, objects, reproduce, rig, sweep, view
+from swingctl.commands import learn, objects, reproduce, rig, sweep, swing, view
 from swingctl.console import error_line
 from swingctl.errors import UserError
 
@@ -47,7 +47,7 @@ def _root(
 
 rig.register(app)
 learn.register(app)
-deploy.register(app)
+swing.register(app)
 reproduce.register(app)
 objects.register(app)
 sweep.register(app)

@@ -30,6 +30,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from backends.base import FIELD_COLS, FIELD_ROWS
 from swingctl.errors import UserError
 
 if TYPE_CHECKING:
@@ -41,7 +42,6 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 MANIFEST = "manifest.json"
 SHARDS = "shards"
-FIELD_SHAPE = (12, 14, 2)
 
 SCALAR_COLUMNS: dict[str, pa.DataType] = {
     "trial_id": pa.int64(),
@@ -121,14 +121,14 @@ def hf_feature(kind: pa.DataType) -> dict[str, Any]:
 def schema(shake_frames: int) -> pa.Schema:
     fields = [pa.field(name, kind) for name, kind in SCALAR_COLUMNS.items()]
     fields += [
-        pa.field("tilt", tensor_type((3, *FIELD_SHAPE))),
-        pa.field("shake", tensor_type((shake_frames, *FIELD_SHAPE))),
+        pa.field("tilt", tensor_type((3, FIELD_ROWS, FIELD_COLS, 2))),
+        pa.field("shake", tensor_type((shake_frames, FIELD_ROWS, FIELD_COLS, 2))),
     ]
     features = {f.name: hf_feature(f.type) for f in fields}
     meta = {
         "swingctl.schema_version": str(SCHEMA_VERSION),
-        "swingctl.tilt_shape": json.dumps([3, *FIELD_SHAPE]),
-        "swingctl.shake_shape": json.dumps([shake_frames, *FIELD_SHAPE]),
+        "swingctl.tilt_shape": json.dumps([3, FIELD_ROWS, FIELD_COLS, 2]),
+        "swingctl.shake_shape": json.dumps([shake_frames, FIELD_ROWS, FIELD_COLS, 2]),
         "swingctl.tilt_angles": "field at 0, 20 and 45 degrees",
         "swingctl.field_units": "marker pitches; last axis (dx, dy) on the gel",
         # what `datasets.load_dataset("parquet", ...)` takes as the features

@@ -39,7 +39,7 @@ class Split:
         }
 
 
-def _rng(seed: int, key: str) -> np.random.Generator:
+def keyed_rng(seed: int, key: str) -> np.random.Generator:
     # Keyed by the object id, so that one object's split does not move when others are added.
     return np.random.default_rng([seed, zlib.crc32(key.encode())])
 
@@ -56,7 +56,7 @@ def _per_object_fraction(
         if len(mine) < 2:
             continue  # a lone trial stays where it is: it cannot be split
         k = min(len(mine) - 1, max(1, round(fraction * len(mine))))
-        picked.append(_rng(seed, salt + obj).permutation(mine)[:k])
+        picked.append(keyed_rng(seed, salt + obj).permutation(mine)[:k])
     return np.sort(np.concatenate(picked)) if picked else np.zeros(0, dtype=np.int64)
 
 
@@ -98,7 +98,7 @@ def _carve_val(
     train_objects = sorted(set(data["object_id"][train].tolist()))
     if name == "unseen" and len(train_objects) >= 3:
         k = max(1, round(fraction * len(train_objects)))
-        held = _rng(seed, "val-objects").permutation(train_objects)[:k]
+        held = keyed_rng(seed, "val-objects").permutation(train_objects)[:k]
         return train[np.isin(data["object_id"][train], held)]
     val = _per_object_fraction(data, train, fraction, seed, "val:")
     if len(val) == 0:

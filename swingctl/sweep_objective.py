@@ -23,7 +23,6 @@ and is scored on the objects of group k, which it has never seen:
 from __future__ import annotations
 
 import json
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -36,6 +35,7 @@ from stages.train import Arrays, FitResult, TrainSettings, embed, fit, to_tensor
 from swingctl.dataset import Dataset
 from swingctl.errors import UserError
 from swingctl.learning import to_arrays
+from swingctl.splits import keyed_rng
 
 EpochCallback = Callable[[int, float, float], None]
 
@@ -55,10 +55,6 @@ def excluded_objects(data: Dataset, recipe_unseen: list[str]) -> set[str]:
     return set(manifest) | set(recipe_unseen)
 
 
-def _rng(seed: int, key: str) -> np.random.Generator:
-    return np.random.default_rng([seed, zlib.crc32(key.encode())])
-
-
 def make_folds(objects: np.ndarray, k: int, val_fraction: float, seed: int) -> list[Fold]:
     """Object-level folds over the rows' `objects` (already free of test objects)."""
     names = sorted(set(objects.tolist()))
@@ -67,13 +63,13 @@ def make_folds(objects: np.ndarray, k: int, val_fraction: float, seed: int) -> l
             f"{len(names)} training objects cannot make {k} cross-validation folds "
             "(each fold needs an object to hold out and the rest to train and validate)"
         )
-    order = _rng(seed, "sweep-folds").permutation(names).tolist()
+    order = keyed_rng(seed, "sweep-folds").permutation(names).tolist()
     folds = []
     for i in range(k):
         held = sorted(order[i::k])
         rest = sorted(set(names) - set(held))
         n_val = min(len(rest) - 1, max(1, round(val_fraction * len(rest))))
-        val = _rng(seed, f"sweep-val-{i}").permutation(rest)[:n_val]
+        val = keyed_rng(seed, f"sweep-val-{i}").permutation(rest)[:n_val]
         folds.append(
             Fold(
                 index=i,

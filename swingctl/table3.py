@@ -17,7 +17,7 @@ import pyarrow.parquet as pq
 
 from swingctl.backend_factory import make_backend
 from swingctl.dataset import atomic_write_bytes, write_json
-from swingctl.deploy import (
+from swingctl.deployment import (
     BEYOND_DATA,
     BEYOND_MODEL,
     PAPER_TABLE3_MEAN_DEG,

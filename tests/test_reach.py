@@ -7,8 +7,8 @@ import numpy as np
 
 from backends.sim.objects import make_object
 from stages.deploy import Decision, SwingUp
-from swingctl import deploy
-from swingctl.deploy import BEYOND_DATA, BEYOND_MODEL, reach, unreachable_message
+from swingctl import deployment as deploy
+from swingctl.deployment import BEYOND_DATA, BEYOND_MODEL, reach, unreachable_message
 
 
 class FakePredictor:

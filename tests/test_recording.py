@@ -22,8 +22,8 @@ from typer.testing import CliRunner
 
 from stages import tilt as tilt_stage
 from swingctl import recipe as recipes
-from swingctl.commands import deploy as deploy_commands
 from swingctl.commands import learn, rig, view
+from swingctl.commands import swing as deploy_commands
 from swingctl.commands.options import open_recorder
 from swingctl.errors import UserError
 from swingctl.recording import (

@@ -49,7 +49,7 @@ def test_means_per_object_and_target_leave_dropped_swings_out():
 
 
 def test_reachable_and_unreachable_targets_are_counted_per_target_and_object():
-    from swingctl.deploy import BEYOND_DATA, BEYOND_MODEL
+    from swingctl.deployment import BEYOND_DATA, BEYOND_MODEL
 
     rows = [
         swing("combined/closest", "a", 45, 4.0),

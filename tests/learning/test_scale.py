@@ -109,7 +109,7 @@ def test_device_cuda_without_a_gpu_is_one_line_exit_2(
 
 
 def test_checkpoints_load_with_the_model_on_the_device_asked(small_dataset: Path, tmp_path) -> None:
-    from swingctl.deploy import load_predictor
+    from swingctl.deployment import load_predictor
 
     train_all(small_dataset, tmp_path / "runs", variants=("tilt",), splits=("seen",))
     p = load_predictor(tmp_path / "runs" / "tilt-seen", device="cpu")

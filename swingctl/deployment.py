@@ -31,7 +31,7 @@ PAPER_TABLE3_MEAN_DEG = 17.2
 DEPLOY_SEED_OFFSET = 1_000_003  # deploy trials never reuse a collected trial's seed
 
 
-def check_target(target_deg: float) -> None:
+def check_target_angle(target_deg: float) -> None:
     if not 0.0 <= target_deg <= 200.0:
         raise UserError(f"target {target_deg:g} deg is outside 0-200 deg (the paper's range)")
 

@@ -58,8 +58,8 @@ def swing_command(
 ) -> None:
     """Explore an object, choose the width whose predicted angle is closest to TARGET, swing."""
     from swingctl.backend_factory import backend_name, make_backend
-    from swingctl.deploy import (
-        check_target,
+    from swingctl.deployment import (
+        check_target_angle,
         load_predictor,
         log_swing,
         reach,
@@ -69,7 +69,7 @@ def swing_command(
         unreachable_message,
     )
 
-    check_target(target)
+    check_target_angle(target)
     predictor = load_predictor(run, variant, device=use_device(device))
     r = recipe_of(predictor, recipe)
     obj = (
