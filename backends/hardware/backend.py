@@ -20,8 +20,9 @@ import logging
 import math
 import time
 import weakref
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -43,6 +44,9 @@ from backends.hardware.executor import Execution, TimingStats, run_plan
 from backends.hardware.gelsight import CameraError, GelSight, open_capture, require_frames
 from backends.hardware.kinematics import ArmGeometry
 from backends.hardware.motion import JointPlan, LimitError, check_gripper, plan
+
+if TYPE_CHECKING:
+    import cv2
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +82,7 @@ class HardwareBackend(Backend):
         *,
         gelsight: GelSight | None = None,
         angle_sensor: ArucoAngleSensor | None = None,
-        angle_frames=None,  # type: ignore[no-untyped-def]  # callable -> image, for tests
+        angle_frames: Callable[[], np.ndarray] | None = None,  # -> an image, for tests
     ) -> None:
         self.config = config
         self.calibration = (
@@ -95,7 +99,7 @@ class HardwareBackend(Backend):
         self.gelsight = gelsight
         self.angle_sensor = angle_sensor
         self._angle_frames = angle_frames
-        self._angle_capture = None
+        self._angle_capture: cv2.VideoCapture | None = None
 
     # -- lifecycle --
     def _connect(self) -> None:
@@ -107,8 +111,9 @@ class HardwareBackend(Backend):
                     config.camera, *config.grid, dot_diameter_px=config.dot_diameter_px
                 )
             if self._angle_frames is None and config.angle_camera is not None:
-                self._angle_capture, live = open_capture(config.angle_camera)
-                require_frames(self._angle_capture, config.angle_camera, live)
+                capture, live = open_capture(config.angle_camera)
+                self._angle_capture = capture
+                require_frames(capture, config.angle_camera, live)
                 self._angle_frames = self._read_angle_frame
         except BaseException:
             self._close_cameras()
@@ -133,13 +138,14 @@ class HardwareBackend(Backend):
         cal = self.calibration
         modes = {JOINT_IDS[n]: ct.MODE_POSITION for n in ARM_JOINTS}
         modes[self.gripper_id] = ct.MODE_CURRENT_BASED_POSITION
-        limits = {}
+        limits: dict[int, tuple[int, int]] = {}
         for n in ARM_JOINTS:
             c = cal.joint(n)
             lo, hi = sorted((c.to_tick(c.min_rad), c.to_tick(c.max_rad)))
             limits[JOINT_IDS[n]] = (max(0, lo), min(ct.TICKS_PER_REV - 1, hi))
         g = cal.gripper
-        limits[self.gripper_id] = tuple(sorted((g.closed_tick, g.open_tick)))
+        g_lo, g_hi = sorted((g.closed_tick, g.open_tick))
+        limits[self.gripper_id] = (g_lo, g_hi)
         self.bus.configure(modes, {self.gripper_id: g.current_limit_units}, limits)
         self.bus.write(self.gripper_id, ct.GOAL_CURRENT, g.current_limit_units // 2)
         self.bus.set_torque(JOINT_IDS.values(), True)
@@ -191,7 +197,9 @@ class HardwareBackend(Backend):
         rows = self.bus.sync_read([ct.PRESENT_POSITION], JOINT_IDS.values())
         return {i: r[ct.PRESENT_POSITION] for i, r in rows.items()}
 
-    def _run(self, joint_plan: JointPlan, on_sample=None) -> Execution:  # type: ignore[no-untyped-def]
+    def _run(
+        self, joint_plan: JointPlan, on_sample: Callable[[int], None] | None = None
+    ) -> Execution:
         following = round(self.config.max_following_error_rad / ct.RAD_PER_TICK)
         execution = run_plan(self.bus, joint_plan, self.gripper_id, on_sample, following)
         self.last_timing = execution.timing

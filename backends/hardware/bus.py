@@ -14,15 +14,19 @@ import contextlib
 import logging
 import termios
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import dynamixel_sdk as dxl
 import serial
 
 from backends.base import BackendError
 from backends.hardware import control_table as ct
+
+# one SDK transaction's (value read or None, communication result, servo error byte)
+_Reply = tuple[Any, int, int]
 
 log = logging.getLogger(__name__)
 
@@ -161,7 +165,7 @@ class DynamixelBus:
             reason = self._ph.getRxPacketError(error & 0x7F).replace("[RxPacketError] ", "")
             raise BusError(f"{what}: {servo} on {self.where} refused: {reason}")
 
-    def _retry(self, fn, what: str, dxl_id: int | None):  # type: ignore[no-untyped-def]
+    def _retry(self, fn: Callable[[], _Reply], what: str, dxl_id: int | None) -> Any:
         last: BusError | None = None
         for attempt in range(self.retries + 1):
             try:
@@ -202,7 +206,7 @@ class DynamixelBus:
             return None
 
     def read(self, dxl_id: int, reg: ct.Register) -> int:
-        def once():  # type: ignore[no-untyped-def]
+        def once() -> _Reply:
             data, result, error = self._ph.readTxRx(self._port, dxl_id, reg.address, reg.size)
             if result == dxl.COMM_SUCCESS and len(data) != reg.size:
                 result = dxl.COMM_RX_CORRUPT  # a reply to another request
@@ -215,7 +219,7 @@ class DynamixelBus:
         fn = {1: self._ph.write1ByteTxRx, 2: self._ph.write2ByteTxRx, 4: self._ph.write4ByteTxRx}
         value = ct.to_unsigned(int(value), reg.size)
 
-        def once():  # type: ignore[no-untyped-def]
+        def once() -> _Reply:
             result, error = fn[reg.size](self._port, dxl_id, reg.address, value)
             return None, result, error
 
@@ -229,7 +233,7 @@ class DynamixelBus:
                 dxl_id, ct.to_unsigned(int(value), reg.size).to_bytes(reg.size, "little")
             )
 
-        def once():  # type: ignore[no-untyped-def]
+        def once() -> _Reply:
             return None, group.txPacket(), 0
 
         self._retry(once, f"sync write address {reg.address}", None)
@@ -250,7 +254,7 @@ class DynamixelBus:
             group.addParam(dxl_id)
         missing: list[int] = []
 
-        def once():  # type: ignore[no-untyped-def]
+        def once() -> _Reply:
             result = group.txRxPacket()
             missing[:] = [i for i in ids if not group.isAvailable(i, start, length)]
             if result == dxl.COMM_SUCCESS and any(len(group.data_dict[i]) != length for i in ids):
@@ -395,7 +399,7 @@ class DynamixelBus:
             self.write_eeprom(dxl_id, ct.MAX_POSITION_LIMIT, hi)
 
     def reboot(self, dxl_id: int) -> None:
-        def once():  # type: ignore[no-untyped-def]
+        def once() -> _Reply:
             result, error = self._ph.reboot(self._port, dxl_id)
             return None, result, error
 

@@ -37,24 +37,28 @@ class HardwareConfig:
     """The ReactorX-150, its GelSight and its angle camera (recipe table `[hardware]`)."""
 
     port: str = "/dev/ttyUSB0"  # the U2D2's serial device
-    baudrate: int = Field(1_000_000, gt=0)  # bps; the RX150 ships at 1 Mbps
-    latency_ms: float | None = Field(None, gt=0)  # None: read the adapter's, else the SDK's 16
-    retries: int = Field(3, ge=0)  # a failed bus transaction is retried this often
+    baudrate: int = Field(default=1_000_000, gt=0)  # bps; the RX150 ships at 1 Mbps
+    latency_ms: float | None = Field(
+        default=None, gt=0
+    )  # None: read the adapter's, else the SDK's 16
+    retries: int = Field(default=3, ge=0)  # a failed bus transaction is retried this often
     calibration: str | None = None  # path of the robot's calibration JSON; None: defaults
     camera: str | int | None = None  # GelSight: device index/path or a video file (replay)
     grid: tuple[int, int] = (8, 10)  # the sensor's marker rows x cols
-    dot_diameter_px: float = Field(11.0, gt=0)
+    dot_diameter_px: float = Field(default=11.0, gt=0)
     angle_camera: str | int | None = None  # the camera that sees the ArUco tags
-    object_tag: int = Field(1, ge=0)  # ArUco id on the object's rack
-    gripper_tag: int | None = Field(0, ge=0)  # ArUco id on the fixed finger; None: none
+    object_tag: int = Field(default=1, ge=0)  # ArUco id on the object's rack
+    gripper_tag: int | None = Field(default=0, ge=0)  # ArUco id on the fixed finger; None: none
     angle_sign: Literal[1, -1] = 1  # -1: the camera sees a swing-up counter-clockwise
     home: HomePose = field(default_factory=HomePose)
     swing_sign: Literal[1, -1] = 1  # +1: a positive wrist angle pitches the gripper up
-    control_rate_hz: float = Field(100.0, gt=0)  # the backend's own moves (home, grasp)
-    move_speed_rad_s: float = Field(0.8, gt=0)  # the speed of those moves
-    max_joint_speed_rad_s: float = Field(4.5, gt=0)  # XM430-W350: 4.8 rad/s no-load
-    settle_s: float = Field(0.3, ge=0)  # after a grasp, before the object hangs at rest
-    prepare_timeout_s: float = Field(30.0, gt=0)  # waiting for the recycle box
-    max_following_error_rad: float = Field(0.5, gt=0)
-    grasp_margin_m: float = Field(0.002, ge=0)  # closed this near to fully closed: nothing held
+    control_rate_hz: float = Field(default=100.0, gt=0)  # the backend's own moves (home, grasp)
+    move_speed_rad_s: float = Field(default=0.8, gt=0)  # the speed of those moves
+    max_joint_speed_rad_s: float = Field(default=4.5, gt=0)  # XM430-W350: 4.8 rad/s no-load
+    settle_s: float = Field(default=0.3, ge=0)  # after a grasp, before the object hangs at rest
+    prepare_timeout_s: float = Field(default=30.0, gt=0)  # waiting for the recycle box
+    max_following_error_rad: float = Field(default=0.5, gt=0)
+    grasp_margin_m: float = Field(
+        default=0.002, ge=0
+    )  # closed this near to fully closed: nothing held
     sleep_on_close: bool = True  # fold the arm to its sleep pose before torque off

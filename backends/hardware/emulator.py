@@ -120,12 +120,12 @@ class EmulatedServo:
         self._last_update = now
         velocity = 0.0
         if self.torque:
-            goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
+            goal: float = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
             speed = self.max_speed_tick_s
             profile = self.peek(ct.PROFILE_VELOCITY)
             if profile:  # 0.229 rpm per unit
                 speed = min(speed, profile * ct.RPM_PER_VELOCITY_UNIT / 60 * ct.TICKS_PER_REV)
-            if self._blocked(goal):
+            if self.obstacle_tick is not None and self._blocked(goal):
                 goal = self.obstacle_tick  # the handle stops the closing fingers
             step = max(-speed * dt, min(speed * dt, goal - self.position))
             velocity = step / dt if dt > 0 else 0.0

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 SHOULDER_HEIGHT_M = 0.10457
 UPPER_ARM = (0.05, 0.15)  # (forward, up) from the shoulder to the elbow at q = 0
@@ -46,7 +47,9 @@ class ArmGeometry:
         """Angle of the upper arm above horizontal at q_shoulder = 0 (71.6 deg)."""
         return math.atan2(self.upper_arm[1], self.upper_arm[0])
 
-    def forward(self, q_shoulder, q_elbow, q_wrist):  # type: ignore[no-untyped-def]
+    def forward(
+        self, q_shoulder: ArrayLike, q_elbow: ArrayLike, q_wrist: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Grasp point x, z and pitch for joint angles (scalars or arrays)."""
         a1 = self.phi1 - np.asarray(q_shoulder)
         a2 = -(np.asarray(q_shoulder) + np.asarray(q_elbow))
@@ -60,7 +63,9 @@ class ArmGeometry:
         )
         return x, z, pitch
 
-    def inverse(self, x, z, pitch):  # type: ignore[no-untyped-def]
+    def inverse(
+        self, x: ArrayLike, z: ArrayLike, pitch: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint angles (shoulder, elbow, wrist_angle) for grasp point and pitch; elbow up.
 
         Vectorised over arrays; raises ReachError if any pose is out of reach.

@@ -110,7 +110,7 @@ class PacketParser:
 
     def feed(self, data: bytes) -> list[Packet]:
         self._buf.extend(data)
-        packets = []
+        packets: list[Packet] = []
         while True:
             start = self._buf.find(HEADER)
             if start < 0:

@@ -106,12 +106,12 @@ def _lattice(points: np.ndarray) -> tuple[float, float]:
     np.fill_diagonal(d, np.inf)
     nearest = np.sort(d, axis=1)[:, :4]
     pitch = float(np.median(nearest[:, 0]))
-    vecs = []
+    pairs: list[np.ndarray] = []
     for i in range(len(points)):
         for j in np.argsort(d[i])[:4]:
             if d[i, j] < 1.3 * pitch:
-                vecs.append(points[j] - points[i])
-    vecs = np.asarray(vecs)
+                pairs.append(points[j] - points[i])
+    vecs = np.asarray(pairs)
     ang = np.arctan2(vecs[:, 1], vecs[:, 0])
     # fourfold symmetry: average the angle times four on the circle
     theta = float(np.angle(np.mean(np.exp(4j * ang)))) / 4

@@ -18,6 +18,7 @@ from mujoco import rollout
 
 from backends.base import (
     Backend,
+    BackendError,
     ObjectSpec,
     TactileReading,
     Trajectory,
@@ -179,6 +180,18 @@ class SimBackend(Backend):
         self.model = self.data = None
         self._models.clear()
 
+    def _sim(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """The current object's model and data (set by `prepare`)."""
+        if self.model is None or self.data is None:
+            raise BackendError("the sim backend has no object; call prepare first")
+        return self.model, self.data
+
+    def _object(self) -> ObjectSpec:
+        """The object `prepare` set."""
+        if self.spec is None:
+            raise BackendError("the sim backend has no object; call prepare first")
+        return self.spec
+
     def trial_state(self) -> TrialState:
         return TrialState(
             grasp_offset_mm=self.grasp_offset_mm,
@@ -216,7 +229,7 @@ class SimBackend(Backend):
         )
         self.rng = np.random.default_rng(seed)
         self._steps_at_prepare = self.steps
-        m, d = self.model, self.data
+        m, d = self._sim()
         mujoco.mj_resetData(m, d)
         self._seat_object()
         mujoco.mj_forward(m, d)
@@ -225,12 +238,12 @@ class SimBackend(Backend):
     def _seat_object(self) -> None:
         """The recycle box returns the object to the pick-up pose, never exactly."""
         n = self.config.noise
-        d = self.data
+        m, d = self._sim()
         dz, dx = self.rng.normal(0.0, n.grasp_offset_mm, 2) / 1000.0
         angle = np.deg2rad(self.rng.normal(0.0, n.grasp_angle_deg))
         self.grasp_offset_mm = float(dz * 1000.0)
-        self.contact_mu = self.spec.mu * max(0.5, 1.0 + self.rng.normal(0.0, n.friction_std))
-        self.model.geom_friction[self._geom_handle] = rig.handle_friction(self.contact_mu)
+        self.contact_mu = self._object().mu * max(0.5, 1.0 + self.rng.normal(0.0, n.friction_std))
+        m.geom_friction[self._geom_handle] = rig.handle_friction(self.contact_mu)
         gel, rigid, free = d.joint(GRIP_GEL), d.joint(GRIP_RIGID), d.joint(OBJECT_FREE)
         gel.qpos[0] = rigid.qpos[0] = obj.HANDLE_HALF[1] + 0.003  # open
         free.qpos[:3] = (dx, 0.0, rig.HOME_Z + dz)
@@ -276,7 +289,7 @@ class SimBackend(Backend):
 
     def execute(self, traj: Trajectory) -> SimTrajectoryResult:
         self._require_open("execute a trajectory")
-        m, d = self.model, self.data
+        m, d = self._sim()
         m.opt.timestep = rig.COARSE_TIMESTEP if traj.quasi_static else rig.TIMESTEP
         nstep = max(1, round(1.0 / (traj.rate_hz * m.opt.timestep)))
         ctrl, force = self._noisy(traj)
@@ -325,7 +338,7 @@ class SimBackend(Backend):
         poses: np.ndarray | None,
     ) -> None:
         """Sample by sample from Python: while the box still holds the object, or for poses."""
-        m, d = self.model, self.data
+        m, d = self._sim()
         last_force = None
         for i in range(len(ctrl)):
             d.ctrl[:] = ctrl[i]
@@ -352,7 +365,7 @@ class SimBackend(Backend):
     ) -> None:
         """The same steps in C (`mujoco.rollout`, bit-identical to the loop), one call per run
         of samples with one force limit; it leaves `data` at the final state."""
-        m, d = self.model, self.data
+        m, d = self._sim()
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel
         start = np.empty(mujoco.mj_stateSize(m, spec))
         cuts = [0, *(np.flatnonzero(np.diff(force)) + 1), len(ctrl)]
@@ -371,7 +384,7 @@ class SimBackend(Backend):
 
     def _support_until_gripped(self) -> bool:
         """Until both pads touch the handle, the box's return mechanism holds it still."""
-        d = self.data
+        _, d = self._sim()
         if self._pad_contacts() == (True, True):
             return False
         free = d.joint(OBJECT_FREE)
@@ -380,7 +393,7 @@ class SimBackend(Backend):
         return True
 
     def _ramp(self, width: float, force: float, seconds: float, hold: float) -> Trajectory:
-        d = self.data
+        _, d = self._sim()
         start = d.joint(GRIP_GEL).qpos[0] + d.joint(GRIP_RIGID).qpos[0]
         n_ramp = max(1, int(seconds * SAMPLE_RATE_HZ))
         n_hold = int(hold * SAMPLE_RATE_HZ)
@@ -407,7 +420,7 @@ class SimBackend(Backend):
         self._require_open("reset")
         self._hold_object = False
         self.release()
-        m, d = self.model, self.data
+        m, d = self._sim()
         m.opt.timestep = rig.COARSE_TIMESTEP  # a free fall: nothing to resolve
         per_check = round(0.01 / m.opt.timestep)
         height = d.joint(OBJECT_FREE).qpos[2:3]  # a view: follows the steps
@@ -420,7 +433,7 @@ class SimBackend(Backend):
 
     # --- sensing ---------------------------------------------------------------------
     def _pad_contacts(self) -> tuple[bool, bool]:
-        d = self.data
+        _, d = self._sim()
         geoms = d.contact.geom[: d.ncon]
         handle = (geoms == self._geom_handle).any(axis=1)
         gel = handle & (geoms == self._geom_gel).any(axis=1)
@@ -431,12 +444,12 @@ class SimBackend(Backend):
         return any(self._pad_contacts())
 
     def object_angle(self) -> float:
-        d = self.data
+        _, d = self._sim()
         return float(in_hand_angles(d.joint(OBJECT_FREE).qpos[3:], d.joint(WRIST_ANGLE).qpos[0]))
 
     def _gel_snapshot(self) -> np.ndarray:
         """What the marker model needs of this instant: the time and the sensors."""
-        d = self.data
+        _, d = self._sim()
         return np.concatenate([[d.time], d.sensordata])
 
     def _fields(
@@ -456,4 +469,5 @@ class SimBackend(Backend):
         return out
 
     def read_tactile(self) -> TactileReading:
-        return self._fields(self._gel_snapshot()[None], self.data.time)[0]
+        _, d = self._sim()
+        return self._fields(self._gel_snapshot()[None], d.time)[0]

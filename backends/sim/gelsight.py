@@ -136,6 +136,7 @@ class MarkerModel:
             t += 0.5
             np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)
             w = t if w is None else np.multiply(w, t, out=w)
+        assert w is not None  # two handle axes
         return w
 
     def edge_distances(self, loads: Loads, along: list[np.ndarray] | None = None) -> np.ndarray:
