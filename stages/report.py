@@ -88,14 +88,26 @@ def too_small(r: Results) -> list[str]:
     per = r.scale.get("trials_per_object")
     if per is not None and per < MIN_TRIALS_PER_OBJECT:
         why.append(f"{per} trials per object (the repeat spread alone is 3-10 deg)")
-    ep, best = r.scale.get("combined_unseen_epochs"), r.scale.get("combined_unseen_best_epoch")
-    cap = r.scale.get("combined_unseen_max_epochs")
-    if ep is not None and ep == cap and best is not None and best >= ep - 1:
-        why.append(f"combined-unseen trained {ep} epochs and was still improving")
     return why
 
 
-def _get(d: dict, *keys: str) -> float | None:
+def still_improving(r: Results) -> str | None:
+    """A note when combined-unseen stopped at its epoch limit while still improving: a budget
+    to know of, not a reason the run is too small (the paper recipe's 60 epochs end so)."""
+    ep, best = r.scale.get("combined_unseen_epochs"), r.scale.get("combined_unseen_best_epoch")
+    cap = r.scale.get("combined_unseen_max_epochs")
+    if ep is not None and ep == cap and best is not None and best >= ep - 1:
+        return f"combined-unseen trained its {ep} epochs and was still improving at the last"
+    return None
+
+
+def md_row(*cells: object) -> str:
+    """One row of a markdown table."""
+    return "| " + " | ".join(f"{c}" for c in cells) + " |"
+
+
+def _get(d: Any, *keys: str) -> float | None:
+    """`d[k0][k1]...`, None where a level is missing or not a table."""
     for k in keys:
         if not isinstance(d, dict) or k not in d:
             return None
@@ -184,7 +196,7 @@ def findings(r: Results) -> list[dict[str, Any]]:
             _claim("Combined has the lowest unseen error", None, "needs combined and another")
         )
     else:
-        best = min(learned, key=learned.get)
+        best = min(learned, key=lambda k: learned[k])
         out.append(
             _claim(
                 "Combined has the lowest unseen error",
@@ -283,15 +295,18 @@ def markdown(r: Results, figure: str | None) -> str:
             "`recipes/quick.toml` (minutes) or `recipes/paper.toml` for that.",
             "",
         ]
+    note = still_improving(r)
+    if note:
+        lines += [f"> Note: {note}; more `[train] epochs` may lower its error.", ""]
     lines += [
         "## Table I: final-angle error (MAE, degrees; paper in brackets)",
         "",
-        "| split | " + " | ".join(TABLE1_ROWS) + " |",
+        md_row("split", *TABLE1_ROWS),
         "|---" * (len(TABLE1_ROWS) + 1) + "|",
     ]
     for s in SPLITS:
         cells = [f"{_fmt(_get(r.table1, s, n))} ({_fmt(PAPER_TABLE1[s][n])})" for n in TABLE1_ROWS]
-        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+        lines.append(md_row(s, *cells))
     lines += [
         "",
         "noise-floor: per object, a leave-one-out local-linear smooth of angle on width "
@@ -314,7 +329,7 @@ def markdown(r: Results, figure: str | None) -> str:
     for row in table2_rows(r):
         pct = {c: c == "friction_acc" for c in TABLE2_COLS}
         cells = [f"{_fmt(row[c], pct[c])} ({_fmt(row[c + '_paper'], pct[c])})" for c in TABLE2_COLS]
-        lines.append(f"| {row['split']} | {row['model']} | " + " | ".join(cells) + " |")
+        lines.append(md_row(row["split"], row["model"], *cells))
     lines += ["", "## Findings", ""]
     for f in findings(r):
         mark = {True: "holds", False: "does NOT hold", None: "not tested"}[f["holds"]]
@@ -351,6 +366,7 @@ def write_report(r: Results, out: Path, figure: str | None) -> dict[str, Any]:
         "findings": findings(r),
         "figure": figure,
         "too_small": too_small(r),
+        "still_improving": still_improving(r),
     }
     (out / "report.json").write_text(json.dumps(payload, indent=2) + "\n")
     (out / "report.md").write_text(markdown(r, figure))

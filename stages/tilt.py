@@ -42,7 +42,9 @@ class TiltResult:
 def trajectory(settings: TiltSettings, width_m: float, force_n: float) -> Trajectory:
     rate = settings.rate_hz
     frames = frames_per_angle(settings)
-    angles, reads, at = [], [], 0.0
+    angles: list[np.ndarray] = []
+    reads: list[int] = []
+    at = 0.0
     for target in np.deg2rad(settings.angles_deg):
         angles.append(_move(settings, at, target))
         angles.append(profiles.hold(target, settings.settle_s + settings.average_s, rate))

@@ -222,16 +222,18 @@ def deterministic(seed: int) -> Iterator[torch.Generator]:
 
     Deterministic mode would also fill every new tensor with NaN (5 % of a training step in
     the profile): every buffer here is written before it is read, so that fill is off."""
+    # fill_uninitialized_memory is a module-level property, which torch's stubs do not declare
+    flags: Any = torch.utils.deterministic
     was = torch.are_deterministic_algorithms_enabled()
-    fill = torch.utils.deterministic.fill_uninitialized_memory
+    fill = flags.fill_uninitialized_memory
     torch.manual_seed(seed)
     torch.use_deterministic_algorithms(True)
-    torch.utils.deterministic.fill_uninitialized_memory = False
+    flags.fill_uninitialized_memory = False
     try:
         yield torch.Generator().manual_seed(seed)
     finally:
         torch.use_deterministic_algorithms(was)
-        torch.utils.deterministic.fill_uninitialized_memory = fill
+        flags.fill_uninitialized_memory = fill
 
 
 @contextlib.contextmanager
@@ -390,6 +392,13 @@ def embed(
 
 def model_device(model: nn.Module) -> torch.device:
     return next(model.parameters()).device
+
+
+def angle_model(model: SwingNet | PropertyNet) -> SwingNet:
+    """`model` as a final-angle predictor; a property net (Table II's heads) is refused."""
+    if not isinstance(model, SwingNet):
+        raise TypeError(f"a {type(model).__name__} predicts properties, not final angles")
+    return model
 
 
 @torch.no_grad()

@@ -55,8 +55,9 @@ class TrainSettings(BaseModel):
     def dims(self) -> Dims:
         from stages.models import Dims  # torch: only once a model is built
 
+        c1, c2, c3 = self.conv_channels
         return Dims(
-            conv_channels=tuple(self.conv_channels),
+            conv_channels=(c1, c2, c3),
             tilt_dim=self.tilt_dim,
             frame_dim=self.frame_dim,
             fusion_dim=self.fusion_dim,

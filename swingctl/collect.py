@@ -152,6 +152,8 @@ def _mujoco() -> str | None:
 
 # --- workers -------------------------------------------------------------------------------
 _worker: dict[str, Any] = {}
+# what each worker's backend is made from: recipe (as a dict), backend, keep_stages, poses, frames
+WorkerArgs = tuple[dict, str, bool, bool, bool]
 
 
 def _init_worker(
@@ -192,7 +194,7 @@ def _results(
     on_trial: Callable[[int], None] = lambda n: None,
 ) -> Iterator[tuple[int, list[TrialResult]]]:
     """Each chunk's results as it is done; `on_trial(1)` as each trial is done, in the parent."""
-    args = (
+    args: WorkerArgs = (
         req.recipe.as_dict(),
         req.backend,
         req.keep_stages,

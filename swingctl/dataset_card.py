@@ -63,7 +63,8 @@ def _yaml_type(kind: pa.DataType, indent: str) -> list[str]:
 def _versions(manifest: dict[str, Any], current_engine: bool) -> dict[str, str]:
     """Engine and physics versions: the manifest's, else (a card written at collect time)
     the installed engine's."""
-    recorded = manifest.get("versions") if isinstance(manifest.get("versions"), dict) else {}
+    versions = manifest.get("versions")
+    recorded: dict[str, Any] = versions if isinstance(versions, dict) else {}
     engine = manifest.get("mujoco_version") or recorded.get("mujoco")
     if engine is None and current_engine and manifest.get("backend") == "sim":
         try:

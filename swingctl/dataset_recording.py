@@ -26,7 +26,11 @@ import rerun as rr
 
 from swingctl import dataset
 from swingctl.errors import UserError
+from swingctl.record_levels import Level
 from swingctl.recording import TRIAL_SLOT_S, Recorder
+
+# the levels a dataset can fill (it holds no scene or frame images)
+DATASET_LEVELS: dict[str, Level] = {"summary": "summary", "frames": "frames"}
 
 GRASP_S = 0.3  # where the tilt starts in a trial's slot (the grasp's length is the backend's)
 BATCH_ROWS = 64  # trials per record batch read: bounds the memory a view holds
@@ -115,7 +119,8 @@ def _style(rec: Recorder) -> None:
 
 def record(root: Path, path: Path, level: str = "frames") -> int:
     """Write the dataset at `root` as a recording at `path`; return the trials written."""
-    if level not in ("summary", "frames"):
+    rec_level = DATASET_LEVELS.get(level)
+    if rec_level is None:
         raise UserError(f"--level {level}: a dataset holds what summary and frames show")
     manifest = dataset.read_manifest(root)
     if not dataset.shard_files(root):
@@ -125,7 +130,7 @@ def record(root: Path, path: Path, level: str = "frames") -> int:
     text = json.dumps(manifest.get("recipe", {}), indent=2, sort_keys=True)
     n = 0
     with Recorder(
-        "dataset", path=path, recipe_name=name, recipe_text=text, level=level
+        "dataset", path=path, recipe_name=name, recipe_text=text, level=rec_level
     ) as rec:  # fmt: skip
         _style(rec)
         for batch in batches(root):

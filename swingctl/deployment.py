@@ -204,7 +204,10 @@ def log_decision(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
     d = up.decision
     rec.set_time("trial", sequence=trial_id)
     w = np.asarray(up.widths_mm, float)
-    lines = {"predicted": (w, up.predictions_deg), "target": (w[[0, -1]], [up.target_deg] * 2)}
+    lines = {
+        "predicted": (w, up.predictions_deg),
+        "target": (w[[0, -1]], np.full(2, up.target_deg)),
+    }
     if up.spread_deg is not None:
         lines["predicted-1sd"] = (w, up.predictions_deg - up.spread_deg)
         lines["predicted+1sd"] = (w, up.predictions_deg + up.spread_deg)

@@ -25,6 +25,7 @@ from stages.train import (
     Arrays,
     Stats,
     TrainSettings,
+    angle_model,
     fit,
     fit_head,
     predict_angles,
@@ -141,7 +142,7 @@ def train_run(
         recorder.set_time("epoch", sequence=epoch)
         recorder.scalar("train/loss", train_loss)
         recorder.scalar("val/loss", val_loss)
-        if progress is not None:
+        if progress is not None and task is not None:
             progress.update(
                 task,
                 completed=epoch,
@@ -151,7 +152,7 @@ def train_run(
             on_epoch(epoch, train_loss, val_loss)
 
     result = fit(variant, arrays.take(split.train), arrays.take(split.val), settings, epoch_done)
-    if progress is not None:
+    if progress is not None and task is not None:
         progress.update(task, completed=settings.epochs)
     summary: dict[str, Any] = {
         "variant": variant,
@@ -167,7 +168,7 @@ def train_run(
     }
     if variant in ANGLE_VARIANTS:
         val = arrays.take(split.val)
-        pred = predict_angles(result.model, result.stats, val)
+        pred = predict_angles(angle_model(result.model), result.stats, val)
         summary["val_mae_deg"] = metrics.mae(pred, val.angle_deg)
     if run_dir is not None:
         config = checkpoint.make_config(
@@ -326,7 +327,7 @@ def train_all(
             summary = _cached(run_dir, data, variant, split_name, settings) if reuse else None
             summaries.append(summary)
             if summary is not None:
-                if progress is not None:
+                if progress is not None and overall is not None:
                     progress.advance(overall)
                 continue
             path = None
@@ -362,7 +363,7 @@ def train_all(
             )
 
     def done(_: int) -> None:
-        if progress is not None:
+        if progress is not None and overall is not None:
             progress.advance(overall)
 
     try:
@@ -403,12 +404,13 @@ def train_ensemble(
         s = base.model_copy(update={"seed": int(seed)})
         run_dir = Path(out_dir) / f"seed-{seed}"
         summary = _cached(run_dir, data, variant, split, s)
-        same = reuse_from is not None and _cached(Path(reuse_from), data, variant, split, s)
-        if summary is None and same:
+        source = Path(reuse_from) if reuse_from is not None else None
+        same = source is not None and _cached(source, data, variant, split, s)
+        if summary is None and source is not None and same:
             import shutil
 
             shutil.rmtree(run_dir, ignore_errors=True)
-            shutil.copytree(Path(reuse_from), run_dir)  # type: ignore[arg-type]
+            shutil.copytree(source, run_dir)
             summary = _cached(run_dir, data, variant, split, s)
         out.append(summary)
         if summary is None:
@@ -491,7 +493,7 @@ def evaluate(
     task = progress.add_task("evaluate", total=len(runs) + len(splits) + 1) if progress else None
 
     def tick() -> None:
-        if progress is not None:
+        if progress is not None and task is not None:
             progress.advance(task)
 
     res = report.Results()
@@ -561,11 +563,16 @@ def _evaluate_split(
     if split_name == "unseen":  # on the training objects only, like everything that explains
         known = np.setdiff1d(np.arange(len(data)), split.test)
         res.diagnostics["trial_state_share"] = metrics.state_share(
-            *(data[c][known] for c in ("object_id", "width_mm", "final_angle_deg")),
+            data["object_id"][known],
+            data["width_mm"][known],
+            data["final_angle_deg"][known],
             np.stack([data[c][known] for c in ("grasp_offset_mm", "contact_mu")], axis=1),
         )
         slopes = metrics.com_slopes(
-            *(data[c][known] for c in ("friction", "width_mm", "mass_kg", "com_m")),
+            data["friction"][known],
+            data["width_mm"][known],
+            data["mass_kg"][known],
+            data["com_m"][known],
             data["final_angle_deg"][known],
         )
         res.diagnostics.update({f"com_slope_{k}": v for k, v in slopes.items()})
@@ -629,7 +636,8 @@ def _seed_errors(data: Dataset, members: Path) -> dict[str, float]:
     test = arrays.take(make_split(data, "unseen", settings.val_fraction_for("unseen")).test)
     return {
         str(config["settings"]["seed"]): metrics.mae(
-            predict_angles(model, Stats.from_dict(config["stats"]), test), test.angle_deg
+            predict_angles(angle_model(model), Stats.from_dict(config["stats"]), test),
+            test.angle_deg,
         )
         for model, config in runs
     }

@@ -18,10 +18,13 @@ import socket
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swingctl.errors import UserError
 from swingctl.pipeline import TrialResult, TrialSpec
+
+if TYPE_CHECKING:
+    from swingctl.collect import WorkerArgs
 
 RETRIES = 3  # Ray re-runs a chunk whose worker died this many times before giving up
 PID_LOG_ENV = "SWINGCTL_RAY_PID_LOG"  # tests: a file each task appends "chunk pid" to
@@ -66,11 +69,11 @@ def connect(address: str) -> Any:
     return ray
 
 
-_worker_args: tuple | None = None
+_worker_args: WorkerArgs | None = None
 
 
 def run_chunk(
-    args: tuple, out: str, shake_frames: int, chunk: int, trials: list[TrialSpec]
+    args: WorkerArgs, out: str, shake_frames: int, chunk: int, trials: list[TrialSpec]
 ) -> tuple[int, list[TrialResult]]:
     """One chunk on a Ray worker: run it, write its shard into OUT atomically, return it."""
     global _worker_args
@@ -102,7 +105,7 @@ def run_chunk(
 
 def results(
     address: str,
-    args: tuple,
+    args: WorkerArgs,
     out: Path,
     shake_frames: int,
     jobs: list[tuple[int, list[TrialSpec]]],

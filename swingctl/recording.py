@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import rerun as rr
+from numpy.typing import ArrayLike
 
 from backends.base import FIELD_COLS, FIELD_ROWS, TactileReading, TrajectoryResult
 from swingctl.blueprint import blueprint_for
@@ -85,7 +86,7 @@ def disk_position_m(object_id: str) -> float | None:
 
 
 @functools.cache
-def rig_primitives() -> tuple[list[tuple[str, object]], dict]:
+def rig_primitives() -> tuple[list[tuple[str, rr.AsComponents]], dict]:
     """The rig's geoms as Rerun primitives in their bodies' frames, read from the compiled
     MJCF (so they never drift from backends/sim/rig.py): (static ones, the disk's entity,
     length, radius, colour). The disk's place depends on the object, so it is logged per
@@ -95,7 +96,7 @@ def rig_primitives() -> tuple[list[tuple[str, object]], dict]:
     from backends.sim import objects, rig
 
     m = rig.compile_model(objects.make_object("foam", 7.3, 115))
-    static: list[tuple[str, object]] = []
+    static: list[tuple[str, rr.AsComponents]] = []
     disk: dict = {}
     for g in range(m.ngeom):
         body = m.body(m.geom_bodyid[g]).name
@@ -104,6 +105,7 @@ def rig_primitives() -> tuple[list[tuple[str, object]], dict]:
         quat = m.geom_quat[g][[1, 2, 3, 0]]  # MuJoCo wxyz -> Rerun xyzw
         color = (m.geom_rgba[g] * 255).astype(np.uint8)
         kind = m.geom_type[g]
+        prim: rr.Boxes3D | rr.Capsules3D | rr.Cylinders3D
         if kind == mujoco.mjtGeom.mjGEOM_BOX:
             prim = rr.Boxes3D(
                 half_sizes=[size], centers=[pos], quaternions=[quat], colors=[color],
@@ -202,8 +204,10 @@ class Recorder:
             return
         if sequence is not None:
             self.stream.set_time(timeline, sequence=sequence)
-        else:
+        elif seconds is not None:
             self.stream.set_time(timeline, duration=float(seconds))
+        else:
+            raise TypeError("set_time needs a sequence or seconds")
 
     def scalar(self, entity: str, value: float) -> None:
         if self.stream is not None:
@@ -253,28 +257,40 @@ class Recorder:
         idx = self._indexes(times, trial_id)
         self.stream.send_columns("tactile/field", indexes=idx, columns=[tensor_column(fields)])
         vectors = np.asarray(fields, np.float32).reshape(-1, 2) * MARKER_PITCH_PX * ARROW_GAIN
-        self._send_arrows("tactile/markers", idx, marker_grid_px(), vectors, n)
+        self._send_arrows(self.stream, "tactile/markers", idx, marker_grid_px(), vectors, n)
 
-    def _send_arrows(self, entity: str, idx: list, grid: np.ndarray, vectors, n: int) -> None:
+    def _send_arrows(
+        self,
+        stream: rr.RecordingStream,
+        entity: str,
+        idx: list,
+        grid: np.ndarray,
+        vectors: np.ndarray,
+        n: int,
+    ) -> None:
         """n rows of arrows from the fixed `grid`: the origins go in once, static (the viewer
         joins them with every row's vectors), which halves what the arrows cost."""
         if self._static_origins.get(entity) is None or not np.array_equal(
             self._static_origins[entity], grid
         ):
-            self.stream.log(entity, rr.Arrows2D.from_fields(origins=grid), static=True)
+            stream.log(entity, rr.Arrows2D.from_fields(origins=grid), static=True)
             self._static_origins[entity] = grid
         arrows = rr.Arrows2D.columns(vectors=vectors)
-        self.stream.send_columns(entity, indexes=idx, columns=arrows.partition([len(grid)] * n))
+        stream.send_columns(entity, indexes=idx, columns=arrows.partition([len(grid)] * n))
 
     def log_frames(self, times: np.ndarray, reads: Sequence[TactileReading], trial_id: int) -> None:
         """The tactile images of `reads` (JPEG) and, over each, its markers as arrows from
         the rest grid to where the marker is (true length, so the tips sit on the dots)."""
         import cv2
 
-        keep = [i for i, r in enumerate(reads) if r.frame is not None]
+        keep: list[int] = []
+        frames: list[np.ndarray] = []
+        for i, r in enumerate(reads):
+            if r.frame is not None:
+                keep.append(i)
+                frames.append(r.frame)
         if self.stream is None or not keep:
             return
-        frames = [reads[i].frame for i in keep]
         quality = [cv2.IMWRITE_JPEG_QUALITY, FRAME_JPEG_QUALITY]
         # frames are BGR (OpenCV capture, tactile_image.render_markers), which JPEG expects
         blobs = [cv2.imencode(".jpg", f, quality)[1].tobytes() for f in frames]
@@ -284,7 +300,9 @@ class Recorder:
         h, w = frames[0].shape[:2]
         grid, pitch = frame_grid_px(h, w)
         fields = np.stack([reads[i].field for i in keep]).reshape(-1, 2)
-        self._send_arrows("tactile/frame/markers", idx, grid, fields * pitch, len(keep))
+        self._send_arrows(
+            self.stream, "tactile/frame/markers", idx, grid, fields * pitch, len(keep)
+        )
 
     def log_trajectory(self, measured: TrajectoryResult, trial_id: int, start_s: float) -> None:
         """A stage's measured signals, on the trial's stretch of the time axis."""
@@ -313,17 +331,17 @@ class Recorder:
             )
             self.stream.send_columns(f"scene/{body}", indexes=idx, columns=columns)
 
-    def _log_scene(self, object_id: str) -> None:
+    def _log_scene(self, stream: rr.RecordingStream, object_id: str) -> None:
         """The rig's geometry: static once; the object's disk at the start of each trial."""
         static, disk = rig_primitives()
         if not self._scene_logged:
-            self.stream.log("scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            stream.log("scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
             for entity, prim in static:
-                self.stream.log(entity, prim, static=True)
+                stream.log(entity, prim, static=True)
             self._scene_logged = True
         depth = disk_position_m(object_id)
         if disk and depth is not None:
-            self.stream.log(
+            stream.log(
                 disk["entity"],
                 rr.Cylinders3D(
                     lengths=[disk["length"]], radii=[disk["radius"]], centers=[[0, 0, -depth]],
@@ -348,7 +366,7 @@ class Recorder:
         self.stream.set_time(self.time_name, duration=start)
         full = self.level == "full"
         if full and any(s.poses for s in stages.values()):
-            self._log_scene(str(row["object_id"]))
+            self._log_scene(self.stream, str(row["object_id"]))
         for name in STAGE_ORDER:
             measured = stages.get(name)
             if measured is None:
@@ -393,7 +411,9 @@ PALETTE = np.array(
 )  # fmt: skip
 
 
-def object_colors(object_ids: Sequence[str]) -> tuple[list[str], np.ndarray, np.ndarray]:
+def object_colors(
+    object_ids: Sequence[str] | np.ndarray,
+) -> tuple[list[str], np.ndarray, np.ndarray]:
     """(the distinct objects sorted, each row's class id, each row's colour)."""
     names = sorted({str(o) for o in object_ids})
     ids = np.array([names.index(str(o)) for o in object_ids], np.uint16)
@@ -403,7 +423,7 @@ def object_colors(object_ids: Sequence[str]) -> tuple[list[str], np.ndarray, np.
 def log_embeddings(
     rec: Recorder | Path,
     embeddings: np.ndarray,
-    object_ids: Sequence[str],
+    object_ids: Sequence[str] | np.ndarray,
     pca_points: np.ndarray,
     *,
     prefix: str = "train",
@@ -465,26 +485,26 @@ def log_xy_plot(
         return
     (x0, x1), (y0, y1) = x_range, y_range
 
-    def to_px(x, y) -> np.ndarray:
-        x, y = np.asarray(x, float), np.asarray(y, float)
-        px = (x - x0) / max(x1 - x0, 1e-12) * PLOT_W
-        py = PLOT_H - (y - y0) / max(y1 - y0, 1e-12) * PLOT_H  # image y grows downward
+    def to_px(x: ArrayLike, y: ArrayLike) -> np.ndarray:
+        xs, ys = np.asarray(x, float), np.asarray(y, float)
+        px = (xs - x0) / max(x1 - x0, 1e-12) * PLOT_W
+        py = PLOT_H - (ys - y0) / max(y1 - y0, 1e-12) * PLOT_H  # image y grows downward
         return np.stack([px, py], axis=-1)
 
-    frame = [[0, 0], [PLOT_W, 0], [PLOT_W, PLOT_H], [0, PLOT_H], [0, 0]]
+    frame: list[list[float]] = [[0, 0], [PLOT_W, 0], [PLOT_W, PLOT_H], [0, PLOT_H], [0, 0]]
     rec.log(f"{entity}/frame", rr.LineStrips2D([frame], colors=[[120, 120, 120]]))
-    ticks = [[0, PLOT_H], [PLOT_W, PLOT_H], [0, 0]]
+    ticks: list[list[float]] = [[0, PLOT_H], [PLOT_W, PLOT_H], [0, 0]]
     tick_labels = [f"{x0:g} {x_unit}, {y0:g} {y_unit}", f"{x1:g} {x_unit}", f"{y1:g} {y_unit}"]
     rec.log(f"{entity}/axes", rr.Points2D(ticks, labels=tick_labels, radii=-1.0))
     for k, (name, (x, y)) in enumerate(lines.items()):
         color = PALETTE[k % len(PALETTE)]
         rec.log(f"{entity}/{name}", rr.LineStrips2D([to_px(x, y)], colors=[color], labels=[name]))
-    for k, (name, (x, y)) in enumerate(points.items()):
+    for k, (name, (px, py)) in enumerate(points.items()):
         color = PALETTE[(k + len(lines)) % len(PALETTE)]
-        label = f"{name}: {x:.2f} {x_unit}, {y:.1f} {y_unit}"
+        label = f"{name}: {px:.2f} {x_unit}, {py:.1f} {y_unit}"
         rec.log(
             f"{entity}/{name}",
-            rr.Points2D([to_px(x, y)], colors=[color], labels=[label], radii=-5.0),
+            rr.Points2D([to_px(px, py)], colors=[color], labels=[label], radii=-5.0),
         )
 
 

@@ -28,8 +28,9 @@ from typing import Any
 
 import numpy as np
 import optuna
+from optuna.distributions import IntDistribution
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
-from optuna.trial import TrialState
+from optuna.trial import FrozenTrial, TrialState
 
 from swingctl import checkpoint
 from swingctl import recipe as recipes
@@ -404,7 +405,10 @@ def write_plots(study: optuna.Study, out: Path) -> dict[str, str]:
     from optuna.visualization import matplotlib as ovm
 
     files: dict[str, str] = {}
-    plots = {"history": ovm.plot_optimization_history, "importance": ovm.plot_param_importances}
+    plots: dict[str, Callable[[optuna.Study], Any]] = {
+        "history": ovm.plot_optimization_history,
+        "importance": ovm.plot_param_importances,
+    }
     for name, plot in plots.items():
         try:
             with warnings.catch_warnings():
@@ -422,9 +426,16 @@ def write_plots(study: optuna.Study, out: Path) -> dict[str, str]:
     return files
 
 
+def _objective(t: FrozenTrial) -> float:
+    """A complete trial's value (the study has one objective, so a complete trial has it)."""
+    if t.value is None:
+        raise ValueError(f"trial {t.number} is complete but has no value")
+    return t.value
+
+
 def summarise(study: optuna.Study, top: int = 5) -> dict[str, Any]:
     trials = study.get_trials(deepcopy=False)
-    complete = sorted((t for t in trials if t.state == TrialState.COMPLETE), key=lambda t: t.value)
+    complete = sorted((t for t in trials if t.state == TrialState.COMPLETE), key=_objective)
     return {
         "states": {st.name.lower(): sum(t.state == st for t in trials) for st in TrialState},
         "top": [{"number": t.number, "value": t.value, "params": t.params} for t in complete[:top]],
@@ -514,7 +525,7 @@ def run(req: SweepRequest, hooks: Hooks | None = None) -> dict[str, Any]:
                 recorder,
                 hooks,
                 req.trials,
-                epoch_span=int(epochs.high) if epochs is not None else 0,
+                epoch_span=int(epochs.high) if isinstance(epochs, IntDistribution) else 0,
             )
             ran = worker.run(study, poll_s=min(2.0, heartbeat[0]))
         summary = summarise(study)

@@ -31,7 +31,7 @@ import torch
 
 from stages import deploy
 from stages.evaluate import BANDWIDTHS, local_linear
-from stages.train import Arrays, FitResult, TrainSettings, embed, fit, to_tensors
+from stages.train import Arrays, FitResult, TrainSettings, angle_model, embed, fit, to_tensors
 from swingctl.dataset import Dataset
 from swingctl.errors import UserError
 from swingctl.learning import to_arrays
@@ -187,7 +187,7 @@ class CrossValidation:
 @torch.no_grad()
 def predict_grid(result: FitResult, a: Arrays, widths_mm: np.ndarray) -> np.ndarray:
     """(n, K) predicted angles (deg): trial i of `a` at each of its K widths `widths_mm[i]`."""
-    model, stats = result.model, result.stats
+    model, stats = angle_model(result.model), result.stats
     emb = torch.from_numpy(embed(model, to_tensors(a, stats, model.variant)))
     w = torch.from_numpy(((widths_mm - stats.width_mean) / stats.width_std).astype(np.float32))
     n, k = w.shape

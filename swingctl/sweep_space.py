@@ -202,7 +202,9 @@ def baseline(
         if isinstance(dist, CategoricalDistribution):
             if value in dist.choices:
                 out[key] = value
-        elif dist.low <= value <= dist.high:
+        elif isinstance(dist, (FloatDistribution, IntDistribution)) and (
+            dist.low <= value <= dist.high
+        ):
             out[key] = value
     return out
 

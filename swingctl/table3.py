@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from stages.report import md_row
 from swingctl.backend_factory import make_backend
 from swingctl.dataset import atomic_write_bytes, write_json
 from swingctl.deployment import (
@@ -139,7 +140,8 @@ def summarise(
             m["combined/confident"]["mean_error_deg"] < m["combined/closest"]["mean_error_deg"]
         )
     out["checks"] = checks
-    out["why"] = _why(m, table1_unseen) if checks.get(RATIO_CHECK) is False else {}
+    ratio_failed = checks.get(RATIO_CHECK) is False  # checked only with Table I's number
+    out["why"] = _why(m, table1_unseen) if table1_unseen and ratio_failed else {}
     return out
 
 
@@ -194,10 +196,10 @@ def _reach_lines(summary: dict[str, Any], part: str, label: str) -> list[str]:
     keys = list(next(iter(summary["methods"].values())).get(part, {}))
     if not keys:
         return []
-    lines = ["", f"| {label} | " + " | ".join(methods_) + " |", "|---|" + "---|" * len(methods_)]
+    lines = ["", md_row(label, *methods_), "|---|" + "---|" * len(methods_)]
     for k in keys:
         cells = [_reach_cell(summary["methods"][m].get(part, {}).get(k)) for m in methods_]
-        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+        lines.append(md_row(k, *cells))
     return lines
 
 
@@ -220,26 +222,26 @@ def markdown(summary: dict[str, Any]) -> str:
             + ". The error over reachable targets alone is below each table.",
             "",
         ]
-    lines.append("| object | " + " | ".join(methods_) + " |")
+    lines.append(md_row("object", *methods_))
     lines.append("|---|" + "---|" * len(methods_))
     for i, obj in enumerate(objects, 1):
         vals = [f"{summary['methods'][m]['per_object'][obj]:.1f}" for m in methods_]
-        lines.append(f"| {i}: {obj} | " + " | ".join(vals) + " |")
+        lines.append(md_row(f"{i}: {obj}", *vals))
     means = [f"**{summary['methods'][m]['mean_error_deg']:.1f}**" for m in methods_]
-    lines.append("| mean | " + " | ".join(means) + " |")
+    lines.append(md_row("mean", *means))
     means_r = [
         f"{summary['methods'][m].get('mean_error_reachable_deg', float('nan')):.1f}"
         for m in methods_
     ]
-    lines.append("| mean over reachable targets | " + " | ".join(means_r) + " |")
+    lines.append(md_row("mean over reachable targets", *means_r))
     drops = [str(summary["methods"][m]["dropped"]) for m in methods_]
-    lines.append("| dropped swings | " + " | ".join(drops) + " |")
+    lines.append(md_row("dropped swings", *drops))
     targets = sorted(next(iter(summary["methods"].values()))["per_target"], key=float)
-    lines += ["", "| target (deg) | " + " | ".join(methods_) + " |"]
+    lines += ["", md_row("target (deg)", *methods_)]
     lines.append("|---|" + "---|" * len(methods_))
     for t in targets:
         vals = [f"{summary['methods'][m]['per_target'][t]:.1f}" for m in methods_]
-        lines.append(f"| {t} | " + " | ".join(vals) + " |")
+        lines.append(md_row(t, *vals))
     lines += [
         "",
         "Reachable targets only: mean error (reachable swings / all swings), per object and "
