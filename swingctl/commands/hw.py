@@ -352,16 +352,18 @@ def calibrate(
     except CalibrationError as exc:
         raise _fail(f"{exc} (nothing was written)") from None
     cal.save(out)  # atomic: a temporary file beside OUT, then a rename
+    offsets = {n: cal.joint(n).offset_tick for n in ARM_JOINTS}
+    limits_deg = {
+        n: [
+            round(math.degrees(cal.joint(n).min_rad), 1),
+            round(math.degrees(cal.joint(n).max_rad), 1),
+        ]
+        for n in ARM_JOINTS
+    }
     summary = {
         "out": str(out),
-        "offsets": {n: cal.joint(n).offset_tick for n in ARM_JOINTS},
-        "limits_deg": {
-            n: [
-                round(math.degrees(cal.joint(n).min_rad), 1),
-                round(math.degrees(cal.joint(n).max_rad), 1),
-            ]
-            for n in ARM_JOINTS
-        },
+        "offsets": offsets,
+        "limits_deg": limits_deg,
         "gripper": {
             "closed_tick": closed_tick,
             "closed_mm": closed_mm,
@@ -378,8 +380,8 @@ def calibrate(
     for col in ("joint", "offset tick", "min deg", "max deg"):
         table.add_column(col)
     for n in ARM_JOINTS:
-        lo, hi = summary["limits_deg"][n]
-        table.add_row(n, str(summary["offsets"][n]), f"{lo:.1f}", f"{hi:.1f}")
+        lo, hi = limits_deg[n]
+        table.add_row(n, str(offsets[n]), f"{lo:.1f}", f"{hi:.1f}")
     table.add_row(GRIPPER, f"{closed_tick}-{open_tick}", f"{closed_mm:g} mm", f"{open_mm:g} mm")
     Console().print(table)
 

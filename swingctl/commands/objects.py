@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from swingctl import console
 from swingctl.commands.options import JsonOpt
+
+if TYPE_CHECKING:
+    from rich.console import JustifyMethod
 
 
 def register(app: typer.Typer) -> None:
@@ -31,7 +34,7 @@ def objects_command(
         console.print_json(rows)
         return
     t = Table(title=f"objects of {r.name} ({len(rows)})", title_justify="left")
-    for col, justify in (
+    columns: tuple[tuple[str, JustifyMethod], ...] = (
         ("object_id", "left"),
         ("material", "left"),
         ("mu", "right"),
@@ -39,11 +42,12 @@ def objects_command(
         ("com_mm", "right"),
         ("moi_gm2", "right"),
         ("split", "left"),
-    ):
+    )
+    for col, justify in columns:
         t.add_column(
             col.replace("_g", " g").replace("_mm", " mm").replace("moi gm2", "moi g·m²"),
             justify=justify,
-        )  # type: ignore[arg-type]
+        )
     for row in rows:
         t.add_row(*(str(v) for v in row.values()))
     console.out.print(t)

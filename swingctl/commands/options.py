@@ -7,9 +7,10 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from swingctl.record_levels import LEVEL_HELP, LEVELS, Level
+from swingctl.record_levels import LEVEL_HELP, LEVELS, Level, level_named
 
 if TYPE_CHECKING:
+    from swingctl.recipe import Recipe
     from swingctl.recording import Recorder
 
 RecordingOpt = Annotated[
@@ -51,7 +52,8 @@ def open_recorder(
     from swingctl.errors import UserError
     from swingctl.recording import Recorder, default_path
 
-    if level not in LEVELS:
+    rec_level = level_named(level)
+    if rec_level is None:
         raise UserError(f"--record-level must be one of {', '.join(LEVELS)}, not {level!r}")
     if recording is not None and no_record:
         raise UserError("--recording and --no-record contradict each other")
@@ -72,11 +74,41 @@ def open_recorder(
             recipe_name=recipe_name,
             recipe_text=recipe_text,
             seed=seed,
-            level=level,  # type: ignore[arg-type]
+            level=rec_level,
             time_name="hw_time" if backend == "hardware" else "sim_time",
         )
     except RuntimeError as exc:  # the SDK's refusal of a URL or a file
         raise UserError(f"cannot record: {exc}") from None
+
+
+def recipe_recorder(
+    command: str,
+    r: Recipe,
+    recipe: Path,
+    recording: Path | None,
+    no_record: bool,
+    connect: str | None,
+    *,
+    name: str | None = None,
+    seed: int | None = None,
+    level: str = "frames",
+    backend: str = "sim",
+) -> Recorder:
+    """`open_recorder` for a command run from the recipe file `recipe` (loaded as `r`): the
+    recording carries the recipe's name and text; `name` (of the file) and `seed` default to
+    the recipe's."""
+    return open_recorder(
+        command,
+        r.name if name is None else name,
+        recording=recording,
+        no_record=no_record,
+        connect=connect,
+        recipe_name=r.name,
+        recipe_text=recipe.read_text(),
+        seed=r.seed if seed is None else seed,
+        level=level,
+        backend=backend,
+    )
 
 
 DeviceOpt = Annotated[

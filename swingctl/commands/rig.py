@@ -14,7 +14,7 @@ from swingctl.commands.options import (
     LevelOpt,
     NoRecordOpt,
     RecordingOpt,
-    open_recorder,
+    recipe_recorder,
 )
 from swingctl.errors import UserError
 
@@ -103,17 +103,8 @@ def collect_command(
         from swingctl import ray_collect
 
         ray_collect.connect(ray)
-    rec = open_recorder(
-        "collect",
-        r.name,
-        recording=recording,
-        no_record=no_record,
-        connect=connect,
-        recipe_name=r.name,
-        recipe_text=recipe.read_text(),
-        seed=r.seed,
-        level=record_level,
-        backend=backend,
+    rec = recipe_recorder(
+        "collect", r, recipe, recording, no_record, connect, level=record_level, backend=backend
     )
     req.keep_stages = rec.enabled
     req.record_poses = req.render_frames = rec.enabled and rec.level == "full"
@@ -207,14 +198,14 @@ def stage_command(
         raise UserError(f"--width {w:g} mm is outside the recipe's range {lo:g}-{hi:g} mm")
     if dry_run:
         return show_plan(r, backend_name, name, json)
-    rec = open_recorder(
+    rec = recipe_recorder(
         f"stage-{name}",
-        f"{r.name}-{object_id}",
-        recording=recording,
-        no_record=no_record,
-        connect=connect,
-        recipe_name=r.name,
-        recipe_text=recipe.read_text(),
+        r,
+        recipe,
+        recording,
+        no_record,
+        connect,
+        name=f"{r.name}-{object_id}",
         seed=seed,
         level=record_level,
         backend=backend_name,

@@ -15,6 +15,7 @@ from swingctl.commands.options import (
     NoRecordOpt,
     RecordingOpt,
     open_recorder,
+    recipe_recorder,
     use_device,
 )
 from swingctl.errors import UserError
@@ -146,17 +147,9 @@ def eval_swing_command(
     found = methods(runs)
     report = out or runs.parent / "report"
     total = len(found) * len(r.splits.unseen_test_objects) * 4 * trials
-    rec = open_recorder(
-        "eval-swing",
-        r.name,
-        recording=recording,
-        no_record=no_record,
-        connect=connect,
-        recipe_name=r.name,
-        recipe_text=recipe.read_text(),
-        seed=r.seed,
-        backend=r.backend,  # hw_time on the robot
-    )
+    rec = recipe_recorder(
+        "eval-swing", r, recipe, recording, no_record, connect, backend=r.backend
+    )  # hw_time on the robot
     with rec, console.progress(not json) as bar:
         task = bar.add_task("swing-up (Table III)", total=total)
         rows = run_table3(

@@ -23,7 +23,7 @@ import threading
 import time
 import urllib.parse
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import typer
 
@@ -107,8 +107,8 @@ def guard_children() -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _popen(cmd: list[str], **kwargs: object) -> subprocess.Popen:
-    proc = subprocess.Popen(cmd, start_new_session=True, **kwargs)  # type: ignore[call-overload]
+def _popen(cmd: list[str], **kwargs: Any) -> subprocess.Popen:
+    proc = subprocess.Popen(cmd, start_new_session=True, **kwargs)
     _children.append(proc)
     return proc
 
