@@ -11,6 +11,7 @@ simulation state.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -150,6 +151,17 @@ def gel_loads(snapshots: np.ndarray, friction: float = np.inf, edge_m: float = 0
         friction=friction,
         edge_m=edge_m,
     )
+
+
+class _Run(NamedTuple):
+    """One trajectory to step: per sample its controls and grip force limit, the physics
+    steps per sample, and the buffers each sample's state (time, qpos) and sensors go to."""
+
+    ctrl: np.ndarray
+    force: np.ndarray
+    nstep: int
+    states: np.ndarray
+    sensors: np.ndarray
 
 
 class SimBackend(Backend):
@@ -302,10 +314,11 @@ class SimBackend(Backend):
         states = np.empty((n, 1 + m.nq))
         sensors = np.empty((n, m.nsensordata))
         poses = np.empty((n, len(self._body_names), 7)) if self.config.record_poses else None
+        run = _Run(ctrl, force, nstep, states, sensors)
         if self._hold_object or poses is not None:
-            self._step_loop(ctrl, force, nstep, states, sensors, poses)
+            self._step_loop(run, poses)
         else:
-            self._rollout(ctrl, force, nstep, states, sensors)
+            self._rollout(run)
         self.steps += n * nstep
         qpos = states[:, 1:]
         tactile = []
@@ -328,17 +341,10 @@ class SimBackend(Backend):
             else dict(zip(self._body_names, poses.transpose(1, 0, 2), strict=True)),
         )
 
-    def _step_loop(
-        self,
-        ctrl: np.ndarray,
-        force: np.ndarray,
-        nstep: int,
-        states: np.ndarray,
-        sensors: np.ndarray,
-        poses: np.ndarray | None,
-    ) -> None:
+    def _step_loop(self, run: _Run, poses: np.ndarray | None) -> None:
         """Sample by sample from Python: while the box still holds the object, or for poses."""
         m, d = self._sim()
+        ctrl, force, nstep, states, sensors = run
         last_force = None
         for i in range(len(ctrl)):
             d.ctrl[:] = ctrl[i]
@@ -355,17 +361,11 @@ class SimBackend(Backend):
                 poses[i, :, :3] = d.xpos[1:]
                 poses[i, :, 3:] = d.xquat[1:]
 
-    def _rollout(
-        self,
-        ctrl: np.ndarray,
-        force: np.ndarray,
-        nstep: int,
-        states: np.ndarray,
-        sensors: np.ndarray,
-    ) -> None:
+    def _rollout(self, run: _Run) -> None:
         """The same steps in C (`mujoco.rollout`, bit-identical to the loop), one call per run
         of samples with one force limit; it leaves `data` at the final state."""
         m, d = self._sim()
+        ctrl, force, nstep, states, sensors = run
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel
         start = np.empty(mujoco.mj_stateSize(m, spec))
         cuts = [0, *(np.flatnonzero(np.diff(force)) + 1), len(ctrl)]
