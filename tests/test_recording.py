@@ -396,7 +396,7 @@ def test_view_says_what_is_wrong(app, tmp_path: Path, monkeypatch) -> None:
     res = runner.invoke(app, ["view", str(tmp_path / "missing.rrd")])
     assert isinstance(res.exception, UserError) and "no such recording" in str(res.exception)
     path = tmp_path / "x.rrd"
-    path.write_bytes(b"")
+    path.write_bytes(b"RRF2" + bytes(12))  # a recording's header: past the format check
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     res = runner.invoke(app, ["view", str(path)])

@@ -87,7 +87,7 @@ def test_train_refuses_to_overwrite_another_run(app, small_dataset: Path, tmp_pa
 def test_bad_input_is_one_line_and_exit_2(app, small_dataset: Path, tmp_path) -> None:
     one_line_error(
         train(app, tmp_path / "nope", "tilt", "seen", tmp_path / "r1", "--no-record"),
-        "not a swingctl dataset",
+        "no such dataset folder",
     )
     corrupt = tmp_path / "corrupt"
     shutil.copytree(small_dataset, corrupt)
