@@ -120,6 +120,10 @@ def _claim(text: str, holds: bool | None, evidence: str, why: str = "") -> dict[
     return {"claim": text, "holds": holds, "evidence": evidence, "why": why if not holds else ""}
 
 
+# The `_why_*` helpers give, where a claim fails, the measured numbers that bear on it; what
+# they mean for this simulation is discussed in docs/results.md, not here.
+
+
 def _why_pp(r: Results) -> str:
     share = r.diagnostics.get("trial_state_share")
     if share is None or not np.isfinite(share):
@@ -128,18 +132,15 @@ def _why_pp(r: Results) -> str:
     # follows it) shrinks by 1 - sqrt(1 - s): the most touch could gain over pp from the state.
     gain = 1.0 - np.sqrt(1.0 - min(max(share, 0.0), 1.0))
     why = (
-        "pp is given each object's exact properties; touch can beat it only through per-trial "
-        f"state, and here the grasp offset and the contact's friction explain {share:.1%} of "
-        "the trials' scatter about their object's mean curve (the rest is actuation noise "
-        f"during the swing, which no exploration before it sees): read perfectly, {gain:.0%} "
-        "off the error at most"
+        f"the per-trial state (grasp offset, contact friction) explains {share:.1%} of the "
+        f"trials' scatter about their object's mean curve: read perfectly, {gain:.0%} off the "
+        "error at most"
     )
     comb = r.table2.get("unseen", {}).get("combined")
     if comb:
         why += (
-            f"; combined pays more than that for inferring the unseen objects' properties by "
-            f"touch (Table II: mass to {comb['mass_kg']:.3f} and centre of mass to "
-            f"{comb['com_m']:.3f} of their ranges)"
+            f"; combined's Table II: mass to {comb['mass_kg']:.3f} and centre of mass to "
+            f"{comb['com_m']:.3f} of their ranges"
         )
     return why
 
@@ -149,11 +150,7 @@ def _why_floor(r: Results) -> str:
     pp, floor = u.get("pp"), u.get("noise-floor")
     if pp is None or not floor:
         return ""
-    return (
-        f"even pp, with the exact properties, is {pp / floor:.2f}x the floor on unseen objects: "
-        "the floor knows each test object's own curve, the models interpolate between the "
-        "training objects, and combined must also infer the properties by touch"
-    )
+    return f"pp, given the exact properties, is {pp / floor:.2f}x the floor on unseen objects"
 
 
 def _why_tilt(r: Results) -> str:
@@ -161,28 +158,22 @@ def _why_tilt(r: Results) -> str:
     tilt, none = u.get("tilt"), u.get("none")
     if tilt is None or none is None:
         return ""
+    parts = [f"tilt's unseen error {tilt:.1f} vs none's {none:.1f} deg"]
     slopes = {k[len("com_slope_") :]: v for k, v in r.diagnostics.items() if "com_slope_" in k}
-    measured = ""
     if slopes:
         per = ", ".join(f"{k} {v:+.1f}" for k, v in sorted(slopes.items()))
-        measured = (
-            f" (on the training objects, deg of final angle per 10 mm of centre of mass at a "
-            f"fixed width: {per})"
+        parts.append(
+            f"deg of final angle per 10 mm of centre of mass at a fixed width, training "
+            f"objects: {per}"
         )
-    shows = ""
     lin = [r.diagnostics.get(f"tilt_linear_{p}") for p in ("mass_kg", "com_m")]
     if None not in lin:
-        shows = (
-            f" (a linear fit of the referenced fields' mean shear and torsion, each training "
+        parts.append(
+            f"a linear fit of the referenced fields' mean shear and torsion, each training "
             f"object left out in turn, gives mass to {lin[0]:.3f} and centre of mass to "
-            f"{lin[1]:.3f} of their ranges)"
+            f"{lin[1]:.3f} of their ranges"
         )
-    return (
-        f"the tilt model, trained for the final angle, learns little of it (unseen {tilt:.1f} "
-        f"vs none {none:.1f} deg): in this sim the angle's dependence on mass and centre of "
-        f"mass goes through the handle friction{measured}, which tilting cannot see, so the "
-        f"frozen embedding keeps little of the mass and centre of mass the fields show{shows}"
-    )
+    return "; ".join(parts)
 
 
 def findings(r: Results) -> list[dict[str, Any]]:
@@ -335,7 +326,7 @@ def markdown(r: Results, figure: str | None) -> str:
         mark = {True: "holds", False: "does NOT hold", None: "not tested"}[f["holds"]]
         lines.append(f"- {f['claim']}: **{mark}** ({f['evidence']})")
         if f["why"]:
-            lines.append(f"  - why, in this simulation: {f['why']}")
+            lines.append(f"  - measured: {f['why']}")
     if r.split_sizes:
         lines += ["", "## Splits", ""]
         for s, sizes in r.split_sizes.items():
