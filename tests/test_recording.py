@@ -22,6 +22,7 @@ from typer.testing import CliRunner
 
 from stages import tilt as tilt_stage
 from swingctl import recipe as recipes
+from swingctl import viewer
 from swingctl.commands import learn, rig, view
 from swingctl.commands import swing as deploy_commands
 from swingctl.commands.options import open_recorder
@@ -293,7 +294,7 @@ def test_stage_streams_live_to_a_grpc_server(tiny_recipe_file: Path, tmp_path: P
         )
         assert res.returncode == 0, res.stderr
     finally:
-        view.stop_group(server)  # SIGTERM to the group: the server closes its file
+        viewer.stop_group(server)  # SIGTERM to the group: the server closes its file
     verify(home, local)
     (recording,), _ = stores(local)
     assert recording.application_id == "swingctl-stage-tilt"
