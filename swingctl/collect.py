@@ -287,3 +287,48 @@ def collect(
         ),
     )
     return CollectSummary(req.out, len(trials), run, skipped, outcomes, steps_run, wall)
+
+
+def checked_request(
+    r: Recipe,
+    out: Path,
+    *,
+    workers: int,
+    objects: list[str] | None,
+    resume: bool,
+    backend: str,
+    ray: str | None,
+) -> tuple[CollectRequest, list[TrialSpec]]:
+    """`swingctl collect`'s request and its trials, refused before anything runs: an unknown
+    id in `objects`, or an `out` folder holding something else."""
+    req = CollectRequest(
+        recipe=r, out=out, workers=workers, objects=objects, resume=resume, backend=backend, ray=ray
+    )
+    trials = selected_trials(r, req.objects)  # validates --objects before anything runs
+    check_output(req)  # refuses a folder holding something else before anything runs
+    return req, trials
+
+
+def collect_shown(
+    req: CollectRequest, rec: Recorder, trials: list[TrialSpec], show: bool
+) -> CollectSummary:
+    """`collect` with a progress bar (on a terminal, if `show`); the stage signals, poses and
+    frames kept as far as the recorder's level asks for them."""
+    from swingctl import console
+
+    req.keep_stages = rec.enabled
+    req.record_poses = req.render_frames = rec.enabled and rec.level == "full"
+    with rec, console.progress(show) as bar:
+        task = bar.add_task(f"collect {req.recipe.name}", total=len(trials))
+        summary = collect(req, rec, on_trials=lambda n: bar.advance(task, n))
+        bar.update(task, completed=len(trials))
+    return summary
+
+
+def connect_ray(req: CollectRequest) -> None:
+    """Join the request's Ray cluster, if it names one: Ray missing or the cluster
+    unreachable is refused here, before any file is written."""
+    if req.ray is not None:
+        from swingctl import ray_collect
+
+        ray_collect.connect(req.ray)
