@@ -9,13 +9,13 @@ The whole procedure, from unpacking to Table III: docs/hardware.md.
 
 from __future__ import annotations
 
+import contextlib
 import json
-import math
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
-import numpy as np
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -23,18 +23,28 @@ from rich.table import Table
 
 from backends.base import BackendError
 from backends.hardware import control_table as ct
-from backends.hardware.bus import DynamixelBus
-from backends.hardware.calibration import (
-    ARM_JOINTS,
-    GRIPPER,
-    JOINT_IDS,
-    SPEC_GRIPPER_WIDTH_M,
-    Calibration,
-    CalibrationError,
-    GripperCalibration,
-)
-from backends.hardware.gelsight import CameraError, open_capture
-from backends.hardware.tracker import MarkerTracker, TrackerError, parse_grid, to_model_grid
+from backends.hardware.calibration import ARM_JOINTS, GRIPPER
+from swingctl.errors import UserError
+from swingctl.hw_check import BusScan, scan
+
+PortOpt = Annotated[str, typer.Option(help="serial device of the U2D2, e.g. /dev/ttyUSB0")]
+BaudOpt = Annotated[int, typer.Option(help="bus rate, bps")]
+LatencyOpt = Annotated[
+    float | None, typer.Option(help="adapter latency timer (default: read it, else 16)")
+]
+NewtonPerAmpOpt = Annotated[
+    float, typer.Option(help="pad force per ampere, measured with a force gauge")
+]
+CurrentLimitOpt = Annotated[float, typer.Option(help="the most the gripper may ever draw, A")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="replace an existing --out")]
+VideoArg = Annotated[Path, typer.Argument(help="GelSight video (the first frame: no contact)")]
+FieldOutOpt = Annotated[Path, typer.Option(help="where to write the (frames, R, C, 2) field, .npy")]
+GridOpt = Annotated[str, typer.Option(help="the sensor's marker grid, ROWSxCOLS")]
+DotOpt = Annotated[float, typer.Option(help="marker diameter, px")]
+ModelGridOpt = Annotated[bool, typer.Option(help="resample to the model's 12 x 14 grid")]
+PixelsOpt = Annotated[bool, typer.Option(help="displacements in px, not in pitches")]
+CalOutOpt = Annotated[Path, typer.Option(help="the calibration JSON to write (atomically)")]
+
 
 app = typer.Typer(
     help="The real rig: check the servo bus, calibrate the arm, track GelSight videos.",
@@ -49,132 +59,73 @@ def _fail(message: str, code: int = 2) -> typer.Exit:
     return typer.Exit(code)
 
 
+@contextlib.contextmanager
+def _failing() -> Iterator[None]:
+    """Bad input or a bus fault: one line on stderr and exit code 2."""
+    try:
+        yield
+    except (UserError, BackendError) as exc:
+        raise _fail(str(exc)) from None
+
+
 @app.command()
 def check(
-    port: Annotated[str, typer.Option(help="serial device of the U2D2, e.g. /dev/ttyUSB0")],
-    baud: Annotated[int, typer.Option(help="bus rate, bps")] = 1_000_000,
-    latency_ms: Annotated[
-        float | None, typer.Option(help="adapter latency timer (default: read it, else 16)")
-    ] = None,
+    port: PortOpt,
+    baud: BaudOpt = 1_000_000,
+    latency_ms: LatencyOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of a table")] = False,
 ) -> None:
     """Ping servos 1-6 and show ID, name, model, firmware, position, temperature, voltage."""
-    bus = DynamixelBus(port, JOINT_IDS, baud, latency_ms)
-    try:
-        bus.open()
-        found, missing = bus.identify()
-        silence = bus.explain_silence() if not found else None
-    except BackendError as exc:
-        raise _fail(str(exc)) from None
-    finally:
-        bus.close(torque_off=False)  # check only looks: it leaves torque as it found it
-    if silence:
-        raise _fail(silence)
-    foreign = [s for s in found if s.model_number != ct.XM430_W350]
-    faulty = [s for s in found if s.hardware_error]
+    with _failing():
+        bus = scan(port, baud, latency_ms)
     if as_json:
-        print(
-            json.dumps(
-                {
-                    "port": port,
-                    "baud": baud,
-                    "servos": [
-                        {
-                            "id": s.dxl_id,
-                            "name": s.name,
-                            "model": s.model,
-                            "model_number": s.model_number,
-                            "firmware": s.firmware,
-                            "position": s.position,
-                            "temperature_c": s.temperature_c,
-                            "voltage_v": round(s.voltage_v, 1),
-                            "hardware_error": s.hardware_error,
-                            "error": s.error_text,
-                        }
-                        for s in found
-                    ],
-                    "missing": [{"id": i, "name": bus.ids[i]} for i in missing],
-                },
-                indent=2,
-            )
-        )
+        print(json.dumps(bus.as_dict(), indent=2))
     else:
-        console = Console()
-        table = Table(title=f"servos on {port} at {baud} bps")
-        for col in (
-            "ID",
-            "name",
-            "model",
-            "firmware",
-            "position",
-            "temp °C",
-            "voltage V",
-            "error status",
-        ):
-            table.add_column(col, justify="right" if col in ("ID", "position") else "left")
-        for s in found:
-            model = s.model if s.model_number == ct.XM430_W350 else f"[red]{s.model}[/red]"
-            err = s.error_text if not s.hardware_error else f"[red]{s.error_text}[/red]"
-            table.add_row(
-                str(s.dxl_id),
-                s.name,
-                model,
-                str(s.firmware),
-                str(s.position),
-                str(s.temperature_c),
-                f"{s.voltage_v:.1f}",
-                err,
-            )
-        for i in missing:
-            table.add_row(str(i), bus.ids[i], "[red]missing[/red]", "", "", "", "", "")
-        console.print(table)
+        Console().print(_servo_table(bus))
     # one line per problem, then a non-zero exit: a script sees the rig is not ready
-    for i in missing:
-        print(
-            f"error: servo ID {i} ({bus.ids[i]}) did not answer on {port} at {baud} bps",
-            file=sys.stderr,
-        )
-    for s in foreign:
-        print(
-            f"error: servo ID {s.dxl_id} ({s.name}) on {port} is a {s.model}, expected "
-            f"XM430-W350 ({ct.XM430_W350})",
-            file=sys.stderr,
-        )
-    for s in faulty:
-        print(
-            f"error: servo ID {s.dxl_id} ({s.name}) on {port} reports a hardware error: "
-            f"{s.error_text}",
-            file=sys.stderr,
-        )
-    if missing or foreign or faulty:
+    problems = bus.problems()
+    for line in problems:
+        print(line, file=sys.stderr)
+    if problems:
         raise typer.Exit(1)
+
+
+def _servo_table(bus: BusScan) -> Table:
+    table = Table(title=f"servos on {bus.port} at {bus.baud} bps")
+    for col in ("ID", "name", "model", "firmware", "position", "temp °C", "voltage V",
+                "error status"):  # fmt: skip
+        table.add_column(col, justify="right" if col in ("ID", "position") else "left")
+    for s in bus.found:
+        model = s.model if s.model_number == ct.XM430_W350 else f"[red]{s.model}[/red]"
+        err = s.error_text if not s.hardware_error else f"[red]{s.error_text}[/red]"
+        table.add_row(
+            str(s.dxl_id),
+            s.name,
+            model,
+            str(s.firmware),
+            str(s.position),
+            str(s.temperature_c),
+            f"{s.voltage_v:.1f}",
+            err,
+        )
+    for i in bus.missing:
+        table.add_row(str(i), bus.ids[i], "[red]missing[/red]", "", "", "", "", "")
+    return table
 
 
 @app.command()
 def track(
-    video: Annotated[Path, typer.Argument(help="GelSight video (the first frame: no contact)")],
-    out: Annotated[Path, typer.Option(help="where to write the (frames, R, C, 2) field, .npy")],
-    grid: Annotated[str, typer.Option(help="the sensor's marker grid, ROWSxCOLS")] = "8x10",
-    dot_diameter: Annotated[float, typer.Option(help="marker diameter, px")] = 11.0,
-    model_grid: Annotated[bool, typer.Option(help="resample to the model's 12 x 14 grid")] = False,
-    pixels: Annotated[bool, typer.Option(help="displacements in px, not in pitches")] = False,
+    video: VideoArg,
+    out: FieldOutOpt,
+    grid: GridOpt = "8x10",
+    dot_diameter: DotOpt = 11.0,
+    model_grid: ModelGridOpt = False,
+    pixels: PixelsOpt = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
 ) -> None:
     """Track the markers through VIDEO and save their displacement from the first frame."""
-    try:
-        rows, cols = parse_grid(grid)
-    except TrackerError as exc:
-        raise _fail(str(exc)) from None
-    if out.suffix != ".npy":
-        raise _fail(f"--out {out} must end in .npy")
-    try:
-        capture, _ = open_capture(str(video))
-    except CameraError as exc:
-        raise _fail(str(exc)) from None
-    total = int(capture.get(7)) or None  # CAP_PROP_FRAME_COUNT
-    tracker = MarkerTracker(rows, cols, dot_diameter_px=dot_diameter)
-    fields, valid_counts, jumps = [], [], []
-    prev = None
+    from swingctl.hw_track import track_video
+
     progress = Progress(
         TextColumn("tracking"),
         BarColumn(),
@@ -183,111 +134,40 @@ def track(
         console=Console(stderr=True),
         transient=True,
     )
-    try:
-        with progress:
-            task = progress.add_task("track", total=total)
-            while True:
-                ok, frame = capture.read()
-                if not ok:
-                    break
-                positions = tracker.update(frame)
-                if prev is not None:
-                    jumps.append(float(np.linalg.norm(positions - prev, axis=-1).max()))
-                prev = positions
-                disp = tracker.displacement_px()
-                if not pixels:
-                    disp = disp / tracker.pitch
-                fields.append(to_model_grid(disp) if model_grid else disp.astype(np.float32))
-                assert tracker.valid is not None
-                valid_counts.append(int(tracker.valid.sum()))
-                progress.advance(task)
-    except TrackerError as exc:
-        raise _fail(f"{video}: {exc}") from None
-    finally:
-        capture.release()
-    if not fields:
-        raise _fail(f"video {video} has no readable frames")
-    field = np.stack(fields)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    np.save(out, field)
-    summary = {
-        "video": str(video),
-        "out": str(out),
-        "frames": len(fields),
-        "grid": [rows, cols],
-        "shape": list(field.shape),
-        "pitch_px": round(tracker.pitch, 2),
-        "markers_found_min": min(valid_counts),
-        "markers": rows * cols,
-        "max_jump_px": round(max(jumps, default=0.0), 2),
-        "max_displacement": round(float(np.abs(field).max()), 3),
-        "units": "px" if pixels else "pitch",
-    }
+    with _failing():
+        summary = track_video(
+            video, out, grid=grid, dot_diameter=dot_diameter, model_grid=model_grid,
+            pixels=pixels, progress=progress,
+        )  # fmt: skip
+    _show(summary, as_json, lambda s: _summary_table(f"tracked {video.name}", s))
+
+
+def _show(summary: dict[str, Any], as_json: bool, table: Callable[[dict], Table]) -> None:
+    """The summary as JSON on stdout, or as its table."""
     if as_json:
         print(json.dumps(summary, indent=2))
-        return
-    table = Table(title=f"tracked {video.name}")
+    else:
+        Console().print(table(summary))
+
+
+def _summary_table(title: str, summary: dict[str, Any]) -> Table:
+    table = Table(title=title)
     table.add_column("")
     table.add_column("value", justify="right")
     for k, v in summary.items():
         table.add_row(k, str(v))
-    Console().print(table)
-
-
-def _answer(prompt: str) -> str:
-    """One line from the operator (stdin: a terminal, or a script in tests)."""
-    print(prompt, flush=True)
-    line = sys.stdin.readline()
-    if not line:
-        raise _fail("calibration aborted: no answer on stdin (nothing was written)")
-    return line.strip()
-
-
-def _width_mm(prompt: str, default_mm: float) -> float:
-    text = _answer(f"{prompt} [{default_mm:g}]:")
-    if not text:
-        return default_mm
-    try:
-        value = float(text)
-    except ValueError:
-        raise _fail(f"{text!r} is not a width in mm (nothing was written)") from None
-    lo, hi = (w * 1000 for w in SPEC_GRIPPER_WIDTH_M)
-    if not lo <= value <= hi:
-        raise _fail(f"width {value:g} mm is outside the RX150's {lo:g}-{hi:g} mm")
-    return value
-
-
-def _tick_limits(cal: Calibration, ticks: dict[str, int]) -> Calibration:
-    """Offsets at the home pose; each joint's limits narrowed to what its servo can reach
-    (ticks 0-4095 around the new offset), never wider than the RX150's."""
-    from dataclasses import replace
-
-    joints = {}
-    for name in ARM_JOINTS:
-        c = replace(cal.joint(name), offset_tick=int(ticks[name]))
-        ends = sorted((c.to_rad(0), c.to_rad(ct.TICKS_PER_REV - 1)))
-        joints[name] = replace(c, min_rad=max(c.min_rad, ends[0]), max_rad=min(c.max_rad, ends[1]))
-    return replace(cal, joints=joints)
-
-
-XM430_MAX_CURRENT_A = 1193 * ct.AMP_PER_CURRENT_UNIT  # the Current Limit register's maximum
+    return table
 
 
 @app.command()
 def calibrate(
-    port: Annotated[str, typer.Option(help="serial device of the U2D2, e.g. /dev/ttyUSB0")],
-    out: Annotated[Path, typer.Option(help="the calibration JSON to write (atomically)")],
-    baud: Annotated[int, typer.Option(help="bus rate, bps")] = 1_000_000,
-    latency_ms: Annotated[
-        float | None, typer.Option(help="adapter latency timer (default: read it, else 16)")
-    ] = None,
-    newton_per_amp: Annotated[
-        float, typer.Option(help="pad force per ampere, measured with a force gauge")
-    ] = 20.0,
-    current_limit_a: Annotated[
-        float, typer.Option(help="the most the gripper may ever draw, A")
-    ] = 1.0,
-    force: Annotated[bool, typer.Option("--force", help="replace an existing --out")] = False,
+    port: PortOpt,
+    out: CalOutOpt,
+    baud: BaudOpt = 1_000_000,
+    latency_ms: LatencyOpt = None,
+    newton_per_amp: NewtonPerAmpOpt = 20.0,
+    current_limit_a: CurrentLimitOpt = 1.0,
+    force: ForceOpt = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
 ) -> None:
     """Torque off, then: the arm held in its home pose (Enter), the gripper closed and opened
@@ -295,95 +175,31 @@ def calibrate(
 
     Prompts go to stdout and answers come from stdin, so a script can answer them.
     """
-    if out.suffix != ".json":
-        raise _fail(f"--out {out} must end in .json")
-    if out.exists() and not force:
-        raise _fail(f"{out}: exists; pass --force to replace this calibration")
-    if not 0 < current_limit_a <= XM430_MAX_CURRENT_A + 1e-9:
-        raise _fail(
-            f"--current-limit-a {current_limit_a:g} is outside 0-{XM430_MAX_CURRENT_A:.2f} A "
-            "(the XM430-W350's)"
-        )
-    bus = DynamixelBus(port, JOINT_IDS, baud, latency_ms)
-    try:
-        bus.open()
-        bus.require_all()
-        bus.set_torque(JOINT_IDS.values(), False)
+    from swingctl import hw_calibrate
 
-        def read_ticks() -> dict[str, int]:
-            rows = bus.sync_read([ct.PRESENT_POSITION], JOINT_IDS.values())
-            return {bus.ids[i]: ct.to_signed(r[ct.PRESENT_POSITION], 4) for i, r in rows.items()}
+    with _failing():
+        summary = hw_calibrate.calibrate(
+            port, out, baud=baud, latency_ms=latency_ms, newton_per_amp=newton_per_amp,
+            current_limit_a=current_limit_a, force=force,
+        )  # fmt: skip
+    _show(summary, as_json, _calibration_table)
 
-        _answer(
-            "1/3 Torque is off. Hold the arm in its home pose (upper arm straight up, forearm "
-            "and gripper level, waist and wrist centred) and press Enter."
-        )
-        home = read_ticks()
-        closed_mm = _width_mm(
-            "2/3 Close the gripper on the narrow gauge block between the pads; its width, mm",
-            SPEC_GRIPPER_WIDTH_M[0] * 1000,
-        )
-        closed_tick = read_ticks()[GRIPPER]
-        open_mm = _width_mm(
-            "3/3 Open the gripper on the wide gauge block between the pads; its width, mm",
-            SPEC_GRIPPER_WIDTH_M[1] * 1000,
-        )
-        open_tick = read_ticks()[GRIPPER]
-    except BackendError as exc:
-        raise _fail(str(exc)) from None
-    finally:
-        bus.close(torque_off=True)
-    if abs(open_tick - closed_tick) < 20:
-        raise _fail(
-            f"the gripper did not move between the gauge blocks (ticks {closed_tick} and "
-            f"{open_tick}); nothing was written"
-        )
-    try:
-        joints = _tick_limits(Calibration(), home).joints
-        gripper = GripperCalibration(
-            closed_tick=closed_tick,
-            open_tick=open_tick,
-            closed_width_m=closed_mm / 1000,
-            open_width_m=open_mm / 1000,
-            newton_per_amp=newton_per_amp,
-            current_limit_a=current_limit_a,
-        )
-        cal = Calibration(joints=joints, gripper=gripper)
-    except CalibrationError as exc:
-        raise _fail(f"{exc} (nothing was written)") from None
-    cal.save(out)  # atomic: a temporary file beside OUT, then a rename
-    offsets = {n: cal.joint(n).offset_tick for n in ARM_JOINTS}
-    limits_deg = {
-        n: [
-            round(math.degrees(cal.joint(n).min_rad), 1),
-            round(math.degrees(cal.joint(n).max_rad), 1),
-        ]
-        for n in ARM_JOINTS
-    }
-    summary = {
-        "out": str(out),
-        "offsets": offsets,
-        "limits_deg": limits_deg,
-        "gripper": {
-            "closed_tick": closed_tick,
-            "closed_mm": closed_mm,
-            "open_tick": open_tick,
-            "open_mm": open_mm,
-            "newton_per_amp": newton_per_amp,
-            "current_limit_a": current_limit_a,
-        },
-    }
-    if as_json:
-        print(json.dumps(summary, indent=2))
-        return
-    table = Table(title=f"calibration written to {out}")
+
+def _calibration_table(summary: dict[str, Any]) -> Table:
+    g = summary["gripper"]
+    table = Table(title=f"calibration written to {summary['out']}")
     for col in ("joint", "offset tick", "min deg", "max deg"):
         table.add_column(col)
     for n in ARM_JOINTS:
-        lo, hi = limits_deg[n]
-        table.add_row(n, str(offsets[n]), f"{lo:.1f}", f"{hi:.1f}")
-    table.add_row(GRIPPER, f"{closed_tick}-{open_tick}", f"{closed_mm:g} mm", f"{open_mm:g} mm")
-    Console().print(table)
+        lo, hi = summary["limits_deg"][n]
+        table.add_row(n, str(summary["offsets"][n]), f"{lo:.1f}", f"{hi:.1f}")
+    table.add_row(
+        GRIPPER,
+        f"{g['closed_tick']}-{g['open_tick']}",
+        f"{g['closed_mm']:g} mm",
+        f"{g['open_mm']:g} mm",
+    )
+    return table
 
 
 def print_plan(plans: list, recipe_name: str, as_json: bool) -> None:
