@@ -557,3 +557,23 @@ def run(req: SweepRequest, hooks: Hooks | None = None) -> dict[str, Any]:
 
 
 SKIP_ID = {"model", "sampling", "seed", "pruner_startup_trials", "pruner_warmup_steps"}
+
+
+def run_shown(req: SweepRequest, show: bool = True) -> dict[str, Any]:
+    """`run` behind a progress view (stderr, on a terminal, if `show`): the finished trials
+    of the study, and the epochs of the fold being fitted."""
+    from swingctl import console
+
+    with console.progress(show) as bar:
+        overall = bar.add_task(f"sweep {req.study}", total=req.trials)
+        fold = bar.add_task("trial", total=1, visible=False)
+
+        def on_progress(done: int, total: int) -> None:
+            bar.update(overall, completed=min(done, total))
+
+        def on_epoch(label: str, epoch: int, total: int) -> None:
+            bar.update(fold, description=label, completed=epoch, total=total, visible=True)
+
+        result = run(req, Hooks(on_progress=on_progress, on_epoch=on_epoch))
+        bar.update(fold, visible=False)
+    return result

@@ -62,6 +62,14 @@ def _consoles(as_json: bool) -> tuple[Console, Console]:
     return err, (err if as_json else Console())
 
 
+TrainRecipeOpt = Annotated[
+    Path | None,
+    typer.Option(help="take the train settings from this recipe (e.g. a sweep's best.toml)"),
+]
+TrainRecordingOpt = Annotated[Path | None, typer.Option(help="Rerun .rrd file to write")]
+TrainNoRecordOpt = Annotated[bool, typer.Option("--no-record", help="write no recording")]
+
+
 def train_command(
     dataset: Annotated[Path, typer.Argument(help="dataset folder (swingctl collect)")],
     variant: Annotated[Variant, typer.Option(help="model variant (Table I, end-to-end: II)")],
@@ -69,12 +77,9 @@ def train_command(
     out: Annotated[Path, typer.Option(help="run folder to write")],
     seed: Annotated[int | None, typer.Option(help="training seed (default: recipe)")] = None,
     epochs: Annotated[int | None, typer.Option(help="at most this many epochs")] = None,
-    recipe: Annotated[
-        Path | None,
-        typer.Option(help="take the train settings from this recipe (e.g. a sweep's best.toml)"),
-    ] = None,
-    recording: Annotated[Path | None, typer.Option(help="Rerun .rrd file to write")] = None,
-    no_record: Annotated[bool, typer.Option("--no-record", help="write no recording")] = False,
+    recipe: TrainRecipeOpt = None,
+    recording: TrainRecordingOpt = None,
+    no_record: TrainNoRecordOpt = False,
     force: Annotated[bool, typer.Option("--force", help="replace another run in --out")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
     device: DeviceOpt = "auto",

@@ -16,29 +16,39 @@ def register(app: typer.Typer) -> None:
     app.command("sweep")(sweep_command)
 
 
+RecipeSpaceArg = Annotated[
+    Path, typer.Argument(help="Recipe TOML file (its \\[sweep] table is the space)")
+]
+StudyOpt = Annotated[str, typer.Option("--study", help="Study name (workers join it by name)")]
+TrialsOpt = Annotated[
+    int, typer.Option("--trials", min=1, help="Finished trials the STUDY should hold")
+]
+StorageOpt = Annotated[
+    str | None,
+    typer.Option(help="Study storage URL: postgresql://USER@HOST/DB (default: OUT/sweep.db)"),
+]
+SpaceOpt = Annotated[
+    Literal["model", "sampling", "both"],
+    typer.Option(help="What to tune: the \\[train] model, the \\[deploy] sampling, or both"),
+]
+OutOpt = Annotated[Path | None, typer.Option(help="Output folder (runs/sweep-STUDY)")]
+DatasetOpt = Annotated[
+    Path | None, typer.Option(help="Dataset folder (default data/<recipe name>)")
+]
+HeartbeatOpt = Annotated[
+    str | None, typer.Option(hidden=True, help="INTERVAL,GRACE seconds (tests)")
+]
+
+
 def sweep_command(
-    recipe: Annotated[
-        Path, typer.Argument(help="Recipe TOML file (its \\[sweep] table is the space)")
-    ],
-    study: Annotated[str, typer.Option("--study", help="Study name (workers join it by name)")],
-    trials: Annotated[
-        int, typer.Option("--trials", min=1, help="Finished trials the STUDY should hold")
-    ],
-    storage: Annotated[
-        str | None,
-        typer.Option(help="Study storage URL: postgresql://USER@HOST/DB (default: OUT/sweep.db)"),
-    ] = None,
-    space: Annotated[
-        Literal["model", "sampling", "both"],
-        typer.Option(help="What to tune: the \\[train] model, the \\[deploy] sampling, or both"),
-    ] = "model",
-    out: Annotated[Path | None, typer.Option(help="Output folder (runs/sweep-STUDY)")] = None,
-    dataset: Annotated[
-        Path | None, typer.Option(help="Dataset folder (default data/<recipe name>)")
-    ] = None,
-    heartbeat: Annotated[
-        str | None, typer.Option(hidden=True, help="INTERVAL,GRACE seconds (tests)")
-    ] = None,
+    recipe: RecipeSpaceArg,
+    study: StudyOpt,
+    trials: TrialsOpt,
+    storage: StorageOpt = None,
+    space: SpaceOpt = "model",
+    out: OutOpt = None,
+    dataset: DatasetOpt = None,
+    heartbeat: HeartbeatOpt = None,
     no_record: NoRecordOpt = False,
     json: JsonOpt = False,
     device: DeviceOpt = "auto",
@@ -50,46 +60,29 @@ def sweep_command(
     use_device(device)  # every fold's fit trains there
     started = now()
     req = sw.SweepRequest(
-        recipe_path=recipe,
-        study=study,
-        trials=trials,
-        dataset=dataset,
-        storage=storage,
-        space=space,
-        out=out or Path("runs") / f"sweep-{study}",
-        record=not no_record,
+        recipe_path=recipe, study=study, trials=trials, dataset=dataset, storage=storage,
+        space=space, out=out or Path("runs") / f"sweep-{study}", record=not no_record,
         heartbeat=heartbeat,
-    )
-    with console.progress(not json) as bar:
-        overall = bar.add_task(f"sweep {study}", total=trials)
-        fold = bar.add_task("trial", total=1, visible=False)
-
-        def on_progress(done: int, total: int) -> None:
-            bar.update(overall, completed=min(done, total))
-
-        def on_epoch(label: str, epoch: int, total: int) -> None:
-            bar.update(fold, description=label, completed=epoch, total=total, visible=True)
-
-        result = sw.run(req, sw.Hooks(on_progress=on_progress, on_epoch=on_epoch))
-        bar.update(fold, visible=False)
+    )  # fmt: skip
+    result = sw.run_shown(req, show=not json)
     write_meta(req.out, started, [result["files"].get("recording")], study=study)
     if json:
         console.print_json(result)
         return
     console.out.print(_table(result))
-    console.out.print(
-        console.summary_table(
-            f"sweep {study} ({result['space']}: {result['objective']})",
-            {
-                "storage": result["storage"],
-                **{f"trials {k}": v for k, v in result["states"].items() if v},
-                "run here": result["trials_run_here"],
-                **({"best.toml": _chosen(result["best"])} if result["best"] else {}),
-                **{k: v for k, v in result["files"].items() if v},
-                "seconds": result["seconds"],
-            },
-        )
-    )
+    title = f"sweep {study} ({result['space']}: {result['objective']})"
+    console.out.print(console.summary_table(title, _summary_rows(result)))
+
+
+def _summary_rows(result: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "storage": result["storage"],
+        **{f"trials {k}": v for k, v in result["states"].items() if v},
+        "run here": result["trials_run_here"],
+        **({"best.toml": _chosen(result["best"])} if result["best"] else {}),
+        **{k: v for k, v in result["files"].items() if v},
+        "seconds": result["seconds"],
+    }
 
 
 def _table(result: dict[str, Any]) -> Table:
