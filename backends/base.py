@@ -99,6 +99,45 @@ class TrajectoryResult:
 
 
 @dataclass(frozen=True)
+class SensorSpec:
+    """An in-hand angle sensor for feedback during a trajectory: what it sees and how late.
+
+    `kind`: "camera" (an external camera that sees the object and the gripper: the rig's ArUco
+    angle camera) or "tactile" (the rotation the gel's markers show). `latency_s` is from the
+    instant a reading is true to the instant the controller has it; `noise_rad` its standard
+    deviation. A simulator imposes these; the real rig has its own and only reports them."""
+
+    kind: str
+    rate_hz: float
+    latency_s: float
+    noise_rad: float
+
+
+@dataclass(frozen=True)
+class AngleReading:
+    """One reading of the in-hand angle: when it was true, when it arrived, its value."""
+
+    true_at_s: float  # from the start of the trajectory
+    arrived_s: float
+    angle_rad: float
+
+
+class Feedback(ABC):
+    """A controller that watches a trajectory while it runs and may re-tighten the gripper.
+
+    The backend reads `sensor` at its rate and, after every sample of the trajectory, calls
+    `observe` with the readings that arrived since the last call. A returned array replaces
+    the gripper width commands of the remaining samples, from the next one on (the command a
+    controller decides at a sample reaches the servo with the next sample's goal write)."""
+
+    sensor: SensorSpec
+
+    @abstractmethod
+    def observe(self, sample: int, now_s: float, readings: list[AngleReading]) -> np.ndarray | None:
+        """Readings that arrived by `now_s` (sample `sample`); a new width tail (m) or None."""
+
+
+@dataclass(frozen=True)
 class TrialState:
     """What the backend knows of the trial since the last `prepare`; NaN or 0 where it cannot
     know it (the real rig does not measure where the handle sits, nor its friction)."""
@@ -169,8 +208,9 @@ class Backend(ABC):
         """Close the gripper to `width_m` with the force limit `force_n` and hold."""
 
     @abstractmethod
-    def execute(self, trajectory: Trajectory) -> TrajectoryResult:
-        """Run a whole trajectory and return what was measured along it."""
+    def execute(self, trajectory: Trajectory, feedback: Feedback | None = None) -> TrajectoryResult:
+        """Run a whole trajectory and return what was measured along it; with `feedback`, read
+        its sensor while the trajectory runs and apply the gripper widths it returns."""
 
     @abstractmethod
     def reset(self) -> bool:

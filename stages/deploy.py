@@ -103,6 +103,7 @@ class SwingUp:
     shake: np.ndarray
     stages: dict[str, TrajectoryResult]
     record: TrialRecord | None = None  # the trial it ran (None: a swing-up made by hand)
+    closed_loop: bool = False  # the recipe's feedback loop re-tightened the gripper
 
     @property
     def error_deg(self) -> float:
@@ -117,20 +118,31 @@ def run(
     seed: int,
     target_deg: float,
     predictor: PredictAngles,
+    closed_loop: bool = False,
 ) -> SwingUp:
     """The trial (stages.trial) with the width chosen from its exploration: predict over the
-    candidates in one batch, choose, swing. A failed grasp is a BackendError."""
+    candidates in one batch, choose, swing. A failed grasp is a BackendError. `closed_loop`:
+    the recipe's feedback loop stops the swing (stages.feedback); the width is then chosen for
+    the target plus its `overshoot_deg`, where the sensor is fast enough to act at all."""
     rng = np.random.default_rng([seed, 7])
     widths = candidate_widths(deploy_settings, settings.swing.width_range_mm, rng)
     chosen: list[tuple[np.ndarray, np.ndarray | None, Decision]] = []
+    aim = target_deg
+    fb = settings.swing.feedback
+    if closed_loop:
+        if fb is None:
+            raise ValueError("no feedback sensor configured (the recipe's [swing.feedback])")
+        if settings.swing.feedback_acts(fb):
+            aim += fb.overshoot_deg
 
     def decide(explored: Exploration) -> float:
         mean, spread = predictor(explored.tilt, explored.shake, widths)
-        decision = choose(widths, mean, target_deg, deploy_settings, spread)
+        decision = choose(widths, mean, aim, deploy_settings, spread)
         chosen.append((mean, spread, decision))
         return decision.width_mm
 
-    record = trial.run(backend, settings, obj, seed, decide)
+    loop_target = target_deg if closed_loop else None
+    record = trial.run(backend, settings, obj, seed, decide, closed_loop_target_deg=loop_target)
     if not chosen:
         raise BackendError("the grasp failed: the object is not between the pads")
     mean, spread, decision = chosen[0]
@@ -146,4 +158,5 @@ def run(
         shake=record.exploration.shake,
         stages=record.stages,
         record=record,
+        closed_loop=closed_loop,
     )

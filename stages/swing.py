@@ -12,6 +12,7 @@ from pydantic import Field, model_validator
 
 from backends.base import Backend, Trajectory, TrajectoryResult
 from stages import profiles
+from stages.feedback import FeedbackLog, FeedbackSettings, SwingFeedback, can_act, close_tail
 from stages.settings import Settings
 
 
@@ -28,13 +29,39 @@ class SwingSettings(Settings):
     close_after_s: float = Field(0.2, gt=0, description="impulse start to re-tightening")
     close_s: float = Field(0.02, gt=0)
     settle_s: float = Field(0.15, gt=0, description="after re-tightening, before the angle is read")
+    # the closed loop's sensor and rule (stages.feedback); None: no sensor, open loop only
+    feedback: FeedbackSettings | None = None
 
     @model_validator(mode="after")
     def _range(self) -> SwingSettings:
         lo, hi = self.width_range_mm
         if not 0 < lo < hi:
             raise ValueError(f"width_range_mm must be 0 < low < high, got {lo}, {hi}")
+        if self.feedback is not None and self.feedback.rate_hz > self.rate_hz:
+            raise ValueError(
+                f"feedback.rate_hz {self.feedback.rate_hz:g} is above the swing's control rate"
+                f" {self.rate_hz:g} Hz: the loop acts once per control sample"
+            )
         return self
+
+    @property
+    def free_rotation(self) -> tuple[int, int]:
+        """Samples [impulse start, the open loop's re-tightening): where feedback may act."""
+        n_momentum = round(self.momentum_s * self.rate_hz)
+        return n_momentum, n_momentum + max(
+            1, round((self.close_after_s - self.close_s) * self.rate_hz)
+        )
+
+    @property
+    def feedback_window(self) -> tuple[int, int]:
+        """Samples where the loop may re-tighten: from the end of the wrist's reversal (the
+        regime its stop model is measured in) to the open loop's re-tightening."""
+        start, end = self.free_rotation
+        return start + round(self.impulse_s * self.rate_hz), end
+
+    def feedback_acts(self, feedback: FeedbackSettings) -> bool:
+        """Whether `feedback`'s readings can arrive inside its window at all."""
+        return can_act(feedback, (self.feedback_window[1] - self.free_rotation[0]) / self.rate_hz)
 
     def check_width(self, width_mm: float) -> None:
         lo, hi = self.width_range_mm
@@ -50,6 +77,7 @@ class SwingResult:
     final_angle_deg: float
     outcome: str  # "ok", or why not: "dropped"
     measured: TrajectoryResult
+    feedback: FeedbackLog | None = None  # the closed loop's log, where one ran
 
 
 def _profile(peak: float, reverse: float, s: SwingSettings) -> np.ndarray:
@@ -72,8 +100,8 @@ def trajectory(
     angle = profiles.integrate(
         _profile(np.deg2rad(s.momentum_dps), np.deg2rad(s.reverse_dps), s), rate
     )
-    n_momentum = round(s.momentum_s * rate)
-    n_open = max(1, round((s.close_after_s - s.close_s) * rate))
+    n_momentum, n_closing = s.free_rotation
+    n_open = n_closing - n_momentum
     open_w = width_mm / 1000.0
     width = np.concatenate(
         [
@@ -96,11 +124,39 @@ def trajectory(
     )
 
 
+def controller(
+    settings: SwingSettings, target_deg: float, width_mm: float, grip_width_m: float
+) -> SwingFeedback | None:
+    """The closed loop for one swing to `target_deg`; None where its sensor is too slow to act
+    inside the free rotation (the swing is then the open-loop one)."""
+    fb = settings.feedback
+    if fb is None:
+        raise ValueError("no feedback sensor configured (the recipe's [swing.feedback])")
+    if not settings.feedback_acts(fb):
+        return None
+    tail = close_tail(width_mm / 1000.0, grip_width_m, settings.close_s, settings.rate_hz)
+    return SwingFeedback(fb, target_deg, settings.feedback_window, tail)
+
+
 def run(
-    backend: Backend, settings: SwingSettings, width_mm: float, grip_width_m: float, force_n: float
+    backend: Backend,
+    settings: SwingSettings,
+    width_mm: float,
+    grip_width_m: float,
+    force_n: float,
+    closed_loop_target_deg: float | None = None,
 ) -> SwingResult:
+    """The swing at `width_mm`; with `closed_loop_target_deg`, the recipe's feedback loop
+    re-tightens for that target (stages.feedback)."""
     settings.check_width(width_mm)
-    measured = backend.execute(trajectory(settings, width_mm, grip_width_m, force_n))
+    traj = trajectory(settings, width_mm, grip_width_m, force_n)
+    loop = None
+    if closed_loop_target_deg is not None:
+        loop = controller(settings, closed_loop_target_deg, width_mm, grip_width_m)
+    measured = backend.execute(traj, loop)
     final = float(np.rad2deg(measured.object_angle[-1]))
     outcome = "ok" if measured.in_hand else "dropped"
-    return SwingResult(width_mm, final, outcome, measured)
+    log = loop.log if loop is not None else None
+    if closed_loop_target_deg is not None and log is None:
+        log = FeedbackLog(reason="sensor too slow: open loop")
+    return SwingResult(width_mm, final, outcome, measured, log)

@@ -17,6 +17,7 @@ import numpy as np
 
 from backends.base import FIELD_COLS, FIELD_ROWS, Backend, ObjectSpec, TrajectoryResult, TrialState
 from stages import grasp, reset, shake, swing, tilt
+from stages.feedback import FeedbackLog
 
 STAGES = ("grasp", "tilt", "shake", "swing", "reset")
 
@@ -59,6 +60,7 @@ class TrialRecord:
     state: TrialState
     reached_box: bool | None = None  # None: the reset did not run
     stages: dict[str, TrajectoryResult] = field(default_factory=dict)
+    feedback: FeedbackLog | None = None  # the closed loop's log, where the swing had one
 
 
 WidthChoice = Callable[[Exploration], float]
@@ -82,10 +84,12 @@ def run(
     *,
     trial_id: int = 0,
     only: Collection[str] = STAGES,
+    closed_loop_target_deg: float | None = None,
 ) -> TrialRecord:
     """One trial on `obj` with `seed`. `width`: the swing's width in mm, or a function that
     chooses it from the exploration (called once the object is explored, held or not).
-    `only`: the stages to run besides prepare and the grasp (default: all of them)."""
+    `only`: the stages to run besides prepare and the grasp (default: all of them).
+    `closed_loop_target_deg`: swing with the recipe's feedback loop, for this target."""
     g = settings.grasp
     grip_w, force = g.width_mm / 1000.0, g.force_n
     backend.prepare(obj, seed)
@@ -94,6 +98,7 @@ def run(
     width_mm = float("nan") if callable(width) else width
     final = float("nan")
     outcome = "grasp_failed"
+    log = None
     held = grasp.run(backend, g)
     stages["grasp"] = held.measured
     if held.in_hand:
@@ -109,8 +114,8 @@ def run(
         width_mm = width(explored) if callable(width) else width
         outcome = "dropped_in_exploration" if "swing" in only else _last(only)
         if explored.in_hand and "swing" in only:
-            sw = swing.run(backend, settings.swing, width_mm, grip_w, force)
-            stages["swing"] = sw.measured
+            sw = swing.run(backend, settings.swing, width_mm, grip_w, force, closed_loop_target_deg)
+            stages["swing"], log = sw.measured, sw.feedback
             final, outcome = sw.final_angle_deg, sw.outcome
     reached = reset.run(backend) if "reset" in only else None
     return TrialRecord(
@@ -124,6 +129,7 @@ def run(
         state=backend.trial_state(),
         reached_box=reached,
         stages=stages,
+        feedback=log,
     )
 
 

@@ -91,13 +91,20 @@ def swing_up(
     target_deg: float,
     predictor: Predictor,
     settings: deploy.DeploySettings | None = None,
+    closed_loop: bool = False,
 ) -> deploy.SwingUp:
     frames = predictor.config["inputs"]["shake"][0]
     if frames != r.shake.frames:
         raise UserError(
             f"the model expects {frames} shake frames, the recipe makes {r.shake.frames}"
         )
-    return deploy.run(backend, r, settings or r.deploy, obj, seed, target_deg, predictor)
+    if closed_loop and r.swing.feedback is None:
+        raise UserError(
+            f"recipe {r.name!r} has no feedback sensor for --closed-loop (add [swing.feedback])"
+        )
+    return deploy.run(
+        backend, r, settings or r.deploy, obj, seed, target_deg, predictor, closed_loop
+    )
 
 
 def result_dict(up: deploy.SwingUp, obj: ObjectSpec, strategy: str) -> dict[str, Any]:
@@ -114,6 +121,19 @@ def result_dict(up: deploy.SwingUp, obj: ObjectSpec, strategy: str) -> dict[str,
         "reachable": d.reachable,
         "outcome": up.outcome,
         "candidates": int(len(up.widths_mm)),
+    } | feedback_dict(up)
+
+
+def feedback_dict(up: deploy.SwingUp) -> dict[str, Any]:
+    """What the closed loop did (empty for an open-loop swing)."""
+    log = up.record.feedback if up.record is not None else None
+    if not up.closed_loop or log is None:
+        return {}
+    return {
+        "closed_loop": True,
+        "retightened_s": None if log.fired_s is None else round(log.fired_s, 4),
+        "retighten_reason": log.reason,
+        "sensor_readings": len(log.readings),
     }
 
 
@@ -192,6 +212,45 @@ def log_swing(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
     if up.record is not None:
         rec.log_trial(trial_row(replace(up.record, trial_id=trial_id)), up.stages)
     log_decision(rec, up, trial_id)
+    log_feedback(rec, up, trial_id)
+
+
+def log_feedback(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
+    """deploy/feedback/...: on the `swing_time` timeline (from the swing's start), the loop's
+    estimated angle and velocity beside the true ones (where the backend knows them), the
+    predicted stop, each sensor reading, and the re-tightening instant."""
+    log = up.record.feedback if up.record is not None else None
+    if not rec.enabled or log is None or not log.time_s:
+        return
+    import rerun as rr
+
+    def send(entity: str, times: np.ndarray, values: np.ndarray) -> None:
+        idx = [
+            rr.TimeColumn("swing_time", duration=times),
+            rr.TimeColumn("trial", sequence=np.full(len(times), trial_id)),
+        ]
+        rec.send_columns(entity, idx, rr.Scalars.columns(scalars=values))
+
+    t = np.asarray(log.time_s)
+    send("deploy/feedback/angle/estimated", t, np.rad2deg(log.angle_rad))
+    send("deploy/feedback/velocity/estimated", t, np.rad2deg(log.velocity_rad_s))
+    send("deploy/feedback/predicted_stop", t, np.rad2deg(log.stop_rad))
+    if log.readings:
+        rt = np.array([r.true_at_s for r in log.readings])
+        send("deploy/feedback/angle/reading", rt, np.rad2deg([r.angle_rad for r in log.readings]))
+    swing = up.stages.get("swing")
+    if swing is not None and np.isfinite(swing.object_angle).all():
+        true = np.rad2deg(swing.object_angle)
+        send("deploy/feedback/angle/true", swing.time_s, true)
+        send("deploy/feedback/velocity/true", swing.time_s, np.gradient(true, swing.time_s))
+    rec.set_time("trial", sequence=trial_id)
+    rec.set_time("swing_time", seconds=log.fired_s or float(t[-1]))
+    text = (
+        f"re-tightened at {log.fired_s * 1000:.0f} ms ({log.reason})"
+        if log.fired_s is not None
+        else f"left to the open loop ({log.reason})"
+    )
+    rec.log("deploy/feedback/retighten", rr.TextLog(text))
 
 
 def log_decision(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:

@@ -127,6 +127,7 @@ class Recipe(Settings):
         Learning, deploy and sweep settings are left out, so that tuning them (or a new
         setting with a default) never orphans a dataset."""
         data = self.model_dump(mode="json", include=COLLECTION_FIELDS)
+        data["swing"].pop("feedback", None)  # the closed loop's sensor: deploy, not collection
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -38,13 +38,20 @@ from swingctl.recording import Recorder
 RATIO_CHECK = "combined <= 1.3x its Table I unseen error"
 
 
-def methods(runs: Path) -> list[tuple[str, str, Path]]:
-    """(label, strategy, run path) for every method whose models are in RUNS."""
+CLOSED_LOOP = "closed-loop"  # the method's strategy: the paper's width, then feedback
+CLOSED_CHECK = "closed-loop <= half of combined/closest"
+
+
+def methods(runs: Path, closed_loop: bool = False) -> list[tuple[str, str, Path]]:
+    """(label, strategy, run path) for every method whose models are in RUNS; with
+    `closed_loop`, the combined model's width with the recipe's feedback loop beside them."""
     found = [
         ("combined", "closest", runs / "combined-unseen"),
         ("none", "closest", runs / "none-unseen"),
         ("combined", "confident", runs / ENSEMBLE_DIR),
     ]
+    if closed_loop:
+        found.append(("combined", CLOSED_LOOP, runs / "combined-unseen"))
     found = [m for m in found if m[2].exists()]
     if not any(m[0] == "combined" and m[1] == "closest" for m in found):
         raise UserError(
@@ -62,22 +69,27 @@ def run_table3(
     targets: tuple[float, ...] = TARGETS_DEG,
     recorder: Recorder | None = None,
     on_swing: Callable[[], None] = lambda: None,
+    closed_loop: bool = False,
+    found: list[tuple[str, str, Path]] | None = None,
 ) -> list[dict[str, Any]]:
+    """Every method (`found`, default: `methods(runs, closed_loop)`) on every unseen object
+    and target, `trials_per_target` swings each, with the same seeds for every method."""
     objects = [r.object(o) for o in r.splits.unseen_test_objects]
     if not objects:
         raise UserError(f"recipe {r.name!r} names no unseen test objects")
     rows: list[dict[str, Any]] = []
     trial = 0
     with make_backend(r) as backend:
-        for label, strategy, path in methods(runs):
+        for label, strategy, path in found or methods(runs, closed_loop):
             predictor = load_predictor(path)
-            settings = r.deploy.model_copy(update={"strategy": strategy})
+            closed = strategy == CLOSED_LOOP
+            settings = r.deploy.model_copy(update={"strategy": "closest" if closed else strategy})
             k = 0  # the same seeds for every method: they face the same objects and noise
             for obj in objects:
                 for target in targets:
                     for _ in range(trials_per_target):
                         up = swing_up(
-                            backend, r, obj, deploy_seed(r, k), target, predictor, settings
+                            backend, r, obj, deploy_seed(r, k), target, predictor, settings, closed
                         )
                         row = result_dict(up, obj, strategy) | {"method": f"{label}/{strategy}"}
                         why = reach(up, obj, predictor)
@@ -135,6 +147,10 @@ def summarise(
         t1 = table1_unseen["combined"]
         checks[RATIO_CHECK] = bool(m["combined/closest"]["mean_error_deg"] <= 1.3 * t1)
         out["table1_unseen_combined_deg"] = t1
+    closed = f"combined/{CLOSED_LOOP}"
+    if closed in m and "combined/closest" in m:
+        c = m["combined/closest"]["mean_error_deg"]
+        checks[CLOSED_CHECK] = bool(m[closed]["mean_error_deg"] <= 0.5 * c)
     if "combined/confident" in m and "combined/closest" in m:
         checks["confident beats closest"] = bool(
             m["combined/confident"]["mean_error_deg"] < m["combined/closest"]["mean_error_deg"]

@@ -68,8 +68,8 @@ def test_the_hardware_backend_conforms_on_the_emulator() -> None:
 class _Broken(SimBackend):
     """A backend that reports millimetres where metres are due, and never refuses."""
 
-    def execute(self, traj: Trajectory) -> SimTrajectoryResult:
-        r = super().execute(traj)
+    def execute(self, traj: Trajectory, feedback=None) -> SimTrajectoryResult:
+        r = super().execute(traj, feedback)
         r.wrist_z = r.wrist_z * 1000.0 + 1.0
         return r
 

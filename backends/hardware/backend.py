@@ -27,8 +27,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from backends.base import (
+    AngleReading,
     Backend,
     BackendError,
+    Feedback,
     ObjectSpec,
     TactileReading,
     Trajectory,
@@ -377,7 +379,7 @@ class HardwareBackend(Backend):
             result.in_hand = False
             return result
 
-    def execute(self, trajectory: Trajectory) -> TrajectoryResult:
+    def execute(self, trajectory: Trajectory, feedback: Feedback | None = None) -> TrajectoryResult:
         with self._guarded("execute"):
             joint_plan = plan(
                 trajectory,
@@ -389,23 +391,64 @@ class HardwareBackend(Backend):
             )
             if len(trajectory.tactile_at) and self.gelsight is None:
                 raise BackendError("the trajectory asks for tactile fields; no GelSight camera")
+            closed = self._feedback_loop(feedback, trajectory, joint_plan) if feedback else None
             # reach the first sample at the move speed, then run on schedule
             first = {n: float(q[0]) for n, q in joint_plan.joints_rad.items()}
             self._move_joints(first, float(trajectory.gripper_width[0]))
             tactile: list[TactileReading] = []
             wanted = set(int(i) for i in trajectory.tactile_at)
             angles = np.full(trajectory.n_samples, np.nan)
+            t0 = time.perf_counter()
 
             def on_sample(k: int) -> None:
                 if k in wanted:
                     assert self.gelsight is not None
                     tactile.append(self.gelsight.read())
                     angles[k] = self._angle_or_nan()
+                if closed is not None:
+                    closed(k, time.perf_counter() - t0, angles)
 
             execution = self._run(joint_plan, on_sample)
             angles[-1] = self._angle_or_nan()
             log.info("trajectory timing: %s", execution.timing.summary())
             return self._result(execution, tactile, angles)
+
+    def _feedback_loop(
+        self, feedback: Feedback, trajectory: Trajectory, joint_plan: JointPlan
+    ) -> Callable[[int, float, np.ndarray], None]:
+        """After each goal write: read the angle camera when a reading is due (at the sensor's
+        rate), hand it to the controller, and write the widths it returns into the gripper's
+        remaining goals. The camera's own latency is the recipe's to state: a frame is taken as
+        true `latency_s` before it was read."""
+        spec = feedback.sensor
+        if spec.kind != "camera":
+            raise BackendError(
+                f"the real rig's feedback sensor is the angle camera, not {spec.kind!r}"
+            )
+        if self.angle_sensor is None or self._angle_frames is None:
+            raise BackendError("closed loop needs the angle camera (angle_camera = ...)")
+        sensor, frames = self.angle_sensor, self._angle_frames
+        g = self.calibration.gripper
+        goals = joint_plan.goal_ticks[self.gripper_id]
+        pitch = self.config.home.pitch_rad + self.config.swing_sign * trajectory.wrist_angle
+        next_read = [0.0]
+
+        def closed(k: int, now: float, angles: np.ndarray) -> None:
+            readings = []
+            if now >= next_read[0]:
+                next_read[0] = now + 1.0 / spec.rate_hz
+                angle = sensor.measure(frames(), float(pitch[k])).angle_rad
+                angles[k] = angle
+                if math.isfinite(angle):
+                    readings.append(AngleReading(now - spec.latency_s, now, angle))
+            tail = feedback.observe(k, now, readings)
+            if tail is not None and k + 1 < len(goals):
+                rest = goals[k + 1 :]
+                ticks = np.array([g.width_to_tick(float(w)) for w in tail[: len(rest)]])
+                rest[: len(ticks)] = ticks
+                rest[len(ticks) :] = ticks[-1]
+
+        return closed
 
     def read_tactile(self) -> TactileReading:
         with self._guarded("read the GelSight"):

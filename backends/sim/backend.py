@@ -10,6 +10,7 @@ simulation state.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -20,6 +21,7 @@ from mujoco import rollout
 from backends.base import (
     Backend,
     BackendError,
+    Feedback,
     ObjectSpec,
     TactileReading,
     Trajectory,
@@ -28,6 +30,7 @@ from backends.base import (
 )
 from backends.sim import contact, rig
 from backends.sim import objects as obj
+from backends.sim.angle_sensor import SimSensor, unwrap_near
 from backends.sim.gelsight import GelSettings, Loads, MarkerModel
 
 # the rig's joints and actuators by name (rig.build_xml); MjData is read through them
@@ -38,6 +41,8 @@ SAMPLE_RATE_HZ = 200.0  # trajectories of grasp and release
 # What a seed gives: bumped with every change to the rig, the stages' motions or the gel model
 # that changes the data, so that a dataset is never resumed across two physics.
 PHYSICS_VERSION = 6
+FEEDBACK_STREAM = 19  # the feedback sensor's noise: its own stream of the trial's seed, so
+# that a loop which never acts leaves the trial bit-identical to the open-loop one
 
 
 @dataclass(frozen=True)
@@ -180,6 +185,7 @@ class SimBackend(Backend):
         self.spec: ObjectSpec | None = None
         self.grasp_offset_mm = 0.0
         self.contact_mu = float("nan")
+        self._seed = 0
         self.markers = MarkerModel(rig.PAD_HALF[0], rig.PAD_HALF[2], config.gel)
         # benchmarks set a list here to get every executed control sequence back
         self.control_log: list[tuple[np.ndarray, np.ndarray, int, float]] | None = None
@@ -240,6 +246,7 @@ class SimBackend(Backend):
             layer.layer_modulus_pa,
         )
         self.rng = np.random.default_rng(seed)
+        self._seed = seed
         self._steps_at_prepare = self.steps
         m, d = self._sim()
         mujoco.mj_resetData(m, d)
@@ -299,7 +306,7 @@ class SimBackend(Backend):
             out[i] = level
         return out
 
-    def execute(self, traj: Trajectory) -> SimTrajectoryResult:
+    def execute(self, traj: Trajectory, feedback: Feedback | None = None) -> SimTrajectoryResult:
         self._require_open("execute a trajectory")
         m, d = self._sim()
         m.opt.timestep = rig.COARSE_TIMESTEP if traj.quasi_static else rig.TIMESTEP
@@ -315,7 +322,11 @@ class SimBackend(Backend):
         sensors = np.empty((n, m.nsensordata))
         poses = np.empty((n, len(self._body_names), 7)) if self.config.record_poses else None
         run = _Run(ctrl, force, nstep, states, sensors)
-        if self._hold_object or poses is not None:
+        if feedback is not None:
+            if feedback.sensor.kind == "tactile" and len(traj.tactile_at):
+                raise BackendError("a tactile feedback sensor cannot share the gel with reads")
+            self._step_loop(run, poses, self._feedback_hook(feedback, run, t0))
+        elif self._hold_object or poses is not None:
             self._step_loop(run, poses)
         else:
             self._rollout(run)
@@ -341,8 +352,14 @@ class SimBackend(Backend):
             else dict(zip(self._body_names, poses.transpose(1, 0, 2), strict=True)),
         )
 
-    def _step_loop(self, run: _Run, poses: np.ndarray | None) -> None:
-        """Sample by sample from Python: while the box still holds the object, or for poses."""
+    def _step_loop(
+        self,
+        run: _Run,
+        poses: np.ndarray | None,
+        after_sample: Callable[[int], None] | None = None,
+    ) -> None:
+        """Sample by sample from Python: while the box still holds the object, for poses, or
+        for a feedback controller (`after_sample`, called once the sample's state is stored)."""
         m, d = self._sim()
         ctrl, force, nstep, states, sensors = run
         last_force = None
@@ -360,6 +377,44 @@ class SimBackend(Backend):
             if poses is not None:
                 poses[i, :, :3] = d.xpos[1:]
                 poses[i, :, 3:] = d.xquat[1:]
+            if after_sample is not None:
+                after_sample(i)
+
+    def _feedback_hook(self, feedback: Feedback, run: _Run, t0: float) -> Callable[[int], None]:
+        """After each sample: the sensor captures and delivers, the controller may replace the
+        gripper's remaining width commands (from the next sample: one goal write later)."""
+        _, d = self._sim()
+        spec = feedback.sensor
+        sensor = SimSensor(spec, np.random.default_rng([self._seed, FEEDBACK_STREAM]))
+        last = {"angle": self.object_angle(), "sample": -1}
+
+        def camera(i: int) -> float:
+            last["angle"] = unwrap_near(self.object_angle(), last["angle"])
+            return last["angle"]
+
+        def markers(i: int) -> float:
+            # the lag runs through every sample since the last capture (MarkerModel.read)
+            rows = slice(last["sample"] + 1, i + 1)
+            last["sample"] = i
+            snaps = np.c_[run.states[rows, :1], run.sensors[rows]]
+            loads = gel_loads(snaps, self.contact_mu, self._edge_m)
+            seen = self.markers.read(loads, snaps[:, 0], sensor.rng, np.array([len(snaps) - 1]))
+            return self.markers.rotation(seen[0])
+
+        capture = camera if spec.kind == "camera" else markers
+        if spec.kind not in ("camera", "tactile"):
+            raise BackendError(f"the sim has no {spec.kind!r} sensor (camera or tactile)")
+
+        def after(i: int) -> None:
+            now = d.time - t0
+            tail = feedback.observe(i, now, sensor.step(now, lambda: capture(i)))
+            if tail is not None and i + 1 < len(run.ctrl):
+                rest = run.ctrl[i + 1 :, 2:4]
+                k = min(len(rest), len(tail))
+                rest[:k] = np.asarray(tail[:k])[:, None] / 2
+                rest[k:] = tail[-1] / 2
+
+        return after
 
     def _rollout(self, run: _Run) -> None:
         """The same steps in C (`mujoco.rollout`, bit-identical to the loop), one call per run

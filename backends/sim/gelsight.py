@@ -185,6 +185,15 @@ class MarkerModel:
         """Instantaneous displacement (m), (F, H, W, 2), of the gel face under `loads`."""
         return self._field(self.cell_loads(loads))
 
+    def rotation(self, field: np.ndarray) -> float:
+        """The in-plane rotation (rad) that best explains a field (H x W x 2, marker pitches,
+        image convention) about the pad's centre: least squares of a rigid turn of the markers.
+        It reads the gel's elastic twist, so it follows the handle only while the handle sticks."""
+        x, z = self.marker_x, self.marker_z
+        dx = field[..., 0] * self.pitch_x
+        dz = -field[..., 1] * self.pitch_z  # image rows grow downward
+        return float((x * dz - z * dx).sum() / (x * x + z * z).sum())
+
     def read(
         self,
         loads: Loads,

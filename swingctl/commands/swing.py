@@ -18,7 +18,61 @@ from swingctl.commands.options import (
     recipe_recorder,
     use_device,
 )
-from swingctl.errors import UserError
+
+RunOpt = Annotated[
+    Path, typer.Option("--run", help="Run folder (or a folder of runs: an ensemble)")
+]
+TargetOpt = Annotated[float, typer.Option("--target", help="Goal in-hand angle, deg (0-200)")]
+ObjectOpt = Annotated[
+    str | None, typer.Option("--object", help="Object id (default: the first unseen test object)")
+]
+SwingRecipeOpt = Annotated[
+    Path | None,
+    typer.Option("--recipe", help="Recipe (default: the one that collected the run's data)"),
+]
+VariantOpt = Annotated[str | None, typer.Option(help="Refuse a run of another variant")]
+StrategyOpt = Annotated[
+    Literal["closest", "confident"] | None,
+    typer.Option(help="closest (the paper) or confident (default: the recipe's \\[deploy])"),
+]
+BackendOpt = Annotated[
+    str | None, typer.Option(help="sim or hardware (default: the recipe's backend)")
+]
+DryRunOpt = Annotated[
+    bool, typer.Option("--dry-run", help="hardware: plan every motion; move nothing")
+]
+ClosedLoopOpt = Annotated[
+    bool,
+    typer.Option(
+        "--closed-loop",
+        help="Re-tighten on the recipe's feedback sensor (\\[swing.feedback]) when the "
+        "predicted stop reaches the target",
+    ),
+]
+RecipeArg = Annotated[Path, typer.Argument(help="Recipe TOML (its unseen test objects)")]
+RunsOpt = Annotated[
+    Path, typer.Option("--run", "--runs", help="Runs folder with combined-unseen, none-unseen")
+]
+ReportOpt = Annotated[
+    Path | None, typer.Option("--out", help="Report folder (default: RUNS/../report)")
+]
+TrialsOpt = Annotated[int, typer.Option(min=1, help="Trials per object and target")]
+LatencySweepOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--latency-sweep",
+        metavar="MS,MS,...",
+        help="Also run the closed loop at each sensor latency (ms), e.g. 0,10,25,50,100,150",
+    ),
+]
+RatesOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--rates",
+        metavar="HZ,HZ,...",
+        help="Sensor rates of the latency study (default: the recipe's)",
+    ),
+]
 
 
 def register(app: typer.Typer) -> None:
@@ -27,30 +81,16 @@ def register(app: typer.Typer) -> None:
 
 
 def swing_command(
-    run: Annotated[
-        Path, typer.Option("--run", help="Run folder (or a folder of runs: an ensemble)")
-    ],
-    target: Annotated[float, typer.Option("--target", help="Goal in-hand angle, deg (0-200)")],
-    object_id: Annotated[
-        str | None,
-        typer.Option("--object", help="Object id (default: the first unseen test object)"),
-    ] = None,
-    recipe: Annotated[
-        Path | None,
-        typer.Option("--recipe", help="Recipe (default: the one that collected the run's data)"),
-    ] = None,
-    variant: Annotated[str | None, typer.Option(help="Refuse a run of another variant")] = None,
-    strategy: Annotated[
-        Literal["closest", "confident"] | None,
-        typer.Option(help="closest (the paper) or confident (default: the recipe's \\[deploy])"),
-    ] = None,
+    run: RunOpt,
+    target: TargetOpt,
+    object_id: ObjectOpt = None,
+    recipe: SwingRecipeOpt = None,
+    variant: VariantOpt = None,
+    strategy: StrategyOpt = None,
     seed: Annotated[int, typer.Option(help="Trial seed")] = 0,
-    backend: Annotated[
-        str | None, typer.Option(help="sim or hardware (default: the recipe's backend)")
-    ] = None,
-    dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="hardware: plan every motion; move nothing")
-    ] = False,
+    backend: BackendOpt = None,
+    closed_loop: ClosedLoopOpt = False,
+    dry_run: DryRunOpt = False,
     recording: RecordingOpt = None,
     no_record: NoRecordOpt = False,
     connect: ConnectOpt = None,
@@ -58,80 +98,33 @@ def swing_command(
     device: DeviceOpt = "auto",
 ) -> None:
     """Explore an object, choose the width whose predicted angle is closest to TARGET, swing."""
-    from swingctl.backend_factory import backend_name, make_backend
-    from swingctl.deployment import (
-        check_target_angle,
-        load_predictor,
-        log_swing,
-        reach,
-        recipe_of,
-        result_dict,
-        swing_up,
-        unreachable_message,
-    )
+    from swingctl.backend_factory import backend_name
+    from swingctl.swing_run import pick_object, prepare, run_swing
 
-    check_target_angle(target)
-    predictor = load_predictor(run, variant, device=use_device(device))
-    r = recipe_of(predictor, recipe)
-    obj = (
-        r.object(object_id)
-        if object_id
-        else r.object((r.splits.unseen_test_objects or [r.object_specs()[0].object_id])[0])
-    )
-    backend = backend_name(r, backend)
-    settings = r.deploy
-    if strategy is not None:
-        if strategy not in ("closest", "confident"):
-            raise UserError(f"--strategy must be closest or confident, not {strategy!r}")
-        settings = settings.model_copy(update={"strategy": strategy})
+    predictor, r = prepare(run, target, recipe, variant, use_device(device), closed_loop)
+    obj, backend = pick_object(r, object_id), backend_name(r, backend)
     if dry_run:
         from swingctl.commands.rig import show_plan
 
         return show_plan(r, backend, None, json)
     rec = open_recorder(
-        "swing",
-        f"{r.name}-{obj.object_id}-{target:g}",
-        recording=recording,
-        no_record=no_record,
-        connect=connect,
-        recipe_name=r.name,
-        seed=seed,
-        backend=backend,
-    )
-    with make_backend(r, backend) as robot:
-        up = swing_up(robot, r, obj, seed, target, predictor, settings)
-    why = reach(up, obj, predictor)
-    result = (
-        result_dict(up, obj, settings.strategy)
-        | why
-        | {
-            "variant": predictor.variant,
-            "seed": seed,
-            "recording": str(rec.path) if rec.path else None,
-        }
-    )
-    with rec:
-        log_swing(rec, up, 0)
-    if not up.decision.reachable:
-        from rich.markup import escape
-
-        message = unreachable_message(target, obj, why)
-        console.err.print(f"[yellow]{escape(message)}[/]")
+        "swing", f"{r.name}-{obj.object_id}-{target:g}", recording=recording, no_record=no_record,
+        connect=connect, recipe_name=r.name, seed=seed, backend=backend,
+    )  # fmt: skip
+    result = run_swing(r, predictor, obj, target, seed, backend, strategy, closed_loop, rec)
     if json:
-        console.print_json(result)
-    else:
-        console.out.print(console.summary_table(f"swing {obj.object_id} to {target:g} deg", result))
+        return console.print_json(result)
+    console.out.print(console.summary_table(f"swing {obj.object_id} to {target:g} deg", result))
 
 
 def eval_swing_command(
-    recipe: Annotated[Path, typer.Argument(help="Recipe TOML (its unseen test objects)")],
-    runs: Annotated[
-        Path, typer.Option("--run", "--runs", help="Runs folder with combined-unseen, none-unseen")
-    ],
-    out: Annotated[
-        Path | None, typer.Option("--out", help="Report folder (default: RUNS/../report)")
-    ] = None,
-    trials: Annotated[int, typer.Option(min=1, help="Trials per object and target")] = 5,
+    recipe: RecipeArg,
+    runs: RunsOpt,
+    out: ReportOpt = None,
+    trials: TrialsOpt = 5,
+    closed_loop: ClosedLoopOpt = False,
+    latency_sweep: LatencySweepOpt = None,
+    rates: RatesOpt = None,
     recording: RecordingOpt = None,
     no_record: NoRecordOpt = False,
     connect: ConnectOpt = None,
@@ -139,31 +132,22 @@ def eval_swing_command(
 ) -> None:
     """Table III: every unseen test object, targets 45/90/135/180 deg, TRIALS trials each."""
     from swingctl import recipe as recipes
-    from swingctl.run_meta import now, write_meta
-    from swingctl.table3 import methods, run_table3, summarise, table1_unseen, write_report
+    from swingctl.eval_swing import evaluate, study_grid, swings
 
-    started = now()
     r = recipes.load(recipe)
-    found = methods(runs)
+    latencies, rate_list = study_grid(r, latency_sweep, rates)
     report = out or runs.parent / "report"
-    total = len(found) * len(r.splits.unseen_test_objects) * 4 * trials
-    rec = recipe_recorder(
-        "eval-swing", r, recipe, recording, no_record, connect, backend=r.backend
-    )  # hw_time on the robot
+    total = swings(r, runs, trials, closed_loop, len(latencies) * len(rate_list))
+    rec = recipe_recorder("eval-swing", r, recipe, recording, no_record, connect, backend=r.backend)
     with rec, console.progress(not json) as bar:
         task = bar.add_task("swing-up (Table III)", total=total)
-        rows = run_table3(
-            r, runs, trials_per_target=trials, recorder=rec, on_swing=lambda: bar.advance(task)
-        )
-    summary = summarise(rows, table1_unseen(report))
-    write_report(report, rows, summary)
-    write_meta(report, started, [rec.path], runs=str(runs))
+        summary = evaluate(
+            r, runs, report, rec, trials=trials, closed_loop=closed_loop, latencies_ms=latencies,
+            rates_hz=rate_list, on_swing=lambda: bar.advance(task),
+        )  # fmt: skip
     if json:
-        console.print_json(summary)
-        return
-    from swingctl.table3 import markdown
+        return console.print_json(summary)
+    from swingctl.eval_swing import render
 
-    console.out.print(markdown(summary))
-    console.out.print(f"report: {report}")
-    if rec.path:
-        console.out.print(f"recording: {rec.path}")
+    console.out.print(render(summary))
+    console.out.print(f"report: {report}" + (f"\nrecording: {rec.path}" if rec.path else ""))

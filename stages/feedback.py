@@ -1,0 +1,184 @@
+"""Closed-loop swing-up (the paper's future work, Sec. V): the width is chosen open loop as
+before, then, during the free rotation, an in-hand angle sensor (a rate, a latency, noise)
+feeds a Kalman filter over angle and angular velocity, and the gripper re-tightens as soon as
+the object's predicted stopping angle reaches the target.
+
+Estimator: a constant-velocity Kalman filter (white-acceleration process noise, Bar-Shalom,
+*Estimation with Applications to Tracking*, ch. 6). A reading is true at its capture instant,
+so the filter runs in capture time and the estimate is carried forward by the latency to
+"now" (the standard predict-ahead for delayed measurements, since the readings arrive in order).
+
+Rule: re-tightening at time t stops the object at
+    theta_stop = theta(t) + omega(t) * stop_delay + omega(t)|omega(t)| / (2 stop_decel)
+(the goal write's one sample and the pads' travel, then the friction's constant deceleration;
+both measured on the training objects by `benchmarks/grip_stop.py`). Fire when theta_stop
+reaches the target while the object rises, or at the apex (the estimated velocity turns
+back after the rise): the open loop would re-tighten later, on an object falling back.
+The loop can only re-tighten *earlier* than the open loop does, and only inside the free
+rotation; a sensor whose readings cannot arrive inside it never fires, which leaves the trial
+exactly the open-loop one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from backends.base import AngleReading, Feedback, SensorSpec
+from stages import profiles
+from stages.settings import Settings
+
+# an apex is a turn back after a rise of this much in the window, not a wobble of the estimate
+APEX_RISE_DEG = 20.0
+
+
+class FeedbackSettings(Settings):
+    """The recipe's `[swing.feedback]`: the sensor, the filter, the stop model."""
+
+    sensor: Literal["camera", "tactile"] = Field(
+        "camera", description="camera: sees object and gripper; tactile: the gel's markers"
+    )
+    rate_hz: float = Field(200.0, gt=0, le=1000, description="readings per second")
+    latency_ms: float = Field(0.0, ge=0, le=1000, description="capture to controller")
+    noise_deg: float = Field(0.5, ge=0, le=30, description="reading noise, 1 sd")
+    # the in-hand acceleration in the free rotation is mostly the wrist's own stop (1200 deg/s
+    # to rest in the swing's 0.1 s stop_s): 12000 deg/s^2
+    accel_std_dps2: float = Field(
+        10000.0, gt=0, description="filter's process noise: the in-hand angular acceleration"
+    )
+    # benchmarks/grip_stop.py on the paper recipe's 27 training objects (53 swings, MuJoCo
+    # 4.1.0): the delay fits below 0 (the pads already touch, the grip bites as the command
+    # falls), so 0; the deceleration 25400 deg/s^2, residual 4.3 deg mean
+    stop_delay_ms: float = Field(
+        0.0, ge=0, description="command to the grip taking hold (benchmarks/grip_stop.py)"
+    )
+    stop_decel_dps2: float = Field(
+        25400.0, gt=0, description="the grip's deceleration of the object once it holds"
+    )
+    overshoot_deg: float = Field(
+        0.0, ge=0, le=90, description="choose the width for target + this: spare momentum"
+    )
+
+    def spec(self) -> SensorSpec:
+        return SensorSpec(
+            self.sensor, self.rate_hz, self.latency_ms / 1000.0, np.deg2rad(self.noise_deg)
+        )
+
+
+class AngleKalman:
+    """Angle and angular velocity (rad, rad/s) from delayed, noisy angle readings."""
+
+    def __init__(self, noise_rad: float, accel_std: float, velocity_std: float = 20.0) -> None:
+        self.r = max(noise_rad, 1e-4) ** 2  # an ideal sensor still gets a well-posed update
+        self.q = accel_std**2
+        self.velocity_std = velocity_std
+        self.x: np.ndarray | None = None  # [angle, velocity] at time self.t
+        self.p = np.zeros((2, 2))
+        self.t = 0.0
+
+    def update(self, reading: AngleReading) -> None:
+        z, t = reading.angle_rad, reading.true_at_s
+        if self.x is None:
+            self.x = np.array([z, 0.0])
+            self.p = np.diag([self.r, self.velocity_std**2])
+            self.t = t
+            return
+        dt = max(t - self.t, 0.0)
+        f = np.array([[1.0, dt], [0.0, 1.0]])
+        q = self.q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+        x = f @ self.x
+        p = f @ self.p @ f.T + q
+        gain = p[:, 0] / (p[0, 0] + self.r)
+        self.x = x + gain * (z - x[0])
+        self.p = p - np.outer(gain, p[0])
+        self.t = t
+
+    def at(self, now_s: float) -> tuple[float, float]:
+        """The estimate carried forward to `now_s` (constant velocity)."""
+        if self.x is None:
+            return float("nan"), float("nan")
+        return float(self.x[0] + self.x[1] * (now_s - self.t)), float(self.x[1])
+
+
+@dataclass
+class FeedbackLog:
+    """What the loop saw and did, per control sample from the first reading on."""
+
+    time_s: list[float] = field(default_factory=list)
+    angle_rad: list[float] = field(default_factory=list)  # estimated, now
+    velocity_rad_s: list[float] = field(default_factory=list)
+    stop_rad: list[float] = field(default_factory=list)  # predicted stopping angle
+    readings: list[AngleReading] = field(default_factory=list)
+    fired_s: float | None = None  # when it re-tightened (None: it left it to the open loop)
+    fired_sample: int | None = None
+    reason: str = "open loop"  # target | apex | open loop | why the loop did not run
+
+    def record(self, now_s: float, angle: float, velocity: float, stop: float) -> None:
+        self.time_s.append(now_s)
+        self.angle_rad.append(angle)
+        self.velocity_rad_s.append(velocity)
+        self.stop_rad.append(stop)
+
+
+class SwingFeedback(Feedback):
+    """The loop of one swing, inside its window: from the end of the wrist's reversal (where
+    the stop model was measured) to the open loop's own re-tightening. It re-tightens once:
+    when the predicted stop reaches the target while the object rises, or at the apex."""
+
+    def __init__(
+        self,
+        settings: FeedbackSettings,
+        target_deg: float,
+        window: tuple[int, int],
+        close: np.ndarray,
+    ) -> None:
+        self.sensor = settings.spec()
+        self.settings = settings
+        self.target = np.deg2rad(target_deg)
+        self.window = window
+        self.close = close  # the width tail of a re-tightening: to the grip, then hold
+        self.filter = AngleKalman(self.sensor.noise_rad, np.deg2rad(settings.accel_std_dps2))
+        self.log = FeedbackLog()
+        self._lowest = np.inf  # the lowest estimate in the window: the rise starts there
+
+    def predicted_stop(self, angle: float, velocity: float) -> float:
+        """Where the object stops if the grip is told to re-tighten now."""
+        s = self.settings
+        decel = np.deg2rad(s.stop_decel_dps2)
+        return angle + velocity * s.stop_delay_ms / 1000.0 + velocity * abs(velocity) / (2 * decel)
+
+    def observe(self, sample: int, now_s: float, readings: list[AngleReading]) -> np.ndarray | None:
+        for r in readings:
+            self.filter.update(r)
+        log = self.log
+        log.readings.extend(readings)
+        if self.filter.x is None or log.fired_s is not None:
+            return None
+        angle, velocity = self.filter.at(now_s)
+        stop = self.predicted_stop(angle, velocity)
+        log.record(now_s, angle, velocity, stop)
+        start, end = self.window
+        if not start <= sample < end:
+            return None
+        self._lowest = min(self._lowest, angle)
+        if velocity > 0 and stop >= self.target:
+            reason = "target"
+        elif velocity <= 0 and angle - self._lowest >= np.deg2rad(APEX_RISE_DEG):
+            reason = "apex"
+        else:
+            return None
+        log.fired_s, log.fired_sample, log.reason = now_s, sample, reason
+        return self.close
+
+
+def can_act(settings: FeedbackSettings, window_s: float) -> bool:
+    """Whether a reading captured when the free rotation starts can arrive inside it."""
+    return settings.latency_ms / 1000.0 + 1.0 / settings.rate_hz < window_s
+
+
+def close_tail(open_m: float, grip_m: float, close_s: float, rate_hz: float) -> np.ndarray:
+    """The width commands of a re-tightening: the open loop's closing segment, then hold."""
+    return np.concatenate([profiles.segment(open_m, grip_m, close_s, rate_hz), [grip_m]])

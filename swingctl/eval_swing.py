@@ -1,0 +1,91 @@
+"""`swingctl eval-swing`: Table III on the unseen test objects (open loop, and with
+`closed_loop` the feedback loop beside it), and the latency study, written to a report."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from swingctl import latency_study, table3
+from swingctl.deployment import TARGETS_DEG
+from swingctl.errors import UserError
+from swingctl.recipe import Recipe
+from swingctl.recording import Recorder
+from swingctl.run_meta import now, write_meta
+
+
+def check_sensor(r: Recipe, why: str) -> None:
+    if r.swing.feedback is None:
+        raise UserError(
+            f"{why} needs a feedback sensor: recipe {r.name!r} has no [swing.feedback] table"
+        )
+
+
+def swings(r: Recipe, runs: Path, trials: int, closed_loop: bool, sweep: int) -> int:
+    """How many swings the evaluation will run (for the progress bar)."""
+    per_method = len(r.splits.unseen_test_objects) * len(TARGETS_DEG) * trials
+    return per_method * (len(table3.methods(runs, closed_loop)) + (1 + sweep if sweep else 0))
+
+
+def evaluate(
+    r: Recipe,
+    runs: Path,
+    report: Path,
+    rec: Recorder,
+    *,
+    trials: int,
+    closed_loop: bool,
+    latencies_ms: list[float],
+    rates_hz: list[float],
+    on_swing: Callable[[], None],
+) -> dict[str, Any]:
+    """Table III (and the latency study where latencies are given), written under REPORT."""
+    started = now()
+    if closed_loop:
+        check_sensor(r, "--closed-loop")
+    if latencies_ms:
+        check_sensor(r, "--latency-sweep")
+    rows = table3.run_table3(
+        r, runs, trials_per_target=trials, recorder=rec, on_swing=on_swing, closed_loop=closed_loop
+    )
+    summary = table3.summarise(rows, table3.table1_unseen(report))
+    table3.write_report(report, rows, summary)
+    if latencies_ms:
+        study_rows = latency_study.run_study(
+            r, runs, latencies_ms, rates_hz, trials_per_target=trials, on_swing=on_swing
+        )
+        study = latency_study.summarise(study_rows)
+        latency_study.write(report, study_rows, study)
+        latency_study.log_plot(rec, study)
+        summary["latency_study"] = study
+    write_meta(report, started, [rec.path], runs=str(runs))
+    return summary
+
+
+def study_grid(
+    r: Recipe, latencies: str | None, rates: str | None
+) -> tuple[list[float], list[float]]:
+    """The latency study's latencies (ms) and rates (Hz) from the command line; checked
+    against the recipe's sensor before anything runs."""
+    if latencies is None:
+        if rates is not None:
+            raise UserError("--rates sets the latency study's rates; it needs --latency-sweep")
+        return [], []
+    check_sensor(r, "--latency-sweep")
+    assert r.swing.feedback is not None
+    lats = latency_study.parse_list(latencies, "--latency-sweep", 0.0, latency_study.MAX_LATENCY_MS)
+    hz = (
+        latency_study.parse_list(rates, "--rates", 1e-3, r.swing.rate_hz)
+        if rates
+        else [r.swing.feedback.rate_hz]
+    )
+    return lats, hz
+
+
+def render(summary: dict[str, Any]) -> str:
+    """Table III's markdown, then the latency study's where one ran."""
+    text = table3.markdown(summary)
+    if "latency_study" in summary:
+        text += "\n" + latency_study.markdown(summary["latency_study"])
+    return text

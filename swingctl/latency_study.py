@@ -1,0 +1,182 @@
+"""The latency study (the paper's open question, Sec. V): how late may the in-hand angle
+arrive for feedback to help? The closed-loop swing-up of Table III at each sensor latency
+(and rate), beside the open loop on the same objects, targets and seeds.
+
+"Feedback helps up to L ms" is read from the numbers: the largest latency of the sweep up to
+which every closed-loop mean error is below the open loop's."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stages.feedback import FeedbackSettings
+from stages.report import md_row
+from swingctl.dataset import atomic_write_bytes, write_json
+from swingctl.errors import UserError
+from swingctl.recipe import Recipe
+from swingctl.recording import Recorder, log_xy_plot
+from swingctl.table3 import CLOSED_LOOP, run_table3
+
+MAX_LATENCY_MS = 1000.0
+
+
+def parse_list(text: str, what: str, low: float, high: float) -> list[float]:
+    """'0,10,25' -> [0, 10, 25], each within [low, high]; a UserError names a bad entry."""
+    values = []
+    for part in text.split(","):
+        try:
+            v = float(part)
+        except ValueError:
+            raise UserError(f"{what}: {part.strip()!r} is not a number") from None
+        if not low <= v <= high:
+            raise UserError(f"{what}: {v:g} is outside {low:g}-{high:g}")
+        values.append(v)
+    return values
+
+
+def with_sensor(r: Recipe, **update: float) -> Recipe:
+    """The recipe with its feedback sensor changed (validated as a recipe table would be)."""
+    fb = r.swing.feedback or FeedbackSettings()
+    feedback = FeedbackSettings.model_validate(fb.model_dump() | update)
+    swing = type(r.swing).model_validate(r.swing.model_dump() | {"feedback": feedback})
+    return r.model_copy(update={"swing": swing})
+
+
+def run_study(
+    r: Recipe,
+    runs: Path,
+    latencies_ms: list[float],
+    rates_hz: list[float],
+    *,
+    trials_per_target: int = 5,
+    recorder: Recorder | None = None,
+    on_swing: Callable[[], None] = lambda: None,
+) -> list[dict[str, Any]]:
+    """The open loop once, then the closed loop at every (rate, latency): one row per swing."""
+    model = runs / "combined-unseen"
+    common: dict[str, Any] = {"trials_per_target": trials_per_target, "on_swing": on_swing}
+    rows = run_table3(r, runs, found=[("combined", "closest", model)], **common)
+    for row in rows:
+        row |= {"latency_ms": None, "rate_hz": None}
+    for rate in rates_hz:
+        for latency in latencies_ms:
+            ri = with_sensor(r, latency_ms=latency, rate_hz=rate)
+            found = [("combined", CLOSED_LOOP, model)]
+            swings = run_table3(ri, runs, found=found, recorder=recorder, **common)
+            rows += [s | {"latency_ms": latency, "rate_hz": rate} for s in swings]
+    return rows
+
+
+def _mean_ok(rows: list[dict[str, Any]]) -> float:
+    errs = [s["error_deg"] for s in rows if s["outcome"] == "ok"]
+    return float(np.mean(errs)) if errs else float("nan")
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    open_loop = _mean_ok([s for s in rows if s["latency_ms"] is None])
+    curves: dict[str, dict[str, float]] = {}
+    helps: dict[str, float | None] = {}
+    for rate in dict.fromkeys(s["rate_hz"] for s in rows if s["rate_hz"] is not None):
+        mine = [s for s in rows if s["rate_hz"] == rate]
+        lats = sorted(dict.fromkeys(s["latency_ms"] for s in mine))
+        curve = {f"{lat:g}": _mean_ok([s for s in mine if s["latency_ms"] == lat]) for lat in lats}
+        curves[f"{rate:g}"] = curve
+        up_to = None
+        for lat in lats:
+            if not curve[f"{lat:g}"] < open_loop:
+                break
+            up_to = lat
+        helps[f"{rate:g}"] = up_to
+    return {"open_loop_deg": open_loop, "closed_loop_deg": curves, "helps_up_to_ms": helps}
+
+
+def finding(summary: dict[str, Any]) -> str:
+    lines = []
+    for rate, up_to in summary["helps_up_to_ms"].items():
+        if up_to is None:
+            lines.append(f"at {rate} Hz, feedback does not beat the open loop at any latency")
+        else:
+            lats = [float(k) for k in summary["closed_loop_deg"][rate]]
+            beyond = [lat for lat in lats if lat > up_to]
+            tail = f"; from {min(beyond):g} ms on it does not" if beyond else ""
+            lines.append(f"at {rate} Hz, feedback beats the open loop up to {up_to:g} ms{tail}")
+    return "; ".join(lines)
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    rates = list(summary["closed_loop_deg"])
+    lats = list(next(iter(summary["closed_loop_deg"].values()), {}))
+    lines = ["# Closed-loop swing-up against sensor latency (unseen objects, deg)", ""]
+    lines.append(md_row("latency (ms)", *[f"closed loop at {r} Hz" for r in rates], "open loop"))
+    lines.append("|---|" + "---|" * (len(rates) + 1))
+    for lat in lats:
+        cells = [f"{summary['closed_loop_deg'][r][lat]:.1f}" for r in rates]
+        lines.append(md_row(lat, *cells, f"{summary['open_loop_deg']:.1f}"))
+    lines += ["", f"Finding: {finding(summary)}.", ""]
+    return "\n".join(lines)
+
+
+def plot(summary: dict[str, Any], path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6, 4))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    for rate, curve in summary["closed_loop_deg"].items():
+        ax.plot(
+            [float(k) for k in curve],
+            list(curve.values()),
+            marker="o",
+            label=f"closed loop, {rate} Hz",
+        )
+    ax.axhline(summary["open_loop_deg"], color="grey", linestyle="--", label="open loop")
+    ax.set(
+        xlabel="sensor latency (ms)", ylabel="swing-up error (deg)", title="Closed-loop swing-up"
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def log_plot(rec: Recorder, summary: dict[str, Any]) -> None:
+    """The same chart in the recording (deploy/latency_study)."""
+    curves = summary["closed_loop_deg"]
+    lats = [float(k) for c in curves.values() for k in c]
+    if not rec.enabled or not lats:
+        return
+    values = [v for c in curves.values() for v in c.values()] + [summary["open_loop_deg"]]
+    top = float(np.nanmax(values)) * 1.1 + 1.0
+    x = (0.0, max(lats) or 1.0)
+    lines = {
+        f"closed-{rate}Hz": (np.array([float(k) for k in c]), np.array(list(c.values())))
+        for rate, c in curves.items()
+    }
+    lines["open-loop"] = (np.array(x), np.full(2, summary["open_loop_deg"]))
+    log_xy_plot(
+        rec,
+        "deploy/latency_study",
+        x_range=x,
+        y_range=(0.0, top),
+        lines=lines,
+        x_unit="ms",
+        y_unit="deg",
+    )
+
+
+def write(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    out.mkdir(parents=True, exist_ok=True)
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.Table.from_pylist(rows), sink)
+    atomic_write_bytes(out / "latency_swings.parquet", sink.getvalue().to_pybytes())
+    write_json(out / "latency.json", summary)
+    atomic_write_bytes(out / "latency.md", markdown(summary).encode())
+    plot(summary, out / "latency.png")
