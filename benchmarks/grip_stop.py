@@ -4,11 +4,12 @@ model (stages.feedback), measured on the recipe's training objects only.
     python benchmarks/grip_stop.py recipes/paper.toml [--trials 4]
 
 Each trial swings a training object at a random width of the recipe's range and commands the
-re-tightening at a random sample of the free rotation (the open loop's own closing comes
-later). From the true in-hand angle: the velocity omega at the command and the travel until
-the object stops (its velocity first turns back). A least-squares fit of
-    travel = omega * stop_delay + omega |omega| / (2 stop_decel)
-over the swings that were still rising gives the two `[swing.feedback]` defaults.
+re-tightening at a random sample of the loop's window (after the wrist's reversal; the open
+loop's own closing comes later). From the true in-hand angle: the velocity omega at the
+command and the travel until the object stops (its velocity first turns back). The grip's
+deceleration and delay of `stages.feedback.stop_travel` (which adds the wrist's planned
+acceleration) that fit those travels best (least mean absolute error, on a grid) over the
+swings still rising are the two `[swing.feedback]` defaults.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from backends.base import AngleReading, Feedback, SensorSpec
 from stages import swing
-from stages.feedback import close_tail
+from stages.feedback import close_tail, stop_travel
 from stages.trial import run as run_trial
 from swingctl import recipe as recipes
 from swingctl.backend_factory import make_backend
@@ -72,25 +73,31 @@ def main() -> None:
                 if omega <= np.deg2rad(100) or not len(after):
                     continue
                 stop = at + 1 + after[0]
-                rows.append((omega, a[stop] - a[at]))
+                accel = swing.wrist_accel(swing.trajectory(s, width, grip, r.grasp.force_n))
+                rows.append((omega, a[stop] - a[at], accel[at + 1 :]))
                 if args.verbose:
-                    print(f"{obj.object_id} w {width:.2f} at {at} angle {np.rad2deg(a[at]):.0f} "
-                          f"omega {np.rad2deg(omega):.0f} travel {np.rad2deg(a[stop] - a[at]):.1f} "
-                          f"stop at {stop}")
-    omega, travel = np.array(rows).T
-    design = np.c_[omega, omega * np.abs(omega)]
-    (delay, b), *_ = np.linalg.lstsq(design, travel, rcond=None)
-    if delay < 0:  # a delay cannot be negative: the deceleration alone, refit
-        print(f"unconstrained fit: delay {delay * 1000:.1f} ms; refit with delay 0")
-        delay, b = 0.0, float(design[:, 1] @ travel / (design[:, 1] @ design[:, 1]))
-    fit = design @ np.array([delay, b])
-    resid = np.rad2deg(travel - fit)
+                    print(
+                        f"{obj.object_id} w {width:.2f} at {at} angle {np.rad2deg(a[at]):.0f} "
+                        f"omega {np.rad2deg(omega):.0f} travel {np.rad2deg(a[stop] - a[at]):.1f} "
+                        f"stop at {stop}"
+                    )
+    omega = np.array([row[0] for row in rows])
+    travel = np.array([row[1] for row in rows])
+
+    def residual(decel_dps2: float, delay_ms: float) -> np.ndarray:
+        d, t = np.deg2rad(decel_dps2), delay_ms / 1000.0
+        fit = [stop_travel(w, acc, s.rate_hz, d, t) for w, _, acc in rows]
+        return np.rad2deg(travel - np.array(fit))
+
+    grid = [(d, t) for d in range(5000, 60001, 1000) for t in (0.0, 5.0, 10.0, 15.0, 20.0)]
+    decel, delay = min(grid, key=lambda g: float(np.abs(residual(*g)).mean()))
+    resid = residual(decel, delay)
     print(f"{len(rows)} swings still rising at the command, {len(objects)} training objects")
     lo, hi = np.rad2deg(omega).min(), np.rad2deg(omega).max()
     print(f"omega at the command: {lo:.0f}-{hi:.0f} deg/s")
     print(f"travel: {np.rad2deg(travel).mean():.1f} deg mean")
-    print(f"stop_delay_ms = {delay * 1000:.1f}")
-    print(f"stop_decel_dps2 = {np.rad2deg(1 / (2 * b)):.0f}" if b > 0 else "no deceleration fit")
+    print(f"stop_delay_ms = {delay:g}")
+    print(f"stop_decel_dps2 = {decel:g}")
     print(f"residual: {np.abs(resid).mean():.1f} deg mean, {np.abs(resid).max():.1f} max")
 
 

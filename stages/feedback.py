@@ -8,11 +8,13 @@ Estimator: a constant-velocity Kalman filter (white-acceleration process noise, 
 so the filter runs in capture time and the estimate is carried forward by the latency to
 "now" (the standard predict-ahead for delayed measurements, since the readings arrive in order).
 
-Rule: re-tightening at time t stops the object at
-    theta_stop = theta(t) + omega(t) * stop_delay + omega(t)|omega(t)| / (2 stop_decel)
-(the goal write's one sample and the pads' travel, then the friction's constant deceleration;
-both measured on the training objects by `benchmarks/grip_stop.py`). Fire when theta_stop
-reaches the target while the object rises, or at the apex (the estimated velocity turns
+Rule: the in-hand angle is the object's angle less the wrist's, so once the grip holds, the
+in-hand velocity falls at the grip's deceleration plus the wrist's own planned acceleration
+(the wrist is still coming to rest): re-tightening at sample k stops the object where
+    omega' = -(stop_decel + wrist_accel(t))     (after stop_delay; before it, -wrist_accel)
+brings omega to 0 (`stop_travel`, stepped on the trajectory's samples; stop_decel and
+stop_delay measured on the training objects by `benchmarks/grip_stop.py`). Fire when that
+stop reaches the target while the object rises, or at the apex (the estimated velocity turns
 back after the rise): the open loop would re-tighten later, on an object falling back.
 The loop can only re-tighten *earlier* than the open loop does, and only inside the free
 rotation; a sensor whose readings cannot arrive inside it never fires, which leaves the trial
@@ -21,6 +23,7 @@ exactly the open-loop one.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -33,6 +36,7 @@ from stages.settings import Settings
 
 # an apex is a turn back after a rise of this much in the window, not a wobble of the estimate
 APEX_RISE_DEG = 20.0
+MAX_STOP_SAMPLES = 400  # a stop model that never stops predicts no further than this
 
 
 class FeedbackSettings(Settings):
@@ -44,19 +48,21 @@ class FeedbackSettings(Settings):
     rate_hz: float = Field(200.0, gt=0, le=1000, description="readings per second")
     latency_ms: float = Field(0.0, ge=0, le=1000, description="capture to controller")
     noise_deg: float = Field(0.5, ge=0, le=30, description="reading noise, 1 sd")
-    # the in-hand acceleration in the free rotation is mostly the wrist's own stop (1200 deg/s
-    # to rest in the swing's 0.1 s stop_s): 12000 deg/s^2
+    # the wrist's planned acceleration is the filter's known input; what is left is gravity
+    # (g/L sin(theta): up to 8000 deg/s^2 on the 70 mm objects) and the loose grip's friction.
+    # 2000 trades the velocity's noise against its lag best on the training objects (swing-up
+    # error 17.7 deg against 18.9 at 5000 and 21.2 without the wrist as input, 0.5 deg noise)
     accel_std_dps2: float = Field(
-        10000.0, gt=0, description="filter's process noise: the in-hand angular acceleration"
+        2000.0, gt=0, description="filter's process noise: the unplanned in-hand acceleration"
     )
     # benchmarks/grip_stop.py on the paper recipe's 27 training objects (53 swings, MuJoCo
-    # 4.1.0): the delay fits below 0 (the pads already touch, the grip bites as the command
-    # falls), so 0; the deceleration 25400 deg/s^2, residual 4.3 deg mean
+    # 4.1.0): delay 0 (the pads already touch: the grip bites as soon as the command falls),
+    # deceleration 11000 deg/s^2 beside the wrist's own; residual 4.1 deg mean
     stop_delay_ms: float = Field(
         0.0, ge=0, description="command to the grip taking hold (benchmarks/grip_stop.py)"
     )
     stop_decel_dps2: float = Field(
-        25400.0, gt=0, description="the grip's deceleration of the object once it holds"
+        11000.0, gt=0, description="the grip's deceleration of the object once it holds"
     )
     overshoot_deg: float = Field(
         0.0, ge=0, le=90, description="choose the width for target + this: spare momentum"
@@ -68,12 +74,42 @@ class FeedbackSettings(Settings):
         )
 
 
-class AngleKalman:
-    """Angle and angular velocity (rad, rad/s) from delayed, noisy angle readings."""
+def stop_travel(
+    velocity: float, wrist_accel: np.ndarray, rate_hz: float, decel: float, delay_s: float
+) -> float:
+    """How far (rad) the in-hand angle still turns from `velocity` (rad/s) once the grip is
+    told to hold now; `wrist_accel` the wrist's planned acceleration (rad/s^2) from the next
+    sample on (0 past its end)."""
+    dt = 1.0 / rate_hz
+    travel, w = 0.0, velocity
+    for k in range(MAX_STOP_SAMPLES):
+        if w <= 0:
+            break
+        a = (wrist_accel[k] if k < len(wrist_accel) else 0.0) + (
+            decel if k * dt >= delay_s else 0.0
+        )
+        if a > 0 and w <= a * dt:  # it stops within this sample
+            return travel + w * w / (2 * a)
+        travel += (w - a * dt / 2) * dt
+        w -= a * dt
+    return travel
 
-    def __init__(self, noise_rad: float, accel_std: float, velocity_std: float = 20.0) -> None:
+
+class AngleKalman:
+    """Angle and angular velocity (rad, rad/s) from delayed, noisy angle readings, with the
+    motion's known acceleration (the wrist's, planned) as the filter's control input, so that
+    the process noise covers only what is unknown (the loose grip's friction, gravity)."""
+
+    def __init__(
+        self,
+        noise_rad: float,
+        accel_std: float,
+        known_accel: Callable[[float], float] = lambda t: 0.0,
+        velocity_std: float = 20.0,
+    ) -> None:
         self.r = max(noise_rad, 1e-4) ** 2  # an ideal sensor still gets a well-posed update
         self.q = accel_std**2
+        self.known_accel = known_accel  # rad/s^2 at a time: the motion's planned part
         self.velocity_std = velocity_std
         self.x: np.ndarray | None = None  # [angle, velocity] at time self.t
         self.p = np.zeros((2, 2))
@@ -89,7 +125,8 @@ class AngleKalman:
         dt = max(t - self.t, 0.0)
         f = np.array([[1.0, dt], [0.0, 1.0]])
         q = self.q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
-        x = f @ self.x
+        u = self.known_accel(t)
+        x = f @ self.x + u * np.array([dt * dt / 2, dt])
         p = f @ self.p @ f.T + q
         gain = p[:, 0] / (p[0, 0] + self.r)
         self.x = x + gain * (z - x[0])
@@ -97,10 +134,12 @@ class AngleKalman:
         self.t = t
 
     def at(self, now_s: float) -> tuple[float, float]:
-        """The estimate carried forward to `now_s` (constant velocity)."""
+        """The estimate carried forward to `now_s` (with the known acceleration)."""
         if self.x is None:
             return float("nan"), float("nan")
-        return float(self.x[0] + self.x[1] * (now_s - self.t)), float(self.x[1])
+        dt = now_s - self.t
+        u = self.known_accel(now_s) if dt > 0 else 0.0
+        return float(self.x[0] + self.x[1] * dt + u * dt * dt / 2), float(self.x[1] + u * dt)
 
 
 @dataclass
@@ -134,34 +173,51 @@ class SwingFeedback(Feedback):
         target_deg: float,
         window: tuple[int, int],
         close: np.ndarray,
+        wrist_accel: np.ndarray,
+        rate_hz: float,
     ) -> None:
         self.sensor = settings.spec()
         self.settings = settings
         self.target = np.deg2rad(target_deg)
         self.window = window
         self.close = close  # the width tail of a re-tightening: to the grip, then hold
-        self.filter = AngleKalman(self.sensor.noise_rad, np.deg2rad(settings.accel_std_dps2))
+        self.wrist_accel = wrist_accel  # per sample, rad/s^2: the plan's
+        self.rate_hz = rate_hz
+        self.filter = AngleKalman(
+            self.sensor.noise_rad, np.deg2rad(settings.accel_std_dps2), self._in_hand_accel
+        )
         self.log = FeedbackLog()
         self._lowest = np.inf  # the lowest estimate in the window: the rise starts there
 
-    def predicted_stop(self, angle: float, velocity: float) -> float:
-        """Where the object stops if the grip is told to re-tighten now."""
+    def _in_hand_accel(self, t: float) -> float:
+        """The in-hand acceleration the wrist's plan causes at time t: minus the wrist's."""
+        k = min(max(int(round(t * self.rate_hz)) - 1, 0), len(self.wrist_accel) - 1)
+        return -float(self.wrist_accel[k])
+
+    def predicted_stop(self, sample: int, angle: float, velocity: float) -> float:
+        """Where the object stops if the grip is told to re-tighten at `sample`."""
         s = self.settings
-        decel = np.deg2rad(s.stop_decel_dps2)
-        return angle + velocity * s.stop_delay_ms / 1000.0 + velocity * abs(velocity) / (2 * decel)
+        travel = stop_travel(
+            velocity,
+            self.wrist_accel[sample + 1 :],
+            self.rate_hz,
+            np.deg2rad(s.stop_decel_dps2),
+            s.stop_delay_ms / 1000.0,
+        )
+        return angle + travel
 
     def observe(self, sample: int, now_s: float, readings: list[AngleReading]) -> np.ndarray | None:
         for r in readings:
             self.filter.update(r)
         log = self.log
         log.readings.extend(readings)
-        if self.filter.x is None or log.fired_s is not None:
+        if self.filter.x is None:
             return None
         angle, velocity = self.filter.at(now_s)
-        stop = self.predicted_stop(angle, velocity)
-        log.record(now_s, angle, velocity, stop)
+        stop = self.predicted_stop(sample, angle, velocity)
+        log.record(now_s, angle, velocity, stop)  # all along the swing, for the recording
         start, end = self.window
-        if not start <= sample < end:
+        if log.fired_s is not None or not start <= sample < end:
             return None
         self._lowest = min(self._lowest, angle)
         if velocity > 0 and stop >= self.target:

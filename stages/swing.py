@@ -124,8 +124,17 @@ def trajectory(
     )
 
 
+def wrist_accel(traj: Trajectory) -> np.ndarray:
+    """The wrist's planned angular acceleration per sample (rad/s^2)."""
+    return np.gradient(np.gradient(traj.wrist_angle)) * traj.rate_hz**2
+
+
 def controller(
-    settings: SwingSettings, target_deg: float, width_mm: float, grip_width_m: float
+    settings: SwingSettings,
+    target_deg: float,
+    traj: Trajectory,
+    width_mm: float,
+    grip_width_m: float,
 ) -> SwingFeedback | None:
     """The closed loop for one swing to `target_deg`; None where its sensor is too slow to act
     inside the free rotation (the swing is then the open-loop one)."""
@@ -135,7 +144,8 @@ def controller(
     if not settings.feedback_acts(fb):
         return None
     tail = close_tail(width_mm / 1000.0, grip_width_m, settings.close_s, settings.rate_hz)
-    return SwingFeedback(fb, target_deg, settings.feedback_window, tail)
+    accel = wrist_accel(traj)
+    return SwingFeedback(fb, target_deg, settings.feedback_window, tail, accel, settings.rate_hz)
 
 
 def run(
@@ -152,7 +162,7 @@ def run(
     traj = trajectory(settings, width_mm, grip_width_m, force_n)
     loop = None
     if closed_loop_target_deg is not None:
-        loop = controller(settings, closed_loop_target_deg, width_mm, grip_width_m)
+        loop = controller(settings, closed_loop_target_deg, traj, width_mm, grip_width_m)
     measured = backend.execute(traj, loop)
     final = float(np.rad2deg(measured.object_angle[-1]))
     outcome = "ok" if measured.in_hand else "dropped"

@@ -436,7 +436,8 @@ class HardwareBackend(Backend):
         def closed(k: int, now: float, angles: np.ndarray) -> None:
             readings = []
             if now >= next_read[0]:
-                next_read[0] = now + 1.0 / spec.rate_hz
+                while next_read[0] <= now:  # on the sensor's own schedule, not the loop's
+                    next_read[0] += 1.0 / spec.rate_hz
                 angle = sensor.measure(frames(), float(pitch[k])).angle_rad
                 angles[k] = angle
                 if math.isfinite(angle):

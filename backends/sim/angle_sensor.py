@@ -20,18 +20,20 @@ class SimSensor:
             raise ValueError(f"sensor: rate > 0, latency >= 0 and noise >= 0, got {spec}")
         self.spec = spec
         self.rng = rng
-        self._next_capture = 0.0
+        self._next_capture: float | None = None  # the first step captures
         self._in_flight: deque[AngleReading] = deque()
 
     def step(self, now_s: float, capture: Callable[[], float]) -> list[AngleReading]:
         """At `now_s` (a control sample): capture if one is due, then return what arrived.
         A sensor faster than the control rate captures once per sample (its newest value)."""
         s = self.spec
-        if now_s + EPS_S >= self._next_capture:
+        if self._next_capture is None or now_s + EPS_S >= self._next_capture:
             value = capture() + (self.rng.normal(0.0, s.noise_rad) if s.noise_rad else 0.0)
             self._in_flight.append(AngleReading(now_s, now_s + s.latency_s, value))
-            while self._next_capture <= now_s + EPS_S:
-                self._next_capture += 1.0 / s.rate_hz
+            due = now_s if self._next_capture is None else self._next_capture
+            while due <= now_s + EPS_S:
+                due += 1.0 / s.rate_hz
+            self._next_capture = due
         arrived = []
         while self._in_flight and self._in_flight[0].arrived_s <= now_s + EPS_S:
             arrived.append(self._in_flight.popleft())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -235,3 +236,44 @@ def test_a_missing_servo_fails_connect_with_its_id():
         with pytest.raises(BackendError, match=r"ID 5 \(wrist_rotate\) did not answer"):
             HardwareBackend(config(emu)).connect()
         assert all(v == 0 for v in emu.torque_enabled().values())
+
+
+def test_a_feedback_loop_reads_the_angle_camera_and_retightens_on_the_servos(
+    emulator, gelsight_data
+):
+    """The closed loop on the real path: ArUco frames read at the sensor's rate while the
+    swing runs, the controller's re-tightening written into the gripper's next goals."""
+    import cv2
+
+    from backends.hardware.angle import draw_tags
+    from stages.feedback import FeedbackSettings, SwingFeedback, close_tail
+
+    turned = [0.0]
+
+    def frames() -> np.ndarray:  # the object turns 4 deg a frame once grasped
+        image = draw_tags(
+            [(0, 160, 60, 0.1), (1, 160, 160, 0.1 + math.radians(turned[0]))], (240, 320), 60
+        )
+        turned[0] += 4.0
+        return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+
+    emulator.servos[6].obstacle_tick = Calibration().gripper.width_to_tick(OBSTACLE_M)
+    backend = HardwareBackend(config(emulator), angle_frames=frames)
+    with backend:
+        backend.prepare(OBJ, seed=0)
+        backend.grasp(WIDTH, FORCE)
+        turned[0] = 0.0
+        traj = replace(swing(), tactile_at=np.zeros(0, np.int64))  # no GelSight here
+        settings = FeedbackSettings(rate_hz=50.0, noise_deg=1.0)
+        loop = SwingFeedback(
+            settings, 30.0, (50, 90), close_tail(0.045, WIDTH, 0.02, 100.0), np.zeros(120), 100.0
+        )
+        r = backend.execute(traj, loop)
+    log = loop.log
+    # a frame every other sample of the 100 Hz loop, at 4 deg a frame
+    assert 55 <= len(log.readings) <= 61
+    angles = np.degrees([x.angle_rad for x in log.readings])
+    assert np.diff(angles) == pytest.approx(np.full(len(angles) - 1, 4.0), abs=1.0)
+    assert log.reason == "target" and log.fired_sample == 50  # rising past 30 deg already
+    # re-tightened on the handle at once, where the open loop is still open (see above)
+    assert r.gripper_width[70] < OBSTACLE_M + 0.001

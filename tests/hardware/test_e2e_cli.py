@@ -170,6 +170,33 @@ def test_stage_tilt_and_swing_run_on_the_servos_from_the_recipe(rig):
     assert emu.packets_seen == before
 
 
+def test_swing_closed_loop_reads_the_angle_camera_on_the_servos(rig, tiny_dataset, tmp_path):
+    """`swing --closed-loop --backend hardware`: explore on the servos, choose the width with a
+    trained model, and read the ArUco frames as the loop's sensor at the recipe's rate."""
+    recipe, emu, cwd = rig
+    data = tomllib.loads(recipe.read_text())
+    # the model's inputs: the recipe's own shake (65 frames), the one the tiny dataset has
+    data["shake"] = tomllib.loads((ROOT / "recipes" / "hardware.toml").read_text())["shake"]
+    write_recipe(recipe, data)
+    run = tmp_path / "combined-unseen"
+    args = ["train", str(tiny_dataset[0]), "--variant", "combined", "--split", "unseen"]
+    r = swingctl(*args, "--out", str(run), "--epochs", "1", "--no-record", cwd=cwd, timeout=300)
+    assert r.returncode == 0, r.stderr
+    before = goal_writes(emu)
+    args = ["swing", "--run", str(run), "--target", "90", "--recipe", str(recipe)]
+    r = swingctl(*args, "--object", OBJECT, "--closed-loop", "--no-record", "--json", cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["closed_loop"] is True and out["outcome"] == "ok"
+    # [swing.feedback] of recipes/hardware.toml: 30 Hz over a swing of about 1.5 s at 100 Hz
+    swing_s = 1.5
+    assert 0.6 * 30 * swing_s <= out["sensor_readings"] <= 30 * swing_s + 2
+    # the video's tags stand still at THETA_DEG: no rise, so the loop leaves it to the open loop
+    assert out["retighten_reason"] == "open loop"
+    assert out["achieved_angle_deg"] == pytest.approx(THETA_DEG, abs=1.0)
+    assert goal_writes(emu) - before > 300  # grasp, tilt, shake, swing, reset on the servos
+
+
 def test_dry_run_plans_every_stage_and_moves_nothing(rig, tmp_path):
     recipe, emu, cwd = rig
     out = tmp_path / "never"
