@@ -18,24 +18,11 @@ import argparse
 
 import numpy as np
 
-from backends.base import AngleReading, Feedback, SensorSpec
 from stages import swing
-from stages.feedback import close_tail, stop_travel
+from stages.feedback import RetightenAt, close_tail, stop_travel
 from stages.trial import run as run_trial
 from swingctl import recipe as recipes
 from swingctl.backend_factory import make_backend
-
-
-class CloseAt(Feedback):
-    """Re-tighten at one sample, whatever the sensor says."""
-
-    sensor = SensorSpec("camera", 200.0, 0.0, 0.0)
-
-    def __init__(self, sample: int, tail: np.ndarray) -> None:
-        self.sample, self.tail = sample, tail
-
-    def observe(self, sample: int, now_s: float, readings: list[AngleReading]) -> np.ndarray | None:
-        return self.tail if sample == self.sample else None
 
 
 def main() -> None:
@@ -61,7 +48,7 @@ def main() -> None:
                 # the exploration as a trial runs it, then this swing, then the reset
                 run_trial(backend, r, obj, 10_000 + k, width, only={"tilt", "shake"})
                 sw = backend.execute(
-                    swing.trajectory(s, width, grip, r.grasp.force_n), CloseAt(at, tail)
+                    swing.trajectory(s, width, grip, r.grasp.force_n), RetightenAt(at, tail)
                 )
                 backend.reset()
                 if not sw.in_hand:

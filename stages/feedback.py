@@ -230,6 +230,19 @@ class SwingFeedback(Feedback):
         return self.close
 
 
+class RetightenAt(Feedback):
+    """Re-tighten at one sample, whatever the sensor reads: how the stop model is measured
+    (benchmarks/grip_stop.py) and the best single re-tightening found (closed_loop_bound.py)."""
+
+    sensor = SensorSpec("camera", 200.0, 0.0, 0.0)
+
+    def __init__(self, sample: int, tail: np.ndarray) -> None:
+        self.sample, self.tail = sample, tail
+
+    def observe(self, sample: int, now_s: float, readings: list[AngleReading]) -> np.ndarray | None:
+        return self.tail if sample == self.sample else None
+
+
 def can_act(settings: FeedbackSettings, window_s: float) -> bool:
     """Whether a reading captured when the free rotation starts can arrive inside it."""
     return settings.latency_ms / 1000.0 + 1.0 / settings.rate_hz < window_s

@@ -176,6 +176,13 @@ def write_json(path: Path, payload: dict[str, Any]) -> None:
     atomic_write_bytes(path, (json.dumps(payload, indent=2, sort_keys=True) + "\n").encode())
 
 
+def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
+    """A list of flat rows as one Parquet file, atomically (reports' per-swing tables)."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.Table.from_pylist(rows), sink)
+    atomic_write_bytes(path, sink.getvalue().to_pybytes())
+
+
 def shard_path(root: Path, chunk: int) -> Path:
     return root / SHARDS / f"shard-{chunk:05d}.parquet"
 

@@ -10,6 +10,7 @@ from typing import Any
 from swingctl import latency_study, table3
 from swingctl.deployment import TARGETS_DEG
 from swingctl.errors import UserError
+from swingctl.journal import Journal
 from swingctl.recipe import Recipe
 from swingctl.recording import Recorder
 from swingctl.run_meta import now, write_meta
@@ -39,27 +40,32 @@ def evaluate(
     latencies_ms: list[float],
     rates_hz: list[float],
     on_swing: Callable[[], None],
+    journal: Journal,
 ) -> dict[str, Any]:
-    """Table III (and the latency study where latencies are given), written under REPORT."""
+    """Table III (and the latency study where latencies are given), written under REPORT;
+    every swing goes to the journal first, so that `--resume` skips what is done."""
     started = now()
     if closed_loop:
         check_sensor(r, "--closed-loop")
     if latencies_ms:
         check_sensor(r, "--latency-sweep")
     rows = table3.run_table3(
-        r, runs, trials_per_target=trials, recorder=rec, on_swing=on_swing, closed_loop=closed_loop
-    )
+        r, runs, trials_per_target=trials, recorder=rec, on_swing=on_swing,
+        closed_loop=closed_loop, journal=journal,
+    )  # fmt: skip
     summary = table3.summarise(rows, table3.table1_unseen(report))
     table3.write_report(report, rows, summary)
     if latencies_ms:
         study_rows = latency_study.run_study(
-            r, runs, latencies_ms, rates_hz, trials_per_target=trials, on_swing=on_swing
-        )
+            r, runs, latencies_ms, rates_hz, trials_per_target=trials, on_swing=on_swing,
+            journal=journal,
+        )  # fmt: skip
         study = latency_study.summarise(study_rows)
         latency_study.write(report, study_rows, study)
         latency_study.log_plot(rec, study)
         summary["latency_study"] = study
     write_meta(report, started, [rec.path], runs=str(runs))
+    journal.finish()
     return summary
 
 

@@ -15,8 +15,9 @@ import numpy as np
 
 from stages.feedback import FeedbackSettings
 from stages.report import md_row
-from swingctl.dataset import atomic_write_bytes, write_json
+from swingctl.dataset import atomic_write_bytes, write_json, write_rows
 from swingctl.errors import UserError
+from swingctl.journal import Journal
 from swingctl.recipe import Recipe
 from swingctl.recording import Recorder, log_xy_plot
 from swingctl.table3 import CLOSED_LOOP, run_table3
@@ -55,18 +56,22 @@ def run_study(
     trials_per_target: int = 5,
     recorder: Recorder | None = None,
     on_swing: Callable[[], None] = lambda: None,
+    journal: Journal | None = None,
 ) -> list[dict[str, Any]]:
     """The open loop once, then the closed loop at every (rate, latency): one row per swing."""
     model = runs / "combined-unseen"
-    common: dict[str, Any] = {"trials_per_target": trials_per_target, "on_swing": on_swing}
-    rows = run_table3(r, runs, found=[("combined", "closest", model)], **common)
+    common: dict[str, Any] = {
+        "trials_per_target": trials_per_target, "on_swing": on_swing, "journal": journal
+    }  # fmt: skip
+    rows = run_table3(r, runs, found=[("combined", "closest", model)], tag="latency", **common)
     for row in rows:
         row |= {"latency_ms": None, "rate_hz": None}
     for rate in rates_hz:
         for latency in latencies_ms:
             ri = with_sensor(r, latency_ms=latency, rate_hz=rate)
             found = [("combined", CLOSED_LOOP, model)]
-            swings = run_table3(ri, runs, found=found, recorder=recorder, **common)
+            tag = f"latency/{rate:g}Hz/{latency:g}ms"
+            swings = run_table3(ri, runs, found=found, recorder=recorder, tag=tag, **common)
             rows += [s | {"latency_ms": latency, "rate_hz": rate} for s in swings]
     return rows
 
@@ -170,13 +175,7 @@ def log_plot(rec: Recorder, summary: dict[str, Any]) -> None:
 
 
 def write(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    out.mkdir(parents=True, exist_ok=True)
-    sink = pa.BufferOutputStream()
-    pq.write_table(pa.Table.from_pylist(rows), sink)
-    atomic_write_bytes(out / "latency_swings.parquet", sink.getvalue().to_pybytes())
+    write_rows(out / "latency_swings.parquet", rows)
     write_json(out / "latency.json", summary)
     atomic_write_bytes(out / "latency.md", markdown(summary).encode())
     plot(summary, out / "latency.png")

@@ -12,12 +12,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from stages.report import md_row
 from swingctl.backend_factory import make_backend
-from swingctl.dataset import atomic_write_bytes, write_json
+from swingctl.dataset import atomic_write_bytes, write_json, write_rows
 from swingctl.deployment import (
     BEYOND_DATA,
     BEYOND_MODEL,
@@ -31,6 +29,7 @@ from swingctl.deployment import (
     swing_up,
 )
 from swingctl.errors import UserError
+from swingctl.journal import Journal
 from swingctl.learning import ENSEMBLE_DIR
 from swingctl.recipe import Recipe
 from swingctl.recording import Recorder
@@ -71,9 +70,12 @@ def run_table3(
     on_swing: Callable[[], None] = lambda: None,
     closed_loop: bool = False,
     found: list[tuple[str, str, Path]] | None = None,
+    journal: Journal | None = None,
+    tag: str = "table3",
 ) -> list[dict[str, Any]]:
     """Every method (`found`, default: `methods(runs, closed_loop)`) on every unseen object
-    and target, `trials_per_target` swings each, with the same seeds for every method."""
+    and target, `trials_per_target` swings each, with the same seeds for every method.
+    A swing the `journal` already holds (key: `tag`, method, swing number) is not run again."""
     objects = [r.object(o) for o in r.splits.unseen_test_objects]
     if not objects:
         raise UserError(f"recipe {r.name!r} names no unseen test objects")
@@ -88,15 +90,25 @@ def run_table3(
             for obj in objects:
                 for target in targets:
                     for _ in range(trials_per_target):
-                        up = swing_up(
-                            backend, r, obj, deploy_seed(r, k), target, predictor, settings, closed
-                        )
-                        row = result_dict(up, obj, strategy) | {"method": f"{label}/{strategy}"}
-                        why = reach(up, obj, predictor)
-                        row["unreachable_because"] = why["unreachable_because"]
+                        key = f"{tag}/{label}/{strategy}/{k}"
+                        row = journal.get(key) if journal is not None else None
+                        if row is None:
+                            up = swing_up(
+                                backend, r, obj, deploy_seed(r, k), target, predictor, settings,
+                                closed,
+                            )  # fmt: skip
+                            row = result_dict(up, obj, strategy) | {
+                                "method": f"{label}/{strategy}",
+                                "key": key,
+                                "unreachable_because": reach(up, obj, predictor)[
+                                    "unreachable_because"
+                                ],
+                            }
+                            if journal is not None:
+                                journal.add(row)
+                            if recorder is not None:
+                                log_swing(recorder, up, trial)
                         rows.append(row)
-                        if recorder is not None:
-                            log_swing(recorder, up, trial)
                         k += 1
                         trial += 1
                         on_swing()
@@ -278,10 +290,7 @@ def markdown(summary: dict[str, Any]) -> str:
 
 
 def write_report(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    sink = pa.BufferOutputStream()
-    pq.write_table(pa.Table.from_pylist(rows), sink)
-    atomic_write_bytes(out / "swings.parquet", sink.getvalue().to_pybytes())
+    write_rows(out / "swings.parquet", rows)
     write_json(out / "table3.json", summary)
     atomic_write_bytes(out / "table3.md", markdown(summary).encode())
     buf = io.StringIO()

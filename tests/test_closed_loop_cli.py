@@ -86,3 +86,49 @@ def test_a_closed_loop_without_a_usable_sensor_is_refused(
     assert res.returncode == 2 and len(lines) == 1, res.stderr
     assert lines[0].startswith("swingctl: error: ") and fragment in lines[0], res.stderr
     assert not rec.exists()
+
+
+def test_eval_swing_interrupted_then_resumed_gives_the_uninterrupted_table(
+    runs, tiny_recipe_file, home, tmp_path
+):
+    """Hours on a real rig: each swing is journalled as it finishes; Ctrl-C keeps them, a
+    rerun without --resume refuses to overwrite them, --resume runs only what is missing."""
+    import signal
+    import subprocess
+    import time
+
+    from tests.conftest import SWINGCTL, clean_env
+
+    def args(out: Path) -> list[str]:
+        return ["eval-swing", str(tiny_recipe_file), "--run", str(runs), "--trials", "2"] + [
+            "--closed-loop", "--out", str(out), "--no-record", "--json"
+        ]  # fmt: skip
+
+    whole = tmp_path / "whole"
+    assert run_cli(args(whole), home).returncode == 0
+    report = tmp_path / "cut"
+    journal = report / "swings.partial.jsonl"
+    proc = subprocess.Popen([*SWINGCTL, *args(report)], env=clean_env(home), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (
+        not journal.exists() or len(journal.read_text().splitlines()) < 3
+    ):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    done = len(journal.read_text().splitlines())
+    assert 3 <= done < 16
+    again = run_cli(args(report), home)
+    assert again.returncode == 2 and "--resume continues it" in again.stderr
+    assert len(journal.read_text().splitlines()) == done  # nothing lost
+    resumed = run_cli([*args(report), "--resume"], home)
+    assert resumed.returncode == 0, resumed.stderr
+    assert not journal.exists()
+    import pyarrow.parquet as pq
+
+    a = pq.read_table(whole / "swings.parquet").to_pylist()
+    b = pq.read_table(report / "swings.parquet").to_pylist()
+    assert len(a) == len(b) == 16  # 2 methods x 4 targets x 2 trials
+    assert [x["achieved_angle_deg"] for x in a] == [x["achieved_angle_deg"] for x in b]

@@ -125,6 +125,7 @@ def eval_swing_command(
     closed_loop: ClosedLoopOpt = False,
     latency_sweep: LatencySweepOpt = None,
     rates: RatesOpt = None,
+    resume: Annotated[bool, typer.Option(help="Continue an interrupted run in --out")] = False,
     recording: RecordingOpt = None,
     no_record: NoRecordOpt = False,
     connect: ConnectOpt = None,
@@ -133,17 +134,19 @@ def eval_swing_command(
     """Table III: every unseen test object, targets 45/90/135/180 deg, TRIALS trials each."""
     from swingctl import recipe as recipes
     from swingctl.eval_swing import evaluate, study_grid, swings
+    from swingctl.journal import Journal
 
     r = recipes.load(recipe)
     latencies, rate_list = study_grid(r, latency_sweep, rates)
     report = out or runs.parent / "report"
+    journal = Journal(report, resume)
     total = swings(r, runs, trials, closed_loop, len(latencies) * len(rate_list))
     rec = recipe_recorder("eval-swing", r, recipe, recording, no_record, connect, backend=r.backend)
     with rec, console.progress(not json) as bar:
         task = bar.add_task("swing-up (Table III)", total=total)
         summary = evaluate(
             r, runs, report, rec, trials=trials, closed_loop=closed_loop, latencies_ms=latencies,
-            rates_hz=rate_list, on_swing=lambda: bar.advance(task),
+            rates_hz=rate_list, on_swing=lambda: bar.advance(task), journal=journal,
         )  # fmt: skip
     if json:
         return console.print_json(summary)
