@@ -64,6 +64,14 @@ class FeedbackSettings(Settings):
     stop_decel_dps2: float = Field(
         11000.0, gt=0, description="the grip's deceleration of the object once it holds"
     )
+    # the loop acts only on a predicted stop this sure; an estimate grown stale over the
+    # latency is left alone, and the open loop's re-tightening stands (never worse by design).
+    # On the training objects at 0.5 deg noise: 5 deg gives 16.9 deg swing-up error at 0 ms
+    # (open loop 17.2), 10 deg 17.3, 20 deg 17.8; at 50 ms 5 and 10 deg leave every swing to
+    # the open loop, 20 deg makes it worse (21.4)
+    max_stop_std_deg: float = Field(
+        5.0, gt=0, description="act only on a predicted stop this sure (1 sd)"
+    )
     overshoot_deg: float = Field(
         0.0, ge=0, le=90, description="choose the width for target + this: spare momentum"
     )
@@ -135,11 +143,20 @@ class AngleKalman:
 
     def at(self, now_s: float) -> tuple[float, float]:
         """The estimate carried forward to `now_s` (with the known acceleration)."""
+        angle, velocity, _ = self.predict(now_s)
+        return angle, velocity
+
+    def predict(self, now_s: float) -> tuple[float, float, np.ndarray]:
+        """(angle, velocity, their covariance) carried forward to `now_s`: over a latency the
+        unknown acceleration widens what the last reading left."""
         if self.x is None:
-            return float("nan"), float("nan")
-        dt = now_s - self.t
+            return float("nan"), float("nan"), np.full((2, 2), np.inf)
+        dt = max(now_s - self.t, 0.0)
         u = self.known_accel(now_s) if dt > 0 else 0.0
-        return float(self.x[0] + self.x[1] * dt + u * dt * dt / 2), float(self.x[1] + u * dt)
+        f = np.array([[1.0, dt], [0.0, 1.0]])
+        p = f @ self.p @ f.T + self.q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+        x = self.x
+        return float(x[0] + x[1] * dt + u * dt * dt / 2), float(x[1] + u * dt), p
 
 
 @dataclass
@@ -150,16 +167,18 @@ class FeedbackLog:
     angle_rad: list[float] = field(default_factory=list)  # estimated, now
     velocity_rad_s: list[float] = field(default_factory=list)
     stop_rad: list[float] = field(default_factory=list)  # predicted stopping angle
+    stop_std_rad: list[float] = field(default_factory=list)  # and its uncertainty, 1 sd
     readings: list[AngleReading] = field(default_factory=list)
     fired_s: float | None = None  # when it re-tightened (None: it left it to the open loop)
     fired_sample: int | None = None
     reason: str = "open loop"  # target | apex | open loop | why the loop did not run
 
-    def record(self, now_s: float, angle: float, velocity: float, stop: float) -> None:
+    def record(self, now_s: float, angle: float, velocity: float, stop: float, std: float) -> None:
         self.time_s.append(now_s)
         self.angle_rad.append(angle)
         self.velocity_rad_s.append(velocity)
         self.stop_rad.append(stop)
+        self.stop_std_rad.append(std)
 
 
 class SwingFeedback(Feedback):
@@ -213,17 +232,24 @@ class SwingFeedback(Feedback):
         log.readings.extend(readings)
         if self.filter.x is None:
             return None
-        angle, velocity = self.filter.at(now_s)
+        angle, velocity, p = self.filter.predict(now_s)
         stop = self.predicted_stop(sample, angle, velocity)
-        log.record(now_s, angle, velocity, stop)  # all along the swing, for the recording
+        # the stop's uncertainty, linearised: d stop / d velocity by a central difference
+        dw = max(float(np.sqrt(p[1, 1])), 1e-3)
+        up, down = (self.predicted_stop(sample, angle, velocity + d) for d in (dw, -dw))
+        slope = (up - down) / (2 * dw)
+        std = float(np.sqrt(max(p[0, 0] + slope * slope * p[1, 1] + 2 * slope * p[0, 1], 0.0)))
+        log.record(now_s, angle, velocity, stop, std)  # all along the swing, for the recording
         start, end = self.window
         if log.fired_s is not None or not start <= sample < end:
             return None
         self._lowest = min(self._lowest, angle)
+        if std > np.deg2rad(self.settings.max_stop_std_deg):
+            return None  # not sure enough to act: the open loop's re-tightening stands
         if velocity > 0 and stop >= self.target:
             reason = "target"
-        elif velocity <= 0 and angle - self._lowest >= np.deg2rad(APEX_RISE_DEG):
-            reason = "apex"
+        elif velocity <= -np.sqrt(p[1, 1]) and angle - self._lowest >= np.deg2rad(APEX_RISE_DEG):
+            reason = "apex"  # falling back, surely (by one sd of the velocity)
         else:
             return None
         log.fired_s, log.fired_sample, log.reason = now_s, sample, reason

@@ -100,7 +100,7 @@ def test_eval_swing_interrupted_then_resumed_gives_the_uninterrupted_table(
     from tests.conftest import SWINGCTL, clean_env
 
     def args(out: Path) -> list[str]:
-        return ["eval-swing", str(tiny_recipe_file), "--run", str(runs), "--trials", "2"] + [
+        return ["eval-swing", str(tiny_recipe_file), "--run", str(runs), "--trials", "3"] + [
             "--closed-loop", "--out", str(out), "--no-record", "--json"
         ]  # fmt: skip
 
@@ -119,7 +119,7 @@ def test_eval_swing_interrupted_then_resumed_gives_the_uninterrupted_table(
     proc.communicate(timeout=60)
     assert proc.returncode == 130
     done = len(journal.read_text().splitlines())
-    assert 3 <= done < 16
+    assert 3 <= done < 24
     again = run_cli(args(report), home)
     assert again.returncode == 2 and "--resume continues it" in again.stderr
     assert len(journal.read_text().splitlines()) == done  # nothing lost
@@ -130,5 +130,5 @@ def test_eval_swing_interrupted_then_resumed_gives_the_uninterrupted_table(
 
     a = pq.read_table(whole / "swings.parquet").to_pylist()
     b = pq.read_table(report / "swings.parquet").to_pylist()
-    assert len(a) == len(b) == 16  # 2 methods x 4 targets x 2 trials
+    assert len(a) == len(b) == 24  # 2 methods x 4 targets x 3 trials
     assert [x["achieved_angle_deg"] for x in a] == [x["achieved_angle_deg"] for x in b]
