@@ -16,9 +16,10 @@ brings omega to 0 (`stop_travel`, stepped on the trajectory's samples; stop_dece
 stop_delay measured on the training objects by `benchmarks/grip_stop.py`). Fire when that
 stop reaches the target while the object rises, or at the apex (the estimated velocity turns
 back after the rise): the open loop would re-tighten later, on an object falling back.
-The loop can only re-tighten *earlier* than the open loop does, and only inside the free
-rotation; a sensor whose readings cannot arrive inside it never fires, which leaves the trial
-exactly the open-loop one.
+It acts only on a predicted stop known to `max_stop_std_deg` (the filter's covariance carried
+over the latency, linearised through the stop model). So the loop can only re-tighten
+*earlier* than the open loop does, inside the free rotation, on an estimate it trusts; a
+sensor too slow for that never fires, which leaves the trial exactly the open-loop one.
 """
 
 from __future__ import annotations
@@ -132,10 +133,8 @@ class AngleKalman:
             return
         dt = max(t - self.t, 0.0)
         f = np.array([[1.0, dt], [0.0, 1.0]])
-        q = self.q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
-        u = self.known_accel(t)
-        x = f @ self.x + u * np.array([dt * dt / 2, dt])
-        p = f @ self.p @ f.T + q
+        x = f @ self.x + self.known_accel(t) * np.array([dt * dt / 2, dt])
+        p = f @ self.p @ f.T + self._process(dt)
         gain = p[:, 0] / (p[0, 0] + self.r)
         self.x = x + gain * (z - x[0])
         self.p = p - np.outer(gain, p[0])
@@ -154,9 +153,13 @@ class AngleKalman:
         dt = max(now_s - self.t, 0.0)
         u = self.known_accel(now_s) if dt > 0 else 0.0
         f = np.array([[1.0, dt], [0.0, 1.0]])
-        p = f @ self.p @ f.T + self.q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+        p = f @ self.p @ f.T + self._process(dt)
         x = self.x
         return float(x[0] + x[1] * dt + u * dt * dt / 2), float(x[1] + u * dt), p
+
+    def _process(self, dt: float) -> np.ndarray:
+        """What white acceleration noise adds to the covariance over `dt`."""
+        return self.q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
 
 
 @dataclass

@@ -1,7 +1,8 @@
 """Swing-up by impulse-momentum (paper III-C): build momentum (wrist up and rotating), then the
 impulse (wrist down and rotating back) while the gripper opens to the chosen width; the object
 pivots in-hand until the gripper re-tightens at a fixed time. The width is the control
-parameter; the final in-hand angle is the label."""
+parameter; the final in-hand angle is the label. With a target and the recipe's
+`[swing.feedback]`, the closed loop of `stages.feedback` may re-tighten earlier."""
 
 from __future__ import annotations
 
