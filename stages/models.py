@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from backends.base import FIELD_COLS, FIELD_ROWS
 from stages.variants import (
     ANGLE_VARIANTS,
-    FIELD_HW,
     FRICTIONS,
     PROPERTIES,
     PROPERTY_VARIANTS,
@@ -52,7 +52,7 @@ class FieldCNN(nn.Module):
     def __init__(self, in_channels: int, channels: tuple[int, int, int], out_dim: int) -> None:
         super().__init__()
         c1, c2, c3 = channels
-        h, w = FIELD_HW[0] - 4 - 2 - 1, FIELD_HW[1] - 4 - 2 - 1
+        h, w = FIELD_ROWS - 4 - 2 - 1, FIELD_COLS - 4 - 2 - 1
         self.net = nn.Sequential(
             nn.Conv2d(in_channels, c1, 5),
             nn.ReLU(),

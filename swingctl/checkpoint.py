@@ -27,9 +27,10 @@ import numpy as np
 import torch
 from pydantic import ValidationError
 
+from backends.base import FIELD_COLS, FIELD_ROWS
 from stages.models import PropertyNet, SwingNet, build_model
 from stages.train import FitResult, Stats, TrainSettings, predict_widths
-from stages.variants import FIELD_HW, VARIANTS
+from stages.variants import VARIANTS
 from swingctl.dataset import Dataset, read_json
 from swingctl.errors import UserError
 
@@ -38,7 +39,7 @@ FORMAT_VERSION = 1
 CONFIG = "config.json"
 WEIGHTS = "model.pt"
 CURVES = "curves.csv"
-TILT_SHAPE = [3, *FIELD_HW, 2]
+TILT_SHAPE = [3, FIELD_ROWS, FIELD_COLS, 2]
 
 
 def dataset_fingerprint(data: Dataset) -> str:
@@ -76,7 +77,10 @@ def make_config(
         "settings": settings.model_dump(mode="json"),
         "stats": fit.stats.to_dict(),
         "dataset": dataset_info(data),
-        "inputs": {"tilt": TILT_SHAPE, "shake": [int(data.shake.shape[1]), *FIELD_HW, 2]},
+        "inputs": {
+            "tilt": TILT_SHAPE,
+            "shake": [int(data.shake.shape[1]), FIELD_ROWS, FIELD_COLS, 2],
+        },
         "split_sizes": split_sizes,
         "training": {
             "epochs": len(fit.history),
