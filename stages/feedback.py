@@ -38,6 +38,7 @@ from stages.settings import Settings
 # an apex is a turn back after a rise of this much in the window, not a wobble of the estimate
 APEX_RISE_DEG = 20.0
 MAX_STOP_SAMPLES = 400  # a stop model that never stops predicts no further than this
+MAX_LATENCY_MS = 1000.0  # a sensor later than this is no feedback for a swing of ~0.5 s
 
 
 class FeedbackSettings(Settings):
@@ -47,7 +48,7 @@ class FeedbackSettings(Settings):
         "camera", description="camera: sees object and gripper; tactile: the gel's markers"
     )
     rate_hz: float = Field(200.0, gt=0, le=1000, description="readings per second")
-    latency_ms: float = Field(0.0, ge=0, le=1000, description="capture to controller")
+    latency_ms: float = Field(0.0, ge=0, le=MAX_LATENCY_MS, description="capture to controller")
     noise_deg: float = Field(0.5, ge=0, le=30, description="reading noise, 1 sd")
     # the wrist's planned acceleration is the filter's known input; what is left is gravity
     # (g/L sin(theta): up to 8000 deg/s^2 on the 70 mm objects) and the loose grip's friction.

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from stages.feedback import MAX_LATENCY_MS
 from swingctl import latency_study, table3
 from swingctl.deployment import TARGETS_DEG
 from swingctl.errors import UserError
@@ -80,7 +81,7 @@ def study_grid(
         return [], []
     check_sensor(r, "--latency-sweep")
     assert r.swing.feedback is not None
-    lats = latency_study.parse_list(latencies, "--latency-sweep", 0.0, latency_study.MAX_LATENCY_MS)
+    lats = latency_study.parse_list(latencies, "--latency-sweep", 0.0, MAX_LATENCY_MS)
     hz = (
         latency_study.parse_list(rates, "--rates", 1e-3, r.swing.rate_hz)
         if rates

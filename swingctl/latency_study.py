@@ -22,8 +22,6 @@ from swingctl.recipe import Recipe
 from swingctl.recording import Recorder, log_xy_plot
 from swingctl.table3 import CLOSED_LOOP, run_table3
 
-MAX_LATENCY_MS = 1000.0
-
 
 def parse_list(text: str, what: str, low: float, high: float) -> list[float]:
     """'0,10,25' -> [0, 10, 25], each within [low, high]; a UserError names a bad entry."""
@@ -39,7 +37,7 @@ def parse_list(text: str, what: str, low: float, high: float) -> list[float]:
     return values
 
 
-def with_sensor(r: Recipe, **update: float) -> Recipe:
+def with_sensor(r: Recipe, **update: float | str) -> Recipe:
     """The recipe with its feedback sensor changed (validated as a recipe table would be)."""
     fb = r.swing.feedback or FeedbackSettings()
     feedback = FeedbackSettings.model_validate(fb.model_dump() | update)
