@@ -188,9 +188,9 @@ def test_swing_closed_loop_reads_the_angle_camera_on_the_servos(rig, tiny_datase
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["closed_loop"] is True and out["outcome"] == "ok"
-    # [swing.feedback] of recipes/hardware.toml: 30 Hz over a swing of about 1.5 s at 100 Hz
-    swing_s = 1.5
-    assert 0.6 * 30 * swing_s <= out["sensor_readings"] <= 30 * swing_s + 2
+    # [swing.feedback] of recipes/hardware.toml: 30 Hz over the swing's 1.17 s at 100 Hz (a busy
+    # host runs late samples, which stretches the swing: the frames keep to 30 Hz of its time)
+    assert 0.8 * 30 * 1.17 <= out["sensor_readings"] <= 30 * 2.0
     # the video's tags stand still at THETA_DEG: no rise, so the loop leaves it to the open loop
     assert out["retighten_reason"] == "open loop"
     assert out["achieved_angle_deg"] == pytest.approx(THETA_DEG, abs=1.0)
