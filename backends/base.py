@@ -122,6 +122,13 @@ class AngleReading:
     angle_rad: float
 
 
+def hold_last(tail: np.ndarray, n: int) -> np.ndarray:
+    """The first `n` samples of `tail`, its last value held past its end (a feedback tail
+    laid over the samples a trajectory has left)."""
+    tail = np.asarray(tail, float)
+    return np.concatenate([tail[:n], np.full(max(0, n - len(tail)), tail[-1])])
+
+
 class Feedback(ABC):
     """A controller that watches a trajectory while it runs and may re-tighten the gripper.
 

@@ -36,6 +36,7 @@ from backends.base import (
     Trajectory,
     TrajectoryResult,
     TrialState,
+    hold_last,
 )
 from backends.hardware import control_table as ct
 from backends.hardware.angle import ArucoAngleSensor
@@ -431,23 +432,22 @@ class HardwareBackend(Backend):
         g = self.calibration.gripper
         goals = joint_plan.goal_ticks[self.gripper_id]
         pitch = self.config.home.pitch_rad + self.config.swing_sign * trajectory.wrist_angle
-        next_read = [0.0]
+        next_read = 0.0
 
         def closed(k: int, now: float, angles: np.ndarray) -> None:
+            nonlocal next_read
             readings = []
-            if now >= next_read[0]:
-                while next_read[0] <= now:  # on the sensor's own schedule, not the loop's
-                    next_read[0] += 1.0 / spec.rate_hz
+            if now >= next_read:
+                while next_read <= now:  # on the sensor's own schedule, not the loop's
+                    next_read += 1.0 / spec.rate_hz
                 angle = sensor.measure(frames(), float(pitch[k])).angle_rad
                 angles[k] = angle
                 if math.isfinite(angle):
                     readings.append(AngleReading(now - spec.latency_s, now, angle))
             tail = feedback.observe(k, now, readings)
-            if tail is not None and k + 1 < len(goals):
-                rest = goals[k + 1 :]
-                ticks = np.array([g.width_to_tick(float(w)) for w in tail[: len(rest)]])
-                rest[: len(ticks)] = ticks
-                rest[len(ticks) :] = ticks[-1]
+            rest = goals[k + 1 :]
+            if tail is not None and len(rest):
+                rest[:] = [g.width_to_tick(float(w)) for w in hold_last(tail, len(rest))]
 
         return closed
 

@@ -27,6 +27,7 @@ from backends.base import (
     Trajectory,
     TrajectoryResult,
     TrialState,
+    hold_last,
 )
 from backends.sim import contact, rig
 from backends.sim import objects as obj
@@ -385,34 +386,30 @@ class SimBackend(Backend):
         gripper's remaining width commands (from the next sample: one goal write later)."""
         _, d = self._sim()
         spec = feedback.sensor
+        if spec.kind not in ("camera", "tactile"):
+            raise BackendError(f"the sim has no {spec.kind!r} sensor (camera or tactile)")
         sensor = SimSensor(spec, np.random.default_rng([self._seed, FEEDBACK_STREAM]))
-        last = {"angle": self.object_angle(), "sample": -1}
+        angle = self.object_angle()  # the camera's last reading, to unwrap the next against
+        captured = -1  # the markers' last capture: their lag runs through every sample since
 
-        def camera(i: int) -> float:
-            last["angle"] = unwrap_near(self.object_angle(), last["angle"])
-            return last["angle"]
-
-        def markers(i: int) -> float:
-            # the lag runs through every sample since the last capture (MarkerModel.read)
-            rows = slice(last["sample"] + 1, i + 1)
-            last["sample"] = i
+        def capture(i: int) -> float:
+            nonlocal angle, captured
+            if spec.kind == "camera":
+                angle = unwrap_near(self.object_angle(), angle)
+                return angle
+            rows = slice(captured + 1, i + 1)
+            captured = i
             snaps = np.c_[run.states[rows, :1], run.sensors[rows]]
             loads = gel_loads(snaps, self.contact_mu, self._edge_m)
             seen = self.markers.read(loads, snaps[:, 0], sensor.rng, np.array([len(snaps) - 1]))
             return self.markers.rotation(seen[0])
 
-        capture = camera if spec.kind == "camera" else markers
-        if spec.kind not in ("camera", "tactile"):
-            raise BackendError(f"the sim has no {spec.kind!r} sensor (camera or tactile)")
-
         def after(i: int) -> None:
             now = d.time - t0
             tail = feedback.observe(i, now, sensor.step(now, lambda: capture(i)))
-            if tail is not None and i + 1 < len(run.ctrl):
-                rest = run.ctrl[i + 1 :, 2:4]
-                k = min(len(rest), len(tail))
-                rest[:k] = np.asarray(tail[:k])[:, None] / 2
-                rest[k:] = tail[-1] / 2
+            rest = run.ctrl[i + 1 :, 2:4]
+            if tail is not None and len(rest):
+                rest[:] = hold_last(tail, len(rest))[:, None] / 2
 
         return after
 
