@@ -128,12 +128,9 @@ def run(
     widths = candidate_widths(deploy_settings, settings.swing.width_range_mm, rng)
     chosen: list[tuple[np.ndarray, np.ndarray | None, Decision]] = []
     aim = target_deg
-    fb = settings.swing.feedback
-    if closed_loop:
-        if fb is None:
-            raise ValueError("no feedback sensor configured (the recipe's [swing.feedback])")
-        if settings.swing.feedback_acts(fb):
-            aim += fb.overshoot_deg
+    fb = settings.swing.feedback  # None: stages.swing.controller refuses the closed loop
+    if closed_loop and fb is not None and settings.swing.feedback_acts(fb):
+        aim += fb.overshoot_deg
 
     def decide(explored: Exploration) -> float:
         mean, spread = predictor(explored.tilt, explored.shake, widths)

@@ -141,11 +141,6 @@ class AngleKalman:
         self.p = p - np.outer(gain, p[0])
         self.t = t
 
-    def at(self, now_s: float) -> tuple[float, float]:
-        """The estimate carried forward to `now_s` (with the known acceleration)."""
-        angle, velocity, _ = self.predict(now_s)
-        return angle, velocity
-
     def predict(self, now_s: float) -> tuple[float, float, np.ndarray]:
         """(angle, velocity, their covariance) carried forward to `now_s`: over a latency the
         unknown acceleration widens what the last reading left."""

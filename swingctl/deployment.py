@@ -31,6 +31,14 @@ PAPER_TABLE3_MEAN_DEG = 17.2
 DEPLOY_SEED_OFFSET = 1_000_003  # deploy trials never reuse a collected trial's seed
 
 
+def check_sensor(r: Recipe, why: str) -> None:
+    """`why` (an option) needs the recipe's feedback sensor: refused where it has none."""
+    if r.swing.feedback is None:
+        raise UserError(
+            f"{why} needs a feedback sensor: recipe {r.name!r} has no [swing.feedback] table"
+        )
+
+
 def check_target_angle(target_deg: float) -> None:
     if not 0.0 <= target_deg <= 200.0:
         raise UserError(f"target {target_deg:g} deg is outside 0-200 deg (the paper's range)")
@@ -98,10 +106,8 @@ def swing_up(
         raise UserError(
             f"the model expects {frames} shake frames, the recipe makes {r.shake.frames}"
         )
-    if closed_loop and r.swing.feedback is None:
-        raise UserError(
-            f"recipe {r.name!r} has no feedback sensor for --closed-loop (add [swing.feedback])"
-        )
+    if closed_loop:
+        check_sensor(r, "--closed-loop")
     return deploy.run(
         backend, r, settings or r.deploy, obj, seed, target_deg, predictor, closed_loop
     )

@@ -9,19 +9,12 @@ from typing import Any
 
 from stages.feedback import MAX_LATENCY_MS
 from swingctl import latency_study, table3
-from swingctl.deployment import TARGETS_DEG
+from swingctl.deployment import TARGETS_DEG, check_sensor
 from swingctl.errors import UserError
 from swingctl.journal import Journal
 from swingctl.recipe import Recipe
 from swingctl.recording import Recorder
 from swingctl.run_meta import now, write_meta
-
-
-def check_sensor(r: Recipe, why: str) -> None:
-    if r.swing.feedback is None:
-        raise UserError(
-            f"{why} needs a feedback sensor: recipe {r.name!r} has no [swing.feedback] table"
-        )
 
 
 def swings(r: Recipe, runs: Path, trials: int, closed_loop: bool, sweep: int) -> int:
@@ -47,9 +40,7 @@ def evaluate(
     every swing goes to the journal first, so that `--resume` skips what is done."""
     started = now()
     if closed_loop:
-        check_sensor(r, "--closed-loop")
-    if latencies_ms:
-        check_sensor(r, "--latency-sweep")
+        check_sensor(r, "--closed-loop")  # before the robot moves for the open-loop rows
     rows = table3.run_table3(
         r, runs, trials_per_target=trials, recorder=rec, on_swing=on_swing,
         closed_loop=closed_loop, journal=journal,

@@ -9,6 +9,7 @@ from typing import Any
 from swingctl import console
 from swingctl.deployment import (
     Predictor,
+    check_sensor,
     check_target_angle,
     load_predictor,
     log_swing,
@@ -18,7 +19,6 @@ from swingctl.deployment import (
     swing_up,
     unreachable_message,
 )
-from swingctl.errors import UserError
 from swingctl.recipe import Recipe
 
 
@@ -34,9 +34,8 @@ def prepare(
     check_target_angle(target)
     predictor = load_predictor(run, variant, device=device)
     r = recipe_of(predictor, recipe)
-    if closed_loop and r.swing.feedback is None:
-        raise UserError(f"--closed-loop needs a feedback sensor: recipe {r.name!r} has no "
-                        "[swing.feedback] table")  # fmt: skip
+    if closed_loop:
+        check_sensor(r, "--closed-loop")
     return predictor, r
 
 

@@ -34,7 +34,7 @@ def filter_errors(latency_s: float, seeds: int = 30) -> tuple[np.ndarray, np.nda
         for i, t in enumerate(np.arange(1, 41) / 200.0):
             f.update(AngleReading(t, t + latency_s, float(angle(t) + rng.normal(0, NOISE))))
             now = t + latency_s
-            a, w = f.at(now)
+            a, w, _ = f.predict(now)
             if i >= 10:
                 errors.append(a - angle(now))
                 velocity_errors.append(w - (20.0 - 100.0 * now))
