@@ -20,7 +20,7 @@ from swingctl.run_meta import now, write_meta
 def swings(r: Recipe, runs: Path, trials: int, closed_loop: bool, sweep: int) -> int:
     """How many swings the evaluation will run (for the progress bar)."""
     per_method = len(r.splits.unseen_test_objects) * len(TARGETS_DEG) * trials
-    return per_method * (len(table3.methods(runs, closed_loop)) + (1 + sweep if sweep else 0))
+    return per_method * (len(table3.methods(runs, closed_loop)) + sweep)
 
 
 def evaluate(
@@ -48,8 +48,9 @@ def evaluate(
     summary = table3.summarise(rows, table3.table1_unseen(report))
     table3.write_report(report, rows, summary)
     if latencies_ms:
+        open_loop = [row for row in rows if row["method"] == "combined/closest"]
         study_rows = latency_study.run_study(
-            r, runs, latencies_ms, rates_hz, trials_per_target=trials, on_swing=on_swing,
+            r, runs, latencies_ms, rates_hz, open_loop, trials_per_target=trials, on_swing=on_swing,
             journal=journal,
         )  # fmt: skip
         study = latency_study.summarise(study_rows)

@@ -50,26 +50,24 @@ def run_study(
     runs: Path,
     latencies_ms: list[float],
     rates_hz: list[float],
+    open_loop: list[dict[str, Any]],
     *,
     trials_per_target: int = 5,
     recorder: Recorder | None = None,
     on_swing: Callable[[], None] = lambda: None,
     journal: Journal | None = None,
 ) -> list[dict[str, Any]]:
-    """The open loop once, then the closed loop at every (rate, latency): one row per swing."""
-    model = runs / "combined-unseen"
-    common: dict[str, Any] = {
-        "trials_per_target": trials_per_target, "on_swing": on_swing, "journal": journal
-    }  # fmt: skip
-    rows = run_table3(r, runs, found=[("combined", "closest", model)], tag="latency", **common)
-    for row in rows:
-        row |= {"latency_ms": None, "rate_hz": None}
+    """The closed loop at every (rate, latency), beside `open_loop` (Table III's
+    combined/closest rows: the same objects, targets and seeds): one row per swing."""
+    found = [("combined", CLOSED_LOOP, runs / "combined-unseen")]
+    rows = [row | {"latency_ms": None, "rate_hz": None} for row in open_loop]
     for rate in rates_hz:
         for latency in latencies_ms:
-            ri = with_sensor(r, latency_ms=latency, rate_hz=rate)
-            found = [("combined", CLOSED_LOOP, model)]
-            tag = f"latency/{rate:g}Hz/{latency:g}ms"
-            swings = run_table3(ri, runs, found=found, recorder=recorder, tag=tag, **common)
+            swings = run_table3(
+                with_sensor(r, latency_ms=latency, rate_hz=rate), runs, found=found,
+                trials_per_target=trials_per_target, recorder=recorder, on_swing=on_swing,
+                journal=journal, tag=f"latency/{rate:g}Hz/{latency:g}ms",
+            )  # fmt: skip
             rows += [s | {"latency_ms": latency, "rate_hz": rate} for s in swings]
     return rows
 
