@@ -224,7 +224,7 @@ def log_swing(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
 def log_feedback(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
     """deploy/feedback/...: on the `swing_time` timeline (from the swing's start), the loop's
     estimated angle and velocity beside the true ones (where the backend knows them), the
-    predicted stop, each sensor reading, and the re-tightening instant."""
+    predicted stop and its uncertainty, each sensor reading, and the re-tightening instant."""
     log = up.record.feedback if up.record is not None else None
     if not rec.enabled or log is None or not log.time_s:
         return
@@ -241,6 +241,7 @@ def log_feedback(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
     send("deploy/feedback/angle/estimated", t, np.rad2deg(log.angle_rad))
     send("deploy/feedback/velocity/estimated", t, np.rad2deg(log.velocity_rad_s))
     send("deploy/feedback/predicted_stop", t, np.rad2deg(log.stop_rad))
+    send("deploy/feedback/predicted_stop_sd", t, np.rad2deg(log.stop_std_rad))  # the gate's
     if log.readings:
         rt = np.array([r.true_at_s for r in log.readings])
         send("deploy/feedback/angle/reading", rt, np.rad2deg([r.angle_rad for r in log.readings]))
