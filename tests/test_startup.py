@@ -6,7 +6,18 @@ from __future__ import annotations
 import subprocess
 import sys
 
-HEAVY = ("numpy", "torch", "mujoco", "rerun", "optuna", "cv2", "pyarrow", "pandas", "matplotlib")
+HEAVY = (
+    "numpy",
+    "numba",
+    "torch",
+    "mujoco",
+    "rerun",
+    "optuna",
+    "cv2",
+    "pyarrow",
+    "pandas",
+    "matplotlib",
+)
 PROBE = """
 import sys
 from swingctl.cli import main

@@ -33,6 +33,7 @@ just inside them: the patch is at (or near) full slip, and the net wrench stays 
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 # The share of the capacity a load may reach before the limits scale up to hold it (see above):
@@ -64,10 +65,10 @@ def pressure_share(covered: np.ndarray, edge_distances: np.ndarray, edge_m: floa
     edge_m: `edge_length` (0: uniform pressure)."""
     p = covered.copy()
     if edge_m > 0:
-        d = np.maximum(edge_distances, 0.0) / edge_m
-        for lo, hi in ((d[..., 0], d[..., 1]), (d[..., 2], d[..., 3])):
-            # 1 - cosh(x / L) / cosh(a / L), with x = (lo - hi) / 2 and a = (lo + hi) / 2
-            p *= 1 - (np.exp(-lo) + np.exp(-hi)) / (1 + np.exp(-(lo + hi)))
+        e = np.exp(-np.maximum(edge_distances, 0.0) / edge_m)  # exp(-d / L), one call for all
+        for lo, hi in ((e[..., 0], e[..., 1]), (e[..., 2], e[..., 3])):
+            # 1 - cosh(x / L) / cosh(a / L), with x = (d_lo - d_hi) / 2 and a = (d_lo + d_hi) / 2
+            p *= 1 - (lo + hi) / (1 + lo * hi)
     return p / np.maximum(p.sum(-1, keepdims=True), 1e-300)
 
 
@@ -118,49 +119,90 @@ def _drag(w: np.ndarray, rx: np.ndarray, rz: np.ndarray, x: np.ndarray):
     return w * (x[:, :1] - x[:, 2:] * rz), w * (x[:, 1:2] + x[:, 2:] * rx)
 
 
-def _limited(w, c, rx, rz, x):
-    """Traction with each cell capped at c, and the potential whose gradient it is."""
-    tx, tz = _drag(w, rx, rz, x)
-    mag = np.sqrt(tx * tx + tz * tz)
-    slip = mag > c
-    scale = np.where(slip, c / np.maximum(mag, 1e-300), 1.0)
-    inv_w = 1.0 / np.maximum(w, 1e-300)
-    # per cell: |t|^2 / 2w stuck, c|t|/w - c^2/2w slipping (continuous, convex)
-    energy = np.where(slip, c * mag - 0.5 * c * c, 0.5 * mag * mag) * inv_w
-    return tx * scale, tz * scale, mag, slip, scale, energy.sum(-1)
+@numba.njit(cache=True)
+def _limited(w, c, rx, rz, x, tx, tz, mag, slip):
+    """Each cell's traction capped at c (into tx, tz, mag, slip); returns the potential whose
+    gradient it is (per cell |t|^2 / 2w stuck, c|t|/w - c^2/2w slipping: continuous, convex)
+    and the wrench (shear x, z, torsion) the tractions add up to."""
+    energy, fx, fz, torque = 0.0, 0.0, 0.0, 0.0
+    for i in range(len(w)):
+        sx = w[i] * (x[0] - x[2] * rz[i])
+        sz = w[i] * (x[1] + x[2] * rx[i])
+        m = np.sqrt(sx * sx + sz * sz)
+        inv_w = 1.0 / max(w[i], 1e-300)
+        slip[i] = m > c[i]
+        if slip[i]:
+            scale = c[i] / max(m, 1e-300)
+            sx, sz = sx * scale, sz * scale
+            energy += (c[i] * m - 0.5 * c[i] * c[i]) * inv_w
+        else:
+            energy += 0.5 * m * m * inv_w
+        tx[i], tz[i], mag[i] = sx, sz, m
+        fx, fz, torque = fx + sx, fz + sz, torque + rx[i] * sz - rz[i] * sx
+    return energy, fx, fz, torque
 
 
-def _solve(w, c, rx, rz, load, x):
-    """Damped Newton on the convex potential sum(phi) - load . x, per frame."""
-    lever = np.sqrt(rx * rx + rz * rz)
-    norm = np.stack([c.sum(-1), c.sum(-1), (c * lever).sum(-1)], -1)  # the capacities
-    state = _limited(w, c, rx, rz, x)
-    for _ in range(ITERATIONS):
-        tx, tz, mag, slip, scale, energy = state
-        residual = np.stack([tx.sum(-1), tz.sum(-1), (rx * tz - rz * tx).sum(-1)], -1) - load
-        if (np.abs(residual) <= TOLERANCE * norm).all():
-            break
-        # Hessian: w B^T D B, D = I stuck, scale (I - n n^T) slipping, B = [[1,0,-rz],[0,1,rx]]
-        inv = np.where(slip, 1.0 / np.maximum(mag * scale, 1e-300), 0.0)
-        nx, nz = tx * inv, tz * inv
-        k = w * scale
-        dxx, dzz, dxz = k * (1 - nx * nx), k * (1 - nz * nz), -k * nx * nz
-        h = np.empty((len(w), 3, 3))
-        h[:, 0, 0], h[:, 1, 1], h[:, 0, 1] = dxx.sum(-1), dzz.sum(-1), dxz.sum(-1)
-        h[:, 0, 2] = (dxz * rx - dxx * rz).sum(-1)
-        h[:, 1, 2] = (dzz * rx - dxz * rz).sum(-1)
-        h[:, 2, 2] = (dxx * rz * rz + dzz * rx * rx - 2 * dxz * rx * rz).sum(-1)
-        h[:, 1, 0], h[:, 2, 0], h[:, 2, 1] = h[:, 0, 1], h[:, 0, 2], h[:, 1, 2]
-        h += 1e-12 * np.trace(h, axis1=1, axis2=2)[:, None, None] * np.eye(3)
-        step = -np.linalg.solve(h, residual[..., None])[..., 0]
-        objective = energy - (load * x).sum(-1)
-        alpha = np.ones(len(w))
-        for _ in range(12):  # backtrack until the potential decreases (the full step, mostly)
-            trial = x + alpha[:, None] * step
-            state = _limited(w, c, rx, rz, trial)
-            worse = state[-1] - (load * trial).sum(-1) > objective + 1e-15 * np.abs(objective)
-            if not worse.any():
+@numba.njit(cache=True)
+def _solve3(h, b):
+    """h^-1 b for a symmetric positive definite 3 x 3 h (Gaussian elimination with pivoting)."""
+    a = np.empty((3, 4))
+    a[:, :3], a[:, 3] = h, b
+    for col in range(3):
+        pivot = col + np.argmax(np.abs(a[col:, col]))
+        if pivot != col:
+            row = a[col].copy()
+            a[col], a[pivot] = a[pivot], row
+        for r in range(col + 1, 3):
+            a[r] -= a[r, col] / a[col, col] * a[col]
+    out = np.empty(3)
+    for r in range(2, -1, -1):
+        out[r] = (a[r, 3] - (a[r, r + 1 : 3] * out[r + 1 :]).sum()) / a[r, r]
+    return out
+
+
+@numba.njit(cache=True)
+def _solve(w, c, rx, rz, load, x0):
+    """Damped Newton on the convex potential sum(phi) - load . x, frame by frame: each stops
+    when its residual wrench is within TOLERANCE of the capacities (1-5 steps)."""
+    frames, cells = w.shape
+    out_x, out_z = np.empty_like(w), np.empty_like(w)
+    mag, slip = np.empty(cells), np.empty(cells, dtype=np.bool_)
+    h, residual = np.empty((3, 3)), np.empty(3)
+    for f in range(frames):
+        wf, cf, rxf, rzf, lf, x = w[f], c[f], rx[f], rz[f], load[f], x0[f].copy()
+        tx, tz = out_x[f], out_z[f]
+        norm = np.array([cf.sum(), cf.sum(), (cf * np.sqrt(rxf * rxf + rzf * rzf)).sum()])
+        energy, fx, fz, torque = _limited(wf, cf, rxf, rzf, x, tx, tz, mag, slip)
+        for _ in range(ITERATIONS):
+            residual[0], residual[1], residual[2] = fx - lf[0], fz - lf[1], torque - lf[2]
+            if (np.abs(residual) <= TOLERANCE * norm).all():
                 break
-            alpha = np.where(worse, alpha * 0.5, alpha)
-        x = trial
-    return state[0], state[1]
+            # Hessian w B^T D B, D = I stuck, scale (I - n n^T) slipping, B = [[1,0,-rz],[0,1,rx]]
+            h[:] = 0.0
+            for i in range(cells):
+                k, nx, nz = wf[i], 0.0, 0.0
+                if slip[i]:
+                    k *= cf[i] / max(mag[i], 1e-300)
+                    nx, nz = tx[i] / max(cf[i], 1e-300), tz[i] / max(cf[i], 1e-300)
+                dxx, dzz, dxz = k * (1 - nx * nx), k * (1 - nz * nz), -k * nx * nz
+                h[0, 0] += dxx
+                h[1, 1] += dzz
+                h[0, 1] += dxz
+                h[0, 2] += dxz * rxf[i] - dxx * rzf[i]
+                h[1, 2] += dzz * rxf[i] - dxz * rzf[i]
+                h[2, 2] += dxx * rzf[i] ** 2 + dzz * rxf[i] ** 2 - 2 * dxz * rxf[i] * rzf[i]
+            h[1, 0], h[2, 0], h[2, 1] = h[0, 1], h[0, 2], h[1, 2]
+            trace = h[0, 0] + h[1, 1] + h[2, 2]
+            for d in range(3):
+                h[d, d] += 1e-12 * trace
+            step = -_solve3(h, residual)
+            objective = energy - (lf * x).sum()
+            alpha = 1.0
+            for _ in range(12):  # backtrack until the potential decreases (the full step, mostly)
+                trial = x + alpha * step
+                energy, fx, fz, torque = _limited(wf, cf, rxf, rzf, trial, tx, tz, mag, slip)
+                if energy - (lf * trial).sum() <= objective + 1e-15 * abs(objective):
+                    break
+                alpha *= 0.5
+            x = trial
+    return out_x, out_z
