@@ -58,18 +58,26 @@ def edge_length(
     return float(gel_alone / np.sqrt(1 + layer_share))
 
 
+@numba.njit(cache=True)
 def pressure_share(covered: np.ndarray, edge_distances: np.ndarray, edge_m: float) -> np.ndarray:
     """(F, N) share of the normal load on each cell (rows sum to 1 where anything is covered).
 
     edge_distances: (F, N, 4) m, each cell's distance to the patch's edges (two per axis);
     edge_m: `edge_length` (0: uniform pressure)."""
     p = covered.copy()
-    if edge_m > 0:
-        e = np.exp(-np.maximum(edge_distances, 0.0) / edge_m)  # exp(-d / L), one call for all
-        for lo, hi in ((e[..., 0], e[..., 1]), (e[..., 2], e[..., 3])):
-            # 1 - cosh(x / L) / cosh(a / L), with x = (d_lo - d_hi) / 2 and a = (d_lo + d_hi) / 2
-            p *= 1 - (lo + hi) / (1 + lo * hi)
-    return p / np.maximum(p.sum(-1, keepdims=True), 1e-300)
+    frames, cells = covered.shape
+    for f in range(frames):
+        total = 0.0
+        for i in range(cells):
+            if edge_m > 0 and p[f, i] > 0:
+                for lo, hi in ((0, 1), (2, 3)):
+                    # 1 - cosh(x / L) / cosh(a / L), x = (d_lo - d_hi) / 2, a = (d_lo + d_hi) / 2
+                    e_lo = np.exp(-max(edge_distances[f, i, lo], 0.0) / edge_m)
+                    e_hi = np.exp(-max(edge_distances[f, i, hi], 0.0) / edge_m)
+                    p[f, i] *= 1 - (e_lo + e_hi) / (1 + e_lo * e_hi)
+            total += p[f, i]
+        p[f] /= max(total, 1e-300)
+    return p
 
 
 def capacity_ratio(
