@@ -11,7 +11,7 @@ process, so that the machine's drift hits both alike; `uptime`'s load is printed
 
 today: the training loop as it was before issue 17 (torch's default threads, deterministic
 mode filling every new tensor, a host sync per batch), kept here verbatim as the baseline.
-fast:  `stages.train.fit` (threads on the idle cores, no NaN fill, no per-batch sync).
+fast:  `stages.train.fit` (a thread per core, no NaN fill, no per-batch sync).
 """
 
 from __future__ import annotations
@@ -144,7 +144,7 @@ def main() -> None:
     ap.add_argument("dataset", nargs="?", type=Path)
     ap.add_argument("--epochs", type=int, default=60, help="fixed epochs (no early stop)")
     ap.add_argument("--paths", default="today,fast", help="comma-separated: today, fast")
-    ap.add_argument("--threads", type=int, default=None, help="fast path (default: idle cores)")
+    ap.add_argument("--threads", type=int, default=None, help="fast path (default: one per core)")
     ap.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
     ap.add_argument("--variant", default="combined")
     args = ap.parse_args()

@@ -67,7 +67,7 @@ _default_threads: int | None = None
 
 
 def set_default_threads(n: int | None) -> None:
-    """The threads `fit` uses when it is given none (None: `auto_threads()` at each fit)."""
+    """The threads `fit` uses when it is given none (None: `auto_threads()`)."""
     global _default_threads
     _default_threads = n
 
@@ -78,23 +78,15 @@ def cpu_cores() -> int:
     return max(1, n or 1)
 
 
-def idle_cores() -> int:
-    """Cores this process may use that other processes do not load now (at least 1).
-
-    Measured on the 2-core machine under load 8 (benchmarks/bench_train.py): one combined
-    training step took 275 ms on one thread and 750-2600 ms on two, whose OpenMP threads spin
-    waiting for each other when other processes hold the cores."""
-    cores = cpu_cores()
-    try:
-        busy = os.getloadavg()[0]
-    except OSError:
-        return cores
-    return max(1, min(cores, int(cores - busy + 0.5)))
-
-
 def auto_threads(jobs: int = 1) -> int:
-    """Intra-op threads for one of `jobs` trainings side by side on the idle cores."""
-    return max(1, idle_cores() // max(1, jobs))
+    """Intra-op threads for one of `jobs` trainings side by side on this process's cores.
+
+    Fixed by the cores and the jobs, never by the machine's load: torch's weight gradients
+    differ in their last bits between 1 and 2 threads, so a thread count read from the load
+    average made a retrained run differ from the first whenever the load had moved (it was
+    chosen that way because two spinning OpenMP threads ran 3-10x slower than one on a 2-core
+    machine that other processes loaded; `--train-jobs` is the way to use such cores)."""
+    return max(1, cpu_cores() // max(1, jobs))
 
 
 @dataclass
@@ -307,7 +299,7 @@ def fit(
     `on_epoch(epoch, train_loss, val_loss)` runs after every epoch (epochs count from 1); it
     may raise (an Optuna pruner does) to abandon the run. `device`: "cpu" or "cuda" (default:
     `default_device()`); the weights are initialised on the CPU either way, so a seed starts
-    from the same model everywhere. `num_threads`: torch's CPU threads (default: the idle
+    from the same model everywhere. `num_threads`: torch's CPU threads (default: the
     cores, `auto_threads()`).
 
     The data path is built once: every input normalised into one tensor on the device, each
