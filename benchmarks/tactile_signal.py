@@ -4,11 +4,11 @@
 
 Per moment of the fields (mean shear right/down, torsion about the grid centre) at 0° and
 referenced to 0° at 20° and 45°: the ratio of its between-object to within-object variance.
-Then a linear fit of the referenced moments (the tilt encoder's input) on every other object's
+Then a linear fit of the referenced moments (the gravity's load alone) on every other object's
 trials, scored on the left-out object: mass and centre of mass error as a share of their range
 (the 0-1 scale of Table II). Then the handle material from the fields by a linear classifier
 (20 principal components, each object left out in turn), from the referenced 20/45° fields
-(what the tilt encoder reads) and from the absolute 0/20/45° ones. No learning, so it measures
+and from the absolute 0/20/45° ones (what the tilt encoder reads). No learning, so it measures
 the signal, not a model. The recipe's unseen test objects are left out unless --all-objects:
 physics is decided on the training objects alone.
 """

@@ -163,7 +163,7 @@ def field_moments(fields: np.ndarray) -> np.ndarray:
 
 def tilt_moments(tilt: np.ndarray) -> np.ndarray:
     """(N, 3, H, W, 2) -> (N, 6): the moments of the 20 and 45 degree fields minus the upright
-    one, what the tilt encoder reads, reduced to what a linear read needs."""
+    one (the load the tilt adds), reduced to what a linear read needs."""
     tilt = np.asarray(tilt, np.float64)
     return np.concatenate([field_moments(tilt[:, k] - tilt[:, 0]) for k in (1, 2)], axis=1)
 

@@ -1,7 +1,7 @@
 """The networks of the paper's Section III-C, and the variants of its Tables I and II.
 
 Inputs arrive already normalised and laid out channels-first (see `stages.train.Stats`):
-  tilt   (B, 4, 12, 14)     the 20 and 45 degree fields minus the 0 degree field, (dx, dy) each
+  tilt   (B, 6, 12, 14)     the 0, 20 and 45 degree fields, (dx, dy) each
   shake  (B, T, 2, 12, 14)  every shaking frame
   pp     (B, 6)             friction one-hot (3) and mass, com, moi standardised (PP variant only)
   width  (B, 1)             the gripper width at the impulse, standardised
@@ -69,11 +69,11 @@ class FieldCNN(nn.Module):
 
 
 class TiltEncoder(nn.Module):
-    """Two tilted fields referenced to the upright one: 4 channels -> 40."""
+    """The three angles' fields (0, 20, 45 degrees): 6 channels -> 40."""
 
     def __init__(self, dims: Dims) -> None:
         super().__init__()
-        self.cnn = FieldCNN(4, dims.conv_channels, dims.tilt_dim)
+        self.cnn = FieldCNN(6, dims.conv_channels, dims.tilt_dim)
         self.out_dim = dims.tilt_dim
 
     def forward(self, tilt: torch.Tensor) -> torch.Tensor:

@@ -138,10 +138,12 @@ def _std(x: np.ndarray, axis: Any) -> np.ndarray:
 
 
 def tilt_channels(tilt: np.ndarray) -> np.ndarray:
-    """(N, 3, H, W, 2) -> (N, 4, H, W): 20 and 45 degree fields referenced to 0 degrees."""
-    diff = tilt[:, 1:] - tilt[:, :1]
-    n, a, h, w, c = diff.shape
-    return np.ascontiguousarray(diff.transpose(0, 1, 4, 2, 3)).reshape(n, a * c, h, w)
+    """(N, 3, H, W, 2) -> (N, 6, H, W): the fields at 0, 20 and 45 degrees, concatenated (the
+    paper: "the model concatenates the marker information of three angles"). The upright
+    field is kept whole, not subtracted out: it is where the grasp's pressure over the handle's
+    surface layer shows (docs/learning.md: "The tilt's input")."""
+    n, a, h, w, c = tilt.shape
+    return np.array(tilt.transpose(0, 1, 4, 2, 3), order="C").reshape(n, a * c, h, w)  # a copy
 
 
 def shake_channels(shake: np.ndarray) -> np.ndarray:

@@ -35,7 +35,8 @@ from swingctl.dataset import Dataset, read_json
 from swingctl.errors import UserError
 
 FORMAT = "swingctl-run"
-FORMAT_VERSION = 1
+# 2: the tilt encoder reads the three angles' fields (6 channels; 1 read 20/45 minus 0, 4)
+FORMAT_VERSION = 2
 CONFIG = "config.json"
 WEIGHTS = "model.pt"
 CURVES = "curves.csv"

@@ -16,7 +16,7 @@ DIMS = Dims(conv_channels=(4, 8, 8), tilt_dim=40, frame_dim=40, fusion_dim=16)
 def batch(b: int = 5, t: int = 7) -> dict[str, torch.Tensor]:
     g = torch.Generator().manual_seed(0)
     return {
-        "tilt": torch.randn(b, 4, 12, 14, generator=g),
+        "tilt": torch.randn(b, 6, 12, 14, generator=g),
         "shake": torch.randn(b, t, 2, 12, 14, generator=g),
         "pp": torch.randn(b, 6, generator=g),
         "width": torch.randn(b, 1, generator=g),
@@ -85,14 +85,15 @@ def test_unknown_variant_is_refused() -> None:
         build_model("lidar", DIMS)
 
 
-def test_tilt_channels_are_20_and_45_minus_0() -> None:
+def test_tilt_channels_are_the_three_angles_fields() -> None:
     tilt = np.zeros((1, 3, 12, 14, 2), np.float32)
-    tilt[0, 0] = 1.0  # the upright field is subtracted out
+    tilt[0, 0, ..., 0], tilt[0, 0, ..., 1] = 1.0, 2.0  # the upright field stays whole
     tilt[0, 1, ..., 0], tilt[0, 1, ..., 1] = 3.0, 4.0
-    tilt[0, 2, ..., 0], tilt[0, 2, ..., 1] = 5.0, 6.0
+    tilt[0, 2, 5, 7, 0], tilt[0, 2, ..., 1] = 5.0, 6.0
     ch = tilt_channels(tilt)
-    assert ch.shape == (1, 4, 12, 14)
-    assert [float(ch[0, c, 0, 0]) for c in range(4)] == [2.0, 3.0, 4.0, 5.0]
+    assert ch.shape == (1, 6, 12, 14)
+    assert [float(ch[0, c, 0, 0]) for c in range(6)] == [1.0, 2.0, 3.0, 4.0, 0.0, 6.0]
+    assert ch[0, 4, 5, 7] == 5.0  # (angle, axis) channels, rows and columns in place
     shake = np.arange(2 * 3 * 12 * 14 * 2, dtype=np.float32).reshape(2, 3, 12, 14, 2)
     sc = shake_channels(shake)
     assert sc.shape == (2, 3, 2, 12, 14) and sc[1, 2, 1, 5, 7] == shake[1, 2, 5, 7, 1]
