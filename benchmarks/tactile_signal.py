@@ -4,9 +4,10 @@
 
 Per moment of the fields (mean shear right/down, torsion about the grid centre) at 0° and
 referenced to 0° at 20° and 45°: the ratio of its between-object to within-object variance.
-Then a linear fit of the referenced moments (the gravity's load alone) on every other object's
-trials, scored on the left-out object: mass and centre of mass error as a share of their range
-(the 0-1 scale of Table II). Then the handle material from the fields by a linear classifier
+Then a linear fit of the referenced moments (the gravity's load alone), and of the 0/20/45°
+moments (what the tilt encoder reads), on every other object's trials, scored on the left-out
+object: mass and centre of mass error as a share of their range (the 0-1 scale of Table II).
+Then the handle material from the fields by a linear classifier
 (20 principal components, each object left out in turn), from the referenced 20/45° fields
 and from the absolute 0/20/45° ones (what the tilt encoder reads). No learning, so it measures
 the signal, not a model. The recipe's unseen test objects are left out unless --all-objects:
@@ -50,9 +51,11 @@ def main() -> None:
     names = [f"{a:>3s} {b}" for a in ("0", "20", "45") for b in ("right", "down", "torsion")]
     for name, x in zip(names, np.concatenate([upright, referenced], axis=1).T, strict=True):
         print(f"  {name:12s} {variance_ratio(x, objects):7.2f}")
-    print("linear fit on the referenced moments, each object left out (0-1 error)")
+    print("linear fit of the moments, each object left out (0-1 error): referenced, 0/20/45")
+    every = np.concatenate([upright, referenced], axis=1)
     for prop in ("mass_kg", "com_m"):
-        print(f"  {prop:12s} {leave_one_object_out(referenced, data[prop], objects):.3f}")
+        errors = [leave_one_object_out(x, data[prop], objects) for x in (referenced, every)]
+        print(f"  {prop:12s} {errors[0]:.3f}  {errors[1]:.3f}")
     print("material by a linear classifier, each object left out (accuracy)")
     material = data["friction"]
     for name, x in (("20/45 - 0", tilt[:, 1:] - tilt[:, :1]), ("0/20/45", tilt)):
