@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -28,6 +29,13 @@ def smoke_recipe():
     from swingctl.recipe import load
 
     return load(RECIPES / "smoke.toml")
+
+
+def as_in_a_terminal() -> None:
+    """A `preexec_fn` for a child that a test interrupts: SIGINT as a foreground command gets
+    it. A shell starts background jobs (`pytest &`) with SIGINT ignored, which their children
+    inherit, and Python then installs no KeyboardInterrupt handler: Ctrl-C would do nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def clean_env(home: Path) -> dict[str, str]:

@@ -97,7 +97,7 @@ def test_eval_swing_interrupted_then_resumed_gives_the_uninterrupted_table(
     import subprocess
     import time
 
-    from tests.conftest import SWINGCTL, clean_env
+    from tests.conftest import SWINGCTL, as_in_a_terminal, clean_env
 
     def args(out: Path) -> list[str]:
         return ["eval-swing", str(tiny_recipe_file), "--run", str(runs), "--trials", "3"] + [
@@ -109,7 +109,8 @@ def test_eval_swing_interrupted_then_resumed_gives_the_uninterrupted_table(
     report = tmp_path / "cut"
     journal = report / "swings.partial.jsonl"
     proc = subprocess.Popen([*SWINGCTL, *args(report)], env=clean_env(home), text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=as_in_a_terminal)  # fmt: skip
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (
         not journal.exists() or len(journal.read_text().splitlines()) < 3

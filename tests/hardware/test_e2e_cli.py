@@ -27,6 +27,7 @@ import pytest
 from backends.hardware.angle import draw_tags
 from backends.hardware.calibration import Calibration
 from backends.hardware.emulator import ServoBusEmulator
+from tests.conftest import as_in_a_terminal
 from tests.hardware.support import LATENCY_MS, ROOT
 
 OBJECT = "foam-7.3g@115mm"
@@ -249,6 +250,7 @@ def test_collect_interrupted_then_resumed(rig, tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=as_in_a_terminal,
     )
     first = out / "shards" / "shard-00000.parquet"
     deadline = time.monotonic() + 90

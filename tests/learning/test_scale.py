@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from stages.train import TrainSettings, fit, resolve_device
+from stages.train import TrainSettings, fit, resolve_device, set_default_threads
 from swingctl.learning import load_dataset, to_arrays, train_all
 from swingctl.splits import make_split
 from tests.learning.conftest import TINY_TRAIN
@@ -59,7 +59,12 @@ def test_fit_returns_a_cpu_model_and_restores_the_thread_count(small_dataset: Pa
 
 def test_runs_side_by_side_match_runs_in_turn(small_dataset: Path, tmp_path: Path) -> None:
     kw = {"variants": ("none", "tilt"), "splits": ("seen",), "reuse": False}
-    seq = train_all(small_dataset, tmp_path / "seq", **kw)
+    # at the side-by-side runs' one thread each: a run's last bits depend on its thread count
+    set_default_threads(1)
+    try:
+        seq = train_all(small_dataset, tmp_path / "seq", **kw)
+    finally:
+        set_default_threads(None)
     par = train_all(small_dataset, tmp_path / "par", parallel=2, **kw)
     assert [(s["variant"], s["split"]) for s in par] == [(s["variant"], s["split"]) for s in seq]
     for a, b in zip(seq, par, strict=True):
