@@ -111,7 +111,7 @@ def read_config(run_dir: Path) -> dict[str, Any]:
     if config.get("format_version") != FORMAT_VERSION:
         raise UserError(
             f"{path}: run format {config.get('format_version')!r}, "
-            f"this swingctl reads {FORMAT_VERSION}"
+            f"this swingctl reads {FORMAT_VERSION}: train the run again"
         )
     return config
 
