@@ -29,6 +29,10 @@ al., ICRA 2015). The element stiffness cancels: only the patch, the pressure and
 MuJoCo puts a flat contact's friction at the patch's corners, so it can hold a torsion beyond
 what a pressure patch holds (mu sum(p r)). Then the local limits scale up until the wrench is
 just inside them: the patch is at (or near) full slip, and the net wrench stays MuJoCo's.
+
+The pressure profile and the per-frame solve are loops compiled by numba (cached beside this
+file after a first compile of ~10 s): they run over every 5 ms sample of each reading
+trajectory, and as array code they were 40 % of a collected trial.
 """
 
 from __future__ import annotations
