@@ -46,13 +46,13 @@ def main() -> None:
     tilt = data.tilt.astype(np.float64)
     objects = data["object_id"]
     upright, referenced = field_moments(tilt[:, 0]), tilt_moments(tilt)
+    every = np.concatenate([upright, referenced], axis=1)
     print(f"{len(data)} trials, {len(np.unique(objects))} objects")
     print("between/within-object variance of the field moments")
     names = [f"{a:>3s} {b}" for a in ("0", "20", "45") for b in ("right", "down", "torsion")]
-    for name, x in zip(names, np.concatenate([upright, referenced], axis=1).T, strict=True):
+    for name, x in zip(names, every.T, strict=True):
         print(f"  {name:12s} {variance_ratio(x, objects):7.2f}")
     print("linear fit of the moments, each object left out (0-1 error): referenced, 0/20/45")
-    every = np.concatenate([upright, referenced], axis=1)
     for prop in ("mass_kg", "com_m"):
         errors = [leave_one_object_out(x, data[prop], objects) for x in (referenced, every)]
         print(f"  {prop:12s} {errors[0]:.3f}  {errors[1]:.3f}")

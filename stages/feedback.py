@@ -132,10 +132,7 @@ class AngleKalman:
             self.p = np.diag([self.r, self.velocity_std**2])
             self.t = t
             return
-        dt = max(t - self.t, 0.0)
-        f = np.array([[1.0, dt], [0.0, 1.0]])
-        x = f @ self.x + self.known_accel(t) * np.array([dt * dt / 2, dt])
-        p = f @ self.p @ f.T + self._process(dt)
+        x, p = self._propagate(t)
         gain = p[:, 0] / (p[0, 0] + self.r)
         self.x = x + gain * (z - x[0])
         self.p = p - np.outer(gain, p[0])
@@ -146,16 +143,18 @@ class AngleKalman:
         unknown acceleration widens what the last reading left."""
         if self.x is None:
             return float("nan"), float("nan"), np.full((2, 2), np.inf)
-        dt = max(now_s - self.t, 0.0)
-        u = self.known_accel(now_s) if dt > 0 else 0.0
-        f = np.array([[1.0, dt], [0.0, 1.0]])
-        p = f @ self.p @ f.T + self._process(dt)
-        x = self.x
-        return float(x[0] + x[1] * dt + u * dt * dt / 2), float(x[1] + u * dt), p
+        x, p = self._propagate(now_s)
+        return float(x[0]), float(x[1]), p
 
-    def _process(self, dt: float) -> np.ndarray:
-        """What white acceleration noise adds to the covariance over `dt`."""
-        return self.q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    def _propagate(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The state and its covariance carried from the last reading to `t`: the known
+        acceleration moves the state, white unknown acceleration widens the covariance."""
+        assert self.x is not None
+        dt = max(t - self.t, 0.0)
+        f = np.array([[1.0, dt], [0.0, 1.0]])
+        x = f @ self.x + self.known_accel(t) * np.array([dt * dt / 2, dt])
+        p = f @ self.p @ f.T + self.q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+        return x, p
 
 
 @dataclass
