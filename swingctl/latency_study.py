@@ -3,7 +3,8 @@ arrive for feedback to help? The closed-loop swing-up of Table III at each senso
 (and rate), beside the open loop on the same objects, targets and seeds.
 
 "Feedback helps up to L ms" is read from the numbers: the largest latency of the sweep up to
-which every closed-loop mean error is below the open loop's."""
+which every closed-loop mean error is below the open loop's. Where the loop is worse than the
+open loop, the report counts the swings, trial by trial, and names their targets."""
 
 from __future__ import annotations
 
@@ -77,22 +78,56 @@ def _mean_ok(rows: list[dict[str, Any]]) -> float:
     return float(np.mean(errs)) if errs else float("nan")
 
 
+WORSE_BY_DEG = 0.5  # a closed-loop swing this much further from the target than its twin
+
+
+def _swing_number(row: dict[str, Any]) -> str:
+    return str(row["key"]).rsplit("/", 1)[-1]  # the same trial in every method and latency
+
+
+def worse_swings(rows: list[dict[str, Any]], open_loop: list[dict[str, Any]]) -> dict[str, Any]:
+    """The closed-loop swings that ended further from the target than the open-loop swing of
+    the same trial (by more than WORSE_BY_DEG): how many, their extra error, per target."""
+    twin = {_swing_number(s): s for s in open_loop if s["outcome"] == "ok"}
+    extra: dict[str, list[float]] = {}
+    for s in rows:
+        o = twin.get(_swing_number(s))
+        if o is not None and s["outcome"] == "ok":
+            d = s["error_deg"] - o["error_deg"]
+            if d > WORSE_BY_DEG:
+                extra.setdefault(f"{s['target_deg']:g}", []).append(d)
+    return {
+        "swings": sum(len(v) for v in extra.values()),
+        "extra_deg": float(sum(sum(v) for v in extra.values())),
+        "per_target": {t: len(v) for t, v in sorted(extra.items(), key=lambda kv: float(kv[0]))},
+    }
+
+
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    open_loop = _mean_ok([s for s in rows if s["latency_ms"] is None])
+    baseline = [s for s in rows if s["latency_ms"] is None]
+    open_loop = _mean_ok(baseline)
     curves: dict[str, dict[str, float]] = {}
+    worse: dict[str, dict[str, dict[str, Any]]] = {}
     helps: dict[str, float | None] = {}
     for rate in dict.fromkeys(s["rate_hz"] for s in rows if s["rate_hz"] is not None):
         mine = [s for s in rows if s["rate_hz"] == rate]
         lats = sorted(dict.fromkeys(s["latency_ms"] for s in mine))
-        curve = {f"{lat:g}": _mean_ok([s for s in mine if s["latency_ms"] == lat]) for lat in lats}
+        at = {f"{lat:g}": [s for s in mine if s["latency_ms"] == lat] for lat in lats}
+        curve = {lat: _mean_ok(swings) for lat, swings in at.items()}
         curves[f"{rate:g}"] = curve
+        worse[f"{rate:g}"] = {lat: worse_swings(swings, baseline) for lat, swings in at.items()}
         up_to = None
         for lat in lats:
             if not curve[f"{lat:g}"] < open_loop:
                 break
             up_to = lat
         helps[f"{rate:g}"] = up_to
-    return {"open_loop_deg": open_loop, "closed_loop_deg": curves, "helps_up_to_ms": helps}
+    return {
+        "open_loop_deg": open_loop,
+        "closed_loop_deg": curves,
+        "helps_up_to_ms": helps,
+        "worse_than_open_loop": worse,
+    }
 
 
 def finding(summary: dict[str, Any]) -> str:
@@ -105,6 +140,10 @@ def finding(summary: dict[str, Any]) -> str:
             beyond = [lat for lat in lats if lat > up_to]
             tail = f"; from {min(beyond):g} ms on it does not" if beyond else ""
             lines.append(f"at {rate} Hz, feedback beats the open loop up to {up_to:g} ms{tail}")
+        curve = summary["closed_loop_deg"][rate]
+        worse = [lat for lat, err in curve.items() if err > summary["open_loop_deg"]]
+        if worse:
+            lines.append(f"at {rate} Hz it is worse than the open loop at {', '.join(worse)} ms")
     return "; ".join(lines)
 
 
@@ -118,6 +157,18 @@ def markdown(summary: dict[str, Any]) -> str:
         cells = [f"{summary['closed_loop_deg'][r][lat]:.1f}" for r in rates]
         lines.append(md_row(lat, *cells, f"{summary['open_loop_deg']:.1f}"))
     lines += ["", f"Finding: {finding(summary)}.", ""]
+    lines += [
+        f"## Where the loop is worse than the open loop (a swing > {WORSE_BY_DEG:g} deg further"
+        " from the target than the open-loop swing of the same trial)",
+        "",
+        md_row("rate (Hz)", "latency (ms)", "swings", "extra error (deg)", "per target (deg: n)"),
+        "|---|---|---|---|---|",
+    ]
+    for rate, per_latency in summary["worse_than_open_loop"].items():
+        for lat, w in per_latency.items():
+            targets = ", ".join(f"{t}: {n}" for t, n in w["per_target"].items()) or "-"
+            lines.append(md_row(rate, lat, w["swings"], f"{w['extra_deg']:.1f}", targets))
+    lines.append("")
     return "\n".join(lines)
 
 

@@ -63,8 +63,11 @@ def test_eval_swing_puts_the_closed_loop_beside_the_open_loop_and_sweeps_latency
     # 500 ms: no reading arrives inside the swing, so each swing is the open-loop one
     assert curve["500"] == pytest.approx(study["open_loop_deg"], abs=1e-9)
     assert study["helps_up_to_ms"]["200"] in (None, 0.0)
+    assert study["worse_than_open_loop"]["200"]["500"]["swings"] == 0  # the open loop itself
     assert (report / "latency.png").stat().st_size > 5_000
-    assert "Finding: at 200 Hz" in (report / "latency.md").read_text()
+    text = (report / "latency.md").read_text()
+    assert "Finding: at 200 Hz" in text
+    assert "## Where the loop is worse than the open loop" in text
 
 
 @pytest.mark.parametrize(
