@@ -112,8 +112,8 @@ def test_readme_command(where, args, small_recipe, tmp_path, home) -> None:
     orig, args = args, _substitute(args, small_recipe)
     _parse(args)  # every command: its options exist, its values are valid
     needs_more = any(
-        a.startswith(("postgresql://", "/dev/")) or a in ("hardware", "--ray") for a in args
-    )  # --ray: a Ray cluster (tests/test_ray_collect.py runs one)
+        a.startswith(("postgresql://", "/dev/")) or a in ("hardware", "--ray", "cuda") for a in args
+    )  # --ray: a Ray cluster (tests/test_ray_collect.py runs one); cuda: a GPU
     first = next(i for i, (_, a) in enumerate(COMMANDS) if _key(a) == _key(orig))
     if args[0] not in RUN or needs_more or COMMANDS[first][0] != where:
         return
