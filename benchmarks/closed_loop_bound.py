@@ -35,8 +35,7 @@ def main() -> None:
     args = ap.parse_args()
     r = recipes.load(args.recipe)
     s, grip = r.swing, r.grasp.width_mm / 1000.0
-    unseen = set(r.splits.unseen_test_objects)
-    objects = [o for o in r.object_specs() if o.object_id not in unseen][::3]
+    objects = r.training_specs()[::3]
     predictor = load_predictor(args.run)
     start, end = s.feedback_window
     open_errors, best_errors = [], []

@@ -18,9 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from stages.deploy import SwingUp
+from stages.feedback import MAX_LATENCY_MS
 from swingctl import recipe as recipes
 from swingctl.backend_factory import make_backend
 from swingctl.deployment import TARGETS_DEG, deploy_seed, load_predictor, swing_up
+from swingctl.latency_study import WORSE_BY_DEG, parse_list, with_sensor
 
 
 def main() -> None:
@@ -35,55 +37,52 @@ def main() -> None:
     if r.swing.feedback is None:
         raise SystemExit("the recipe has no [swing.feedback]")
     overrides = dict(kv.split("=", 1) for kv in args.set)
-    unseen = set(r.splits.unseen_test_objects)
-    objects = [o for o in r.object_specs() if o.object_id not in unseen][::3]
+    latencies = parse_list(args.latency, "--latency", 0.0, MAX_LATENCY_MS)
+    loops = {lat: with_sensor(r, **overrides, latency_ms=lat) for lat in latencies}
+    objects = r.training_specs()[::3]
     predictor = load_predictor(args.run)
+    # per latency, per target: (open-loop error, closed-loop error) of each trial
+    pairs: dict[float, dict[float, list[tuple[float, float]]]] = {lat: {} for lat in latencies}
     with make_backend(r, "sim") as backend:
-        for latency in (float(x) for x in args.latency.split(",")):
-            fb = r.swing.feedback.model_validate(
-                r.swing.feedback.model_dump() | overrides | {"latency_ms": latency}
-            )
-            rc = r.model_copy(update={"swing": r.swing.model_copy(update={"feedback": fb})})
-            errors: dict[str, dict[float, list[float]]] = {"open": {}, "closed": {}}
-            k = 0
-            for obj in objects:
-                for target in TARGETS_DEG:
-                    seed = deploy_seed(r, k)
-                    k += 1
-                    ups = {
-                        loop: swing_up(
-                            backend, rc, obj, seed, target, predictor, closed_loop=loop == "closed"
-                        )
-                        for loop in errors
-                    }
+        k = 0
+        for obj in objects:
+            for target in TARGETS_DEG:
+                seed = deploy_seed(r, k)
+                k += 1
+                open_up = swing_up(backend, r, obj, seed, target, predictor)  # latency-free
+                for lat, rc in loops.items():
+                    closed = swing_up(backend, rc, obj, seed, target, predictor, closed_loop=True)
                     if args.swings:
-                        print_swing(obj.object_id, target, ups["open"], ups["closed"])
-                    if all(up.outcome == "ok" for up in ups.values()):
-                        for loop, up in ups.items():
-                            errors[loop].setdefault(target, []).append(up.error_deg)
-            open_e, closed_e = (np.concatenate(list(errors[x].values())) for x in errors)
-            diff = closed_e - open_e
-            per_target = "  ".join(
-                f"{t:g}: {np.mean(errors['open'][t]):.1f} -> {np.mean(errors['closed'][t]):.1f}"
-                for t in errors["open"]
-            )
-            print(
-                f"latency {latency:g} ms, {len(diff)} swings on {len(objects)} training objects:"
-                f" open {open_e.mean():.2f} deg, closed {closed_e.mean():.2f} deg"
-                f" ({closed_e.mean() / open_e.mean():.2f}x); better {(diff < -0.5).sum()},"
-                f" worse {(diff > 0.5).sum()}\n  per target (open -> closed): {per_target}",
-                flush=True,
-            )
+                        print_swing(obj.object_id, target, lat, open_up, closed)
+                    if open_up.outcome == closed.outcome == "ok":
+                        pair = (open_up.error_deg, closed.error_deg)
+                        pairs[lat].setdefault(target, []).append(pair)
+    for lat, per_target in pairs.items():
+        open_e, closed_e = np.array([p for v in per_target.values() for p in v]).T
+        diff = closed_e - open_e
+        targets = "  ".join(
+            f"{t:g}: {np.mean(v, axis=0)[0]:.1f} -> {np.mean(v, axis=0)[1]:.1f}"
+            for t, v in per_target.items()
+        )
+        print(
+            f"latency {lat:g} ms, {len(diff)} swings on {len(objects)} training objects:"
+            f" open {open_e.mean():.2f} deg, closed {closed_e.mean():.2f} deg"
+            f" ({closed_e.mean() / open_e.mean():.2f}x); better {(diff < -WORSE_BY_DEG).sum()},"
+            f" worse {(diff > WORSE_BY_DEG).sum()}\n  per target (open -> closed): {targets}",
+            flush=True,
+        )
 
 
-def print_swing(object_id: str, target: float, open_up: SwingUp, closed: SwingUp) -> None:
+def print_swing(
+    object_id: str, target: float, latency: float, open_up: SwingUp, closed: SwingUp
+) -> None:
     log = closed.record.feedback if closed.record is not None else None
     acted = "left to the open loop"
     if log is not None and log.fired_s is not None:
         peak = np.rad2deg(max(log.angle_rad))
         acted = f"{log.reason} at {log.fired_s:.3f} s, estimated peak {peak:.1f}"
     print(
-        f"  {object_id} {target:g}: width {open_up.decision.width_mm:.2f} mm, open"
+        f"  {latency:g} ms, {object_id} {target:g}: width {open_up.decision.width_mm:.2f} mm, open"
         f" {open_up.achieved_deg:.1f}, closed {closed.achieved_deg:.1f} ({acted})"
     )
 

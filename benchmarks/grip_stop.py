@@ -32,8 +32,7 @@ def main() -> None:
     ap.add_argument("--verbose", action="store_true", help="one line per swing")
     args = ap.parse_args()
     r = recipes.load(args.recipe)
-    unseen = set(r.splits.unseen_test_objects)
-    objects = [o for o in r.object_specs() if o.object_id not in unseen]
+    objects = r.training_specs()
     s = r.swing
     start, end = s.feedback_window  # after the wrist's reversal: where the loop acts
     rng = np.random.default_rng(0)

@@ -109,6 +109,12 @@ class Recipe(Settings):
     def object_specs(self) -> list[ObjectSpec]:
         return self.objects.specs()
 
+    def training_specs(self) -> list[ObjectSpec]:
+        """The objects that are not unseen test objects: where the sim and the loop are
+        designed and measured before the test objects are read."""
+        unseen = set(self.splits.unseen_test_objects)
+        return [s for s in self.object_specs() if s.object_id not in unseen]
+
     def object(self, object_id_: str) -> ObjectSpec:
         for s in self.object_specs():
             if s.object_id == object_id_:
