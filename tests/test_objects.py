@@ -43,3 +43,10 @@ def test_the_manifest_lists_its_objects(tiny_dataset) -> None:
         "tape-14.5g@160mm",
     ]
     assert manifest["object_selection"] == []
+
+
+def test_training_specs_are_every_object_but_the_unseen_test_ones(smoke_recipe) -> None:
+    ids = [s.object_id for s in smoke_recipe.training_specs()]
+    unseen = set(smoke_recipe.splits.unseen_test_objects)
+    assert unseen and not unseen & set(ids)
+    assert ids == [s.object_id for s in smoke_recipe.object_specs() if s.object_id not in unseen]
