@@ -95,6 +95,9 @@ def rig_recipe(folder: Path, port: str, video: Path, **hardware) -> dict:
         "move_speed_rad_s": 3.0,
         "settle_s": 0.05,
         "prepare_timeout_s": 2.0,
+        # the emulator thread shares two cores with a client that spins on the port: one CI
+        # run's stalled VM missed all 4 tries of a transaction; 9 ride out a stall twice as long
+        "retries": 8,
         **hardware,
     }
     return data
