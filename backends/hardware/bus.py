@@ -55,6 +55,22 @@ class _Port(dxl.PortHandler):
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + self.latency_ms * 2.0 + 2.0
 
+    def getCurrentTime(self) -> float:  # noqa: N802 (SDK name)
+        # the SDK times a packet by the wall clock, which NTP may step in the middle of one
+        return time.monotonic() * 1000.0
+
+    def isPacketTimeout(self) -> bool:  # noqa: N802 (SDK name)
+        # The SDK asks this after a read came back short. A host preempted between the two
+        # finds the reply already waiting: read it, rather than drop it as lost (the next
+        # read takes at least one waiting byte, so this cannot loop forever).
+        if self.getTimeSinceStart() <= self.packet_timeout:
+            return False
+        with contextlib.suppress(*PORT_ERRORS):
+            if self.ser.in_waiting:
+                return False
+        self.packet_timeout = 0
+        return True
+
 
 def usb_latency_timer_ms(port: str) -> float | None:
     """The FTDI latency timer of a /dev/ttyUSBn adapter, if Linux exposes it."""
@@ -185,13 +201,18 @@ class DynamixelBus:
                 if error & 0x7F:  # the servo understood and refused: retrying will not help
                     break
                 log.debug("%s (attempt %d)", exc, attempt + 1)
-                self._drain()
+                if attempt < self.retries:
+                    self._drain(attempt)
         assert last is not None
         raise last
 
-    def _drain(self) -> None:
-        """Let a late status packet arrive and drop it, so the retry reads its own answer."""
-        time.sleep((2 * self.latency_ms + 1.0) / 1000)
+    def _drain(self, attempt: int) -> None:
+        """Let a late status packet arrive and drop it, so the retry reads its own answer.
+
+        The wait doubles with each failed attempt (to 0.25 s at most): a bus that a stalled
+        host left unanswered for a moment is ridden out, a missing servo still fails fast.
+        """
+        time.sleep(min(0.25, (2 * self.latency_ms + 1.0) / 1000 * 2**attempt))
         with contextlib.suppress(*PORT_ERRORS):
             self._port.clearPort()
 

@@ -225,6 +225,7 @@ class ServoBusEmulator:
         tty.setraw(self._slave_fd)  # no echo or line discipline before the SDK opens it
         self.port = os.ttyname(self._slave_fd)
         self.packets_seen = 0
+        self.last_packet_at = 0.0  # time.monotonic() of the latest instruction packet
         self.log: list[p.Packet] = []
         self._corrupt = 0
         self._triggers: list[tuple[int, Callable[[], None]]] = []
@@ -251,6 +252,10 @@ class ServoBusEmulator:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+    @property
+    def serving(self) -> bool:
+        return self._thread.is_alive()
 
     # -- faults --
     def silence(self, ids: Iterable[int], silent: bool = True) -> None:
@@ -318,6 +323,7 @@ class ServoBusEmulator:
 
     def _handle(self, packet: p.Packet) -> bytes:
         self.packets_seen += 1
+        self.last_packet_at = time.monotonic()
         self.log.append(packet)
         if len(self.log) > 2000:
             del self.log[:1000]

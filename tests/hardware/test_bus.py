@@ -96,6 +96,38 @@ def test_corrupted_status_packets_are_retried_then_reported(emulator):
     assert rows[1][ct.PRESENT_POSITION] == 2048
 
 
+def test_a_reply_that_waits_while_the_host_is_preempted_is_read_not_lost(emulator, monkeypatch):
+    """The SDK reads, finds nothing yet, then asks whether the packet's time is up. A host
+    preempted in between (a loaded laptop) finds the time up with the reply waiting."""
+    bus = open_bus(emulator, retries=0)  # no retry hides a dropped reply
+    port = bus._port
+    read_port = port.readPort
+    preempted = []
+
+    def late_first_read(length: int) -> bytes:
+        if not preempted:
+            preempted.append(True)
+            time.sleep(3 * port.packet_timeout / 1000)  # the reply arrives meanwhile
+            return b""
+        return read_port(length)
+
+    monkeypatch.setattr(port, "readPort", late_first_read)
+    assert bus.read(1, ct.MODEL_NUMBER) == ct.XM430_W350
+    assert preempted
+
+
+def test_retries_wait_longer_each_time_then_the_servo_is_named(emulator, monkeypatch):
+    emulator.silence([2])
+    bus = open_bus(emulator, retries=3)
+    waits: list[float] = []
+    sleep = time.sleep
+    monkeypatch.setattr(time, "sleep", lambda s: (waits.append(s), sleep(s)))
+    with pytest.raises(BusError, match=r"servo ID 2 \(shoulder\).*no answer"):
+        bus.read(2, ct.PRESENT_POSITION)
+    base = (2 * LATENCY_MS + 1) / 1000  # a late reply has had time to arrive
+    assert waits == pytest.approx([base, 2 * base, 4 * base])
+
+
 def test_missing_servo_is_named(emulator):
     emulator.silence([3])
     bus = open_bus(emulator)

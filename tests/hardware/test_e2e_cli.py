@@ -95,8 +95,9 @@ def rig_recipe(folder: Path, port: str, video: Path, **hardware) -> dict:
         "move_speed_rad_s": 3.0,
         "settle_s": 0.05,
         "prepare_timeout_s": 2.0,
-        # the emulator thread shares two cores with a client that spins on the port: one CI
-        # run's stalled VM missed all 4 tries of a transaction; 9 ride out a stall twice as long
+        # the emulator thread shares two cores with a client that spins on the port: CI runs'
+        # stalled VMs left a transaction unanswered for 4 and for 9 tries at a fixed wait; with
+        # the bus's doubling wait, 9 tries ride out about 1.3 s
         "retries": 8,
         **hardware,
     }
@@ -142,6 +143,13 @@ def one_error_line(result) -> str:
     return lines[0]
 
 
+def bus_state(emu: ServoBusEmulator) -> str:
+    """What a failed run's message adds: was the emulator still serving, and when it last
+    heard a packet (tells a stalled host from a stuck emulator)."""
+    quiet = time.monotonic() - emu.last_packet_at if emu.packets_seen else float("nan")
+    return f"[emulator serving: {emu.serving}, {emu.packets_seen} packets, quiet {quiet:.2f} s]"
+
+
 def goal_writes(emu: ServoBusEmulator) -> int:
     return sum(1 for p in emu.log if p.instruction == 0x83 and p.params[:2] == b"\x74\x00")
 
@@ -150,7 +158,7 @@ def test_stage_tilt_and_swing_run_on_the_servos_from_the_recipe(rig):
     recipe, emu, cwd = rig
     common = ["--recipe", str(recipe), "--object", OBJECT, "--seed", "1", "--no-record", "--json"]
     r = swingctl("stage", "tilt", *common, cwd=cwd)
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 0, r.stderr + bus_state(emu)
     tilt = json.loads(r.stdout)
     assert tilt["frames"] == 3 and tilt["in_hand"] is True
     # the GelSight video's fields: finite, and not all zero (the gel is pressed in the video)
@@ -161,7 +169,7 @@ def test_stage_tilt_and_swing_run_on_the_servos_from_the_recipe(rig):
     assert all(v == 0 for v in emu.torque_enabled().values())  # closed: torque off
 
     r = swingctl("stage", "swing", "--width", "37", *common, cwd=cwd)
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 0, r.stderr + bus_state(emu)
     swing = json.loads(r.stdout)
     assert swing["outcome"] == "ok" and swing["width_mm"] == 37
     # the angle camera's tags turned by THETA_DEG after the rest frames
@@ -189,7 +197,7 @@ def test_swing_closed_loop_reads_the_angle_camera_on_the_servos(rig, tiny_datase
     before = goal_writes(emu)
     args = ["swing", "--run", str(run), "--target", "90", "--recipe", str(recipe)]
     r = swingctl(*args, "--object", OBJECT, "--closed-loop", "--no-record", "--json", cwd=cwd)
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 0, r.stderr + bus_state(emu)
     out = json.loads(r.stdout)
     assert out["closed_loop"] is True and out["outcome"] == "ok"
     # [swing.feedback] of recipes/hardware.toml: 30 Hz over the swing's 1.17 s at 100 Hz (a busy
@@ -271,7 +279,7 @@ def test_collect_interrupted_then_resumed(rig, tmp_path):
     assert sorted(p.name for p in (out / "shards").glob("*.parquet")) == ["shard-00000.parquet"]
 
     r = swingctl(*args, "--resume", cwd=cwd)
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 0, r.stderr + bus_state(emu)
     summary = json.loads(r.stdout)
     assert summary["trials_run"] == 1 and summary["trials_skipped"] == 1
     table = pq.read_table(out / "shards")
