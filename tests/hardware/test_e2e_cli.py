@@ -97,7 +97,7 @@ def rig_recipe(folder: Path, port: str, video: Path, **hardware) -> dict:
         "prepare_timeout_s": 2.0,
         # the emulator thread shares two cores with a client that spins on the port: CI runs'
         # stalled VMs left a transaction unanswered for 4 and for 9 tries at a fixed wait; with
-        # the bus's doubling wait, 9 tries ride out about 1.3 s
+        # the bus's doubling wait, 9 tries ride out about 1.1 s
         "retries": 8,
         **hardware,
     }
