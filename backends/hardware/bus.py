@@ -191,6 +191,12 @@ class DynamixelBus:
             except (IndexError, ValueError):
                 # the SDK indexes past a short packet: a late reply to an earlier request
                 value, result, error = None, dxl.COMM_RX_CORRUPT, 0
+            finally:
+                # The SDK marks the port busy from sending to the end of the reply. A transaction
+                # cut short (Ctrl-C in the middle of a reply) would leave it marked, and every
+                # later one, the torque off that follows included, refused as "port in use".
+                # This bus is the port's only user, one transaction at a time.
+                self._port.is_using = False
             try:
                 self._check(result, error, what, dxl_id)
                 if error & 0x80 and dxl_id is not None:

@@ -274,6 +274,8 @@ def test_a_feedback_loop_reads_the_angle_camera_and_retightens_on_the_servos(
     assert 55 <= len(log.readings) <= 61
     angles = np.degrees([x.angle_rad for x in log.readings])
     assert np.diff(angles) == pytest.approx(np.full(len(angles) - 1, 4.0), abs=1.0)
-    assert log.reason == "target" and log.fired_sample == 50  # rising past 30 deg already
+    # rising past 30 deg already: it fires as the window opens at sample 50 (a host loaded
+    # past its cores runs samples late, and its first estimates settle a sample or two later)
+    assert log.reason == "target" and 50 <= log.fired_sample <= 54
     # re-tightened on the handle at once, where the open loop is still open (see above)
     assert r.gripper_width[70] < OBSTACLE_M + 0.001

@@ -116,6 +116,23 @@ def test_a_reply_that_waits_while_the_host_is_preempted_is_read_not_lost(emulato
     assert preempted
 
 
+def test_ctrl_c_in_the_middle_of_a_reply_still_lets_torque_off_through(emulator, monkeypatch):
+    bus = open_bus(emulator)
+    bus.set_torque(JOINT_IDS.values(), True)
+    port = bus._port
+    read_port = port.readPort
+
+    def interrupted(length: int) -> bytes:
+        monkeypatch.setattr(port, "readPort", read_port)
+        raise KeyboardInterrupt  # SIGINT lands while the SDK waits for the status packet
+
+    monkeypatch.setattr(port, "readPort", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        bus.sync_read([ct.PRESENT_POSITION], JOINT_IDS.values())
+    assert bus.torque_off_all() == []
+    assert set(emulator.torque_enabled().values()) == {0}
+
+
 def test_retries_wait_longer_each_time_then_the_servo_is_named(emulator, monkeypatch):
     emulator.silence([2])
     bus = open_bus(emulator, retries=3)
