@@ -24,7 +24,7 @@ from stages.feedback import RetightenAt, close_tail
 from stages.trial import run as run_trial
 from swingctl import recipe as recipes
 from swingctl.backend_factory import make_backend
-from swingctl.deployment import TARGETS_DEG, deploy_seed, load_predictor, swing_up
+from swingctl.deployment import design_objects, design_swings, load_predictor, swing_up
 
 
 def main() -> None:
@@ -35,35 +35,30 @@ def main() -> None:
     args = ap.parse_args()
     r = recipes.load(args.recipe)
     s, grip = r.swing, r.grasp.width_mm / 1000.0
-    objects = r.training_specs()[::3]
     predictor = load_predictor(args.run)
     start, end = s.feedback_window
     open_errors, best_errors = [], []
     with make_backend(r, "sim") as backend:
-        k = 0
-        for obj in objects:
-            for target in TARGETS_DEG:
-                seed = deploy_seed(r, k)
-                k += 1
-                up = swing_up(backend, r, obj, seed, target, predictor)
-                aim = min(target + args.overshoot, 200.0)
-                chosen = swing_up(backend, r, obj, seed, aim, predictor) if args.overshoot else up
-                if up.outcome != "ok" or chosen.outcome != "ok":
-                    continue
-                width = chosen.decision.width_mm
-                best = abs(chosen.achieved_deg - target)
-                tail = close_tail(width / 1000.0, grip, s.close_s, s.rate_hz)
-                traj = swing.trajectory(s, width, grip, r.grasp.force_n)
-                for at in range(start, end, 2):
-                    run_trial(backend, r, obj, seed, width, only={"tilt", "shake"})
-                    measured = backend.execute(traj, RetightenAt(at, tail))
-                    backend.reset()
-                    if measured.in_hand:
-                        final = float(np.rad2deg(measured.object_angle[-1]))
-                        best = min(best, abs(final - target))
-                open_errors.append(abs(up.achieved_deg - target))
-                best_errors.append(best)
-    print(f"{len(open_errors)} swings on {len(objects)} training objects")
+        for obj, target, seed in design_swings(r):
+            up = swing_up(backend, r, obj, seed, target, predictor)
+            aim = min(target + args.overshoot, 200.0)
+            chosen = swing_up(backend, r, obj, seed, aim, predictor) if args.overshoot else up
+            if up.outcome != "ok" or chosen.outcome != "ok":
+                continue
+            width = chosen.decision.width_mm
+            best = abs(chosen.achieved_deg - target)
+            tail = close_tail(width / 1000.0, grip, s.close_s, s.rate_hz)
+            traj = swing.trajectory(s, width, grip, r.grasp.force_n)
+            for at in range(start, end, 2):
+                run_trial(backend, r, obj, seed, width, only={"tilt", "shake"})
+                measured = backend.execute(traj, RetightenAt(at, tail))
+                backend.reset()
+                if measured.in_hand:
+                    final = float(np.rad2deg(measured.object_angle[-1]))
+                    best = min(best, abs(final - target))
+            open_errors.append(abs(up.achieved_deg - target))
+            best_errors.append(best)
+    print(f"{len(open_errors)} swings on {len(design_objects(r))} training objects")
     print(f"open loop: {np.mean(open_errors):.1f} deg mean error")
     print(
         f"best single re-tightening (overshoot {args.overshoot:g} deg): "

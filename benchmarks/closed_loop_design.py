@@ -21,7 +21,7 @@ from stages.deploy import SwingUp
 from stages.feedback import MAX_LATENCY_MS
 from swingctl import recipe as recipes
 from swingctl.backend_factory import make_backend
-from swingctl.deployment import TARGETS_DEG, deploy_seed, load_predictor, swing_up
+from swingctl.deployment import design_objects, design_swings, load_predictor, swing_up
 from swingctl.latency_study import WORSE_BY_DEG, parse_list, with_sensor
 
 
@@ -39,24 +39,19 @@ def main() -> None:
     overrides = dict(kv.split("=", 1) for kv in args.set)
     latencies = parse_list(args.latency, "--latency", 0.0, MAX_LATENCY_MS)
     loops = {lat: with_sensor(r, **overrides, latency_ms=lat) for lat in latencies}
-    objects = r.training_specs()[::3]
     predictor = load_predictor(args.run)
     # per latency, per target: (open-loop error, closed-loop error) of each trial
     pairs: dict[float, dict[float, list[tuple[float, float]]]] = {lat: {} for lat in latencies}
     with make_backend(r, "sim") as backend:
-        k = 0
-        for obj in objects:
-            for target in TARGETS_DEG:
-                seed = deploy_seed(r, k)
-                k += 1
-                open_up = swing_up(backend, r, obj, seed, target, predictor)  # latency-free
-                for lat, rc in loops.items():
-                    closed = swing_up(backend, rc, obj, seed, target, predictor, closed_loop=True)
-                    if args.swings:
-                        print_swing(obj.object_id, target, lat, open_up, closed)
-                    if open_up.outcome == closed.outcome == "ok":
-                        pair = (open_up.error_deg, closed.error_deg)
-                        pairs[lat].setdefault(target, []).append(pair)
+        for obj, target, seed in design_swings(r):
+            open_up = swing_up(backend, r, obj, seed, target, predictor)  # latency-free
+            for lat, rc in loops.items():
+                closed = swing_up(backend, rc, obj, seed, target, predictor, closed_loop=True)
+                if args.swings:
+                    print_swing(obj.object_id, target, lat, open_up, closed)
+                if open_up.outcome == closed.outcome == "ok":
+                    pair = (open_up.error_deg, closed.error_deg)
+                    pairs[lat].setdefault(target, []).append(pair)
     for lat, per_target in pairs.items():
         open_e, closed_e = np.array([p for v in per_target.values() for p in v]).T
         diff = closed_e - open_e
@@ -65,7 +60,7 @@ def main() -> None:
             for t, v in per_target.items()
         )
         print(
-            f"latency {lat:g} ms, {len(diff)} swings on {len(objects)} training objects:"
+            f"latency {lat:g} ms, {len(diff)} swings on {len(design_objects(r))} training objects:"
             f" open {open_e.mean():.2f} deg, closed {closed_e.mean():.2f} deg"
             f" ({closed_e.mean() / open_e.mean():.2f}x); better {(diff < -WORSE_BY_DEG).sum()},"
             f" worse {(diff > WORSE_BY_DEG).sum()}\n  per target (open -> closed): {targets}",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -301,3 +302,18 @@ def log_decision(rec: Recorder, up: deploy.SwingUp, trial_id: int) -> None:
 
 def deploy_seed(r: Recipe, k: int) -> int:
     return trial_seed(r.seed + DEPLOY_SEED_OFFSET, k)
+
+
+def design_objects(r: Recipe) -> list[ObjectSpec]:
+    """The objects the closed loop is designed on: every third training object (no test one)."""
+    return r.training_specs()[::3]
+
+
+def design_swings(r: Recipe) -> Iterator[tuple[ObjectSpec, float, int]]:
+    """(object, target, seed) of the design swings: each of `design_objects` at each target
+    once, the k-th swing with Table III's k-th seed."""
+    k = 0
+    for obj in design_objects(r):
+        for target in TARGETS_DEG:
+            yield obj, target, deploy_seed(r, k)
+            k += 1
