@@ -33,6 +33,7 @@ class ObjectSpec:
     mass_kg: float  # whole object
     com_m: float  # centre of mass below the grasp point
     moi_kgm2: float  # moment of inertia about the grasp axis through the grasp point
+    handle_thickness_m: float = 0.010  # across the pads, coating included
 
 
 @dataclass(frozen=True)
@@ -151,6 +152,9 @@ class TrialState:
 
     grasp_offset_mm: float = float("nan")  # the handle's random offset from the nominal grasp
     contact_mu: float = float("nan")  # this grasp's friction coefficient at the pad
+    # the object as built, where the backend knows it (the sim's specimen; None on hardware,
+    # whose objects are what they are): its actual mu, mass, centre of mass, inertia, thickness
+    actual: ObjectSpec | None = None
     steps: int = 0  # simulation steps taken since `prepare` (0 on hardware)
 
 

@@ -33,6 +33,7 @@ def sim_config(
         noise=SimNoise().scaled(recipe.sim.noise_scale),
         render_frames=recipe.sim.render_frames or render_frames,
         record_poses=record_poses,
+        specimen_seed=recipe.seed if recipe.sim.specimens else None,
     )
 
 

@@ -36,8 +36,8 @@ from swingctl.errors import UserError
 if TYPE_CHECKING:
     from stages.trial import TrialRecord
 
-SCHEMA_VERSION = 3  # 2: contact_mu; 3: tensors as nested fixed-size lists
-READABLE_VERSIONS = (2, 3)  # 2 is read as it is and migrated on resume
+SCHEMA_VERSION = 4  # 2: contact_mu; 3: tensors as nested fixed-size lists; 4: the specimen
+READABLE_VERSIONS = (2, 3, 4)  # older ones are read as they are and migrated on resume
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 MANIFEST = "manifest.json"
@@ -59,6 +59,17 @@ SCALAR_COLUMNS: dict[str, pa.DataType] = {
     "contact_mu": pa.float64(),  # this grasp's friction (sim; NaN on hardware)
     "steps": pa.int64(),
 }
+# The object as built (schema 4): the columns above hold its nominal description (what pp is
+# given, as the paper gave it), these what the sim's specimen really is; NaN on hardware and
+# in older shards.
+SPECIMEN_COLUMNS = {
+    "actual_mu": "mu",
+    "actual_mass_kg": "mass_kg",
+    "actual_com_m": "com_m",
+    "actual_moi_kgm2": "moi_kgm2",
+    "actual_handle_thickness_m": "handle_thickness_m",
+}
+SCALAR_COLUMNS.update({name: pa.float64() for name in SPECIMEN_COLUMNS})
 
 
 TENSOR_COLUMNS = ("tilt", "shake")
@@ -146,7 +157,11 @@ def shard_schema_version(path: Path) -> int:
 
 
 def upgrade_table(table: pa.Table) -> pa.Table:
-    """A shard's table in the current schema: tensors as nested fixed-size lists."""
+    """A shard's table in the current schema: tensors as nested fixed-size lists, the specimen
+    columns NaN where an older shard has none."""
+    for name in SPECIMEN_COLUMNS:
+        if name not in table.column_names and "tilt" in table.column_names:  # a whole shard
+            table = table.append_column(name, pa.array(np.full(len(table), np.nan)))
     for name in TENSOR_COLUMNS:
         if name in table.column_names and isinstance(
             table.schema.field(name).type, pa.FixedShapeTensorType
@@ -206,6 +221,10 @@ def trial_row(record: TrialRecord) -> dict[str, Any]:
         "grasp_offset_mm": float(state.grasp_offset_mm),
         "contact_mu": float(state.contact_mu),
         "steps": state.steps,
+        **{
+            col: float("nan") if state.actual is None else float(getattr(state.actual, attr))
+            for col, attr in SPECIMEN_COLUMNS.items()
+        },
         "tilt": record.exploration.tilt,
         "shake": record.exploration.shake,
     }

@@ -61,10 +61,13 @@ class Splits(Settings):
 
 
 class SimSettings(Settings):
-    """The simulated robot's imperfections. noise_scale multiplies every actuation noise."""
+    """The simulated robot's imperfections. noise_scale multiplies every actuation noise;
+    specimens: each object as a lab built it, within its tolerances (backends.sim.specimens),
+    fixed by the recipe's seed; false: every object exactly as drawn (the ideal objects)."""
 
     noise_scale: float = Field(1.0, ge=0)
     render_frames: bool = False
+    specimens: bool = True
 
 
 COLLECTION_FIELDS = {

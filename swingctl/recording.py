@@ -93,9 +93,9 @@ def rig_primitives() -> tuple[list[tuple[str, rr.AsComponents]], dict]:
     trial, not static."""
     import mujoco
 
-    from backends.sim import objects, rig
+    from backends.sim import objects, rig, specimens
 
-    m = rig.compile_model(objects.make_object("foam", 7.3, 115))
+    m = rig.compile_model(specimens.nominal(objects.make_object("foam", 7.3, 115)))
     static: list[tuple[str, rr.AsComponents]] = []
     disk: dict = {}
     for g in range(m.ngeom):

@@ -70,16 +70,19 @@ def stage_result(name: str, record) -> dict:
     return {"reached_box": record.reached_box}
 
 
-def write_scene(spec, out: Path | None) -> None:
-    """The rig with the object `spec` as an MJCF file `out` (never overwritten)."""
+def write_scene(r, spec, out: Path | None) -> None:
+    """The rig with the object `spec`, as the recipe `r`'s sim holds it (its specimen, its
+    gel), as an MJCF file `out` (never overwritten)."""
     import mujoco
 
     from backends.sim import rig
+    from swingctl.backend_factory import sim_config
 
     if out is None:
         raise UserError("stage scene needs --out FILE.xml")
     if out.exists():
         raise UserError(f"{out}: exists; not overwriting")
-    model = rig.compile_model(spec)
+    config = sim_config(r)
+    model = rig.compile_model(config.specimen(spec), gel_modulus_factor=config.gel_modulus_factor)
     out.parent.mkdir(parents=True, exist_ok=True)
     mujoco.mj_saveLastXML(str(out), model)

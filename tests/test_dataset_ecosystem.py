@@ -134,7 +134,7 @@ def test_dataset_info_numbers_match_a_hand_count(tiny_dataset, home):
     names = ["object_id", "friction", "width_mm", "final_angle_deg", "outcome"]
     t = pq.read_table(root / "shards", columns=names).to_pydict()
     assert info["trials"] == len(t["object_id"]) == 16
-    assert info["schema_version"] == dataset.SCHEMA_VERSION == 3
+    assert info["schema_version"] == dataset.SCHEMA_VERSION == 4
     assert info["shard_schema_versions"] == [3]
     assert info["outcomes"] == dict(Counter(t["outcome"]))
     assert {o: v["trials"] for o, v in info["objects"].items()} == dict(Counter(t["object_id"]))

@@ -17,11 +17,30 @@ def test_objects_lists_ids_properties_and_split(home) -> None:
     assert by_id["foam-14.5g@160mm"]["split"] == "unseen test"
     assert by_id["tape-7.3g@115mm"]["split"] == "train"
     assert by_id["tape-7.3g@115mm"]["material"] == "tape"
-    heavy, light = by_id["foam-14.5g@160mm"], by_id["foam-7.3g@115mm"]
+    heavy, light = by_id["foam-14.5g@160mm"]["nominal"], by_id["foam-7.3g@115mm"]["nominal"]
     assert heavy["mass_g"] > light["mass_g"] > 15.6  # the rack alone weighs 15.6 g
     assert heavy["com_mm"] > light["com_mm"] and heavy["moi_gm2"] > light["moi_gm2"]
+    assert heavy["thickness_mm"] == 10.0 and heavy["mu"] == 0.7
     table = run_cli(["objects", RECIPES / "smoke.toml"], home, timeout=60)
     assert table.returncode == 0 and all(i in table.stdout for i in ids)
+    assert "specimens of seed 0" in table.stdout
+
+
+def test_objects_shows_each_specimen_beside_its_drawing_and_off_when_turned_off(
+    home, tmp_path
+) -> None:
+    rows = json.loads(run_cli(["objects", RECIPES / "smoke.toml", "--json"], home).stdout)
+    for row in rows:
+        nominal, actual = row["nominal"], row["actual"]
+        assert actual != nominal  # every specimen is off its drawing somewhere
+        assert abs(actual["thickness_mm"] - 10.0) < 1.0  # within a few tolerance bands
+        assert abs(actual["mu"] / nominal["mu"] - 1) < 0.5
+    assert len({r["actual"]["mu"] for r in rows}) == len(rows)  # no two specimens alike
+    ideal = tmp_path / "ideal.toml"
+    ideal.write_text((RECIPES / "smoke.toml").read_text() + "\n[sim]\nspecimens = false\n")
+    off = run_cli(["objects", ideal, "--json"], home)
+    assert off.returncode == 0, off.stderr
+    assert all("actual" not in r for r in json.loads(off.stdout))
 
 
 def test_close_matches_name_the_ids_a_typo_meant() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from backends.base import Trajectory
-from backends.sim import rig
+from backends.sim import rig, specimens
 from backends.sim.backend import SimBackend, SimConfig, SimNoise
 from backends.sim.objects import make_object
 from stages import grasp
@@ -22,7 +22,7 @@ PAPER = load(RECIPES / "paper.toml")
 
 @pytest.mark.parametrize("spec", PAPER.object_specs(), ids=lambda s: s.object_id)
 def test_every_object_compiles_and_steps_without_warnings(spec):
-    model = rig.compile_model(spec)
+    model = rig.compile_model(specimens.specimen(spec, PAPER.seed))
     data = mujoco.MjData(model)
     backend = SimBackend(SimConfig(noise=SimNoise().scaled(0)))
     backend.prepare(spec, 0)

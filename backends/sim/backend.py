@@ -11,7 +11,7 @@ simulation state.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import mujoco
@@ -29,10 +29,11 @@ from backends.base import (
     TrialState,
     hold_last,
 )
-from backends.sim import contact, rig
+from backends.sim import contact, rig, specimens
 from backends.sim import objects as obj
 from backends.sim.angle_sensor import SimSensor, unwrap_near
 from backends.sim.gelsight import GelSettings, Loads, MarkerModel
+from backends.sim.specimens import Specimen, Tolerances
 
 # the rig's joints and actuators by name (rig.build_xml); MjData is read through them
 WRIST_Z, WRIST_ANGLE, GRIP_GEL, GRIP_RIGID = "wrist_z", "wrist_angle", "grip_gel", "grip_rigid"
@@ -41,7 +42,7 @@ OPEN_WIDTH = 0.03  # m: fully open
 SAMPLE_RATE_HZ = 200.0  # trajectories of grasp and release
 # What a seed gives: bumped with every change to the rig, the stages' motions or the gel model
 # that changes the data, so that a dataset is never resumed across two physics.
-PHYSICS_VERSION = 6
+PHYSICS_VERSION = 7  # 7: objects are specimens (backends.sim.specimens)
 FEEDBACK_STREAM = 19  # the feedback sensor's noise: its own stream of the trial's seed, so
 # that a loop which never acts leaves the trial bit-identical to the open-loop one
 
@@ -62,7 +63,9 @@ class SimNoise:
     grasp_angle_deg: float = 2.0  # std of the handle's initial in-hand angle
     # The contact's friction, relative std per grasp: one pair of surfaces repeats its friction
     # coefficient only to 5-10 % between measurements, and each grasp lands on another patch
-    # of the handle and of the gel's coating. pp gets the material's nominal mu; the shake,
+    # of the handle and of the gel's coating (around the specimen's own mu, which differs from
+    # the material's by the specimen scatter: backends.sim.specimens). pp gets the material's
+    # nominal mu; the shake,
     # which slips the handle, feels the grasp's own (10 % moves its mean field by 2-4
     # within-object standard deviations, measured on 3 training objects x 16 seeds).
     friction_std: float = 0.05
@@ -77,9 +80,26 @@ class SimNoise:
 class SimConfig:
     noise: SimNoise = field(default_factory=SimNoise)
     gains: rig.ServoGains = field(default_factory=rig.ServoGains)
-    gel: GelSettings = field(default_factory=GelSettings)
+    gel: GelSettings = field(default_factory=GelSettings)  # the nominal gel
     render_frames: bool = False  # also draw the tactile frame as an image
     record_poses: bool = False  # keep body poses per sample (for 3D recordings)
+    # the lab whose specimens (and gel) the rig holds: the recipe's seed; None: every object
+    # exactly as drawn on the nominal gel (the ideal objects)
+    specimen_seed: int | None = None
+    tolerances: Tolerances = field(default_factory=Tolerances)
+
+    def specimen(self, spec: ObjectSpec) -> Specimen:
+        """`spec` as this rig holds it."""
+        if self.specimen_seed is None:
+            return specimens.nominal(spec)
+        return specimens.specimen(spec, self.specimen_seed, self.tolerances)
+
+    @property
+    def gel_modulus_factor(self) -> float:
+        """This rig's gel: its modulus over the nominal one."""
+        if self.specimen_seed is None:
+            return 1.0
+        return specimens.gel_modulus_factor(self.specimen_seed, self.tolerances)
 
 
 FRAME_HW = (240, 280)  # px: 20 px per marker pitch both ways, the gel face's 21 x 18 mm
@@ -178,16 +198,23 @@ class SimBackend(Backend):
     def __init__(self, config: SimConfig = SimConfig()):
         self.config = config
         self._models: dict[str, mujoco.MjModel] = {}
+        self._specimens: dict[str, Specimen] = {}
         self.model: mujoco.MjModel | None = None
         self.data: mujoco.MjData | None = None
         self.rng = np.random.default_rng(0)
         self.steps = 0  # every step this backend took
         self._steps_at_prepare = 0
         self.spec: ObjectSpec | None = None
+        self.specimen: Specimen | None = None
         self.grasp_offset_mm = 0.0
         self.contact_mu = float("nan")
         self._seed = 0
-        self.markers = MarkerModel(rig.PAD_HALF[0], rig.PAD_HALF[2], config.gel)
+        self._gel_factor = config.gel_modulus_factor
+        # this rig's gel: a stiffer gel shows a smaller field for the same load
+        self.gel = replace(
+            config.gel, young_modulus_pa=config.gel.young_modulus_pa * self._gel_factor
+        )
+        self.markers = MarkerModel(rig.PAD_HALF[0], rig.PAD_HALF[2], self.gel)
         # benchmarks set a list here to get every executed control sequence back
         self.control_log: list[tuple[np.ndarray, np.ndarray, int, float]] | None = None
 
@@ -198,6 +225,7 @@ class SimBackend(Backend):
     def _disconnect(self) -> None:
         self.model = self.data = None
         self._models.clear()
+        self._specimens.clear()
 
     def _sim(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """The current object's model and data (set by `prepare`)."""
@@ -205,23 +233,27 @@ class SimBackend(Backend):
             raise BackendError("the sim backend has no object; call prepare first")
         return self.model, self.data
 
-    def _object(self) -> ObjectSpec:
-        """The object `prepare` set."""
-        if self.spec is None:
+    def _specimen(self) -> Specimen:
+        """The specimen of the object `prepare` set."""
+        if self.specimen is None:
             raise BackendError("the sim backend has no object; call prepare first")
-        return self.spec
+        return self.specimen
 
     def trial_state(self) -> TrialState:
         return TrialState(
             grasp_offset_mm=self.grasp_offset_mm,
             contact_mu=self.contact_mu,
+            actual=None if self.specimen is None else self.specimen.actual,
             steps=self.steps - self._steps_at_prepare,
         )
 
     def prepare(self, spec: ObjectSpec, seed: int) -> None:
         self._require_open("prepare")
         if spec.object_id not in self._models:
-            self._models[spec.object_id] = rig.compile_model(spec, self.config.gains)
+            self._specimens[spec.object_id] = self.config.specimen(spec)
+            self._models[spec.object_id] = rig.compile_model(
+                self._specimens[spec.object_id], self.config.gains, self._gel_factor
+            )
         if self.model is not self._models[spec.object_id]:
             self.model = self._models[spec.object_id]
             self.data = mujoco.MjData(self.model)
@@ -238,13 +270,13 @@ class SimBackend(Backend):
             q_obj = _qpos_address(m, OBJECT_FREE)
             self._q_obj_quat = slice(q_obj + 3, q_obj + 7)
         self.spec = spec
-        gel, layer = self.config.gel, obj.MATERIALS[spec.material]
+        self.specimen = self._specimens[spec.object_id]
         self._edge_m = contact.edge_length(
-            gel.thickness_m,
-            gel.young_modulus_pa,
-            gel.poisson,
-            layer.layer_thickness_m,
-            layer.layer_modulus_pa,
+            self.gel.thickness_m,
+            self.gel.young_modulus_pa,
+            self.gel.poisson,
+            self.specimen.layer_thickness_m,
+            self.specimen.material.layer_modulus_pa,
         )
         self.rng = np.random.default_rng(seed)
         self._seed = seed
@@ -262,10 +294,11 @@ class SimBackend(Backend):
         dz, dx = self.rng.normal(0.0, n.grasp_offset_mm, 2) / 1000.0
         angle = np.deg2rad(self.rng.normal(0.0, n.grasp_angle_deg))
         self.grasp_offset_mm = float(dz * 1000.0)
-        self.contact_mu = self._object().mu * max(0.5, 1.0 + self.rng.normal(0.0, n.friction_std))
+        specimen = self._specimen()
+        self.contact_mu = specimen.actual.mu * max(0.5, 1.0 + self.rng.normal(0.0, n.friction_std))
         m.geom_friction[self._geom_handle] = rig.handle_friction(self.contact_mu)
         gel, rigid, free = d.joint(GRIP_GEL), d.joint(GRIP_RIGID), d.joint(OBJECT_FREE)
-        gel.qpos[0] = rigid.qpos[0] = obj.HANDLE_HALF[1] + 0.003  # open
+        gel.qpos[0] = rigid.qpos[0] = specimen.half_thickness_m + 0.003  # open
         free.qpos[:3] = (dx, 0.0, rig.HOME_Z + dz)
         free.qpos[3:] = (np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0)
         d.actuator(WRIST_Z).ctrl[0] = d.actuator(WRIST_ANGLE).ctrl[0] = 0.0

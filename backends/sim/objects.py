@@ -17,7 +17,9 @@ from dataclasses import dataclass
 
 from backends.base import ObjectSpec
 
-# Handle: a box, held between the pads across its thickness (y).
+# Handle: a box, held between the pads across its thickness (y). Every handle is drawn 10 mm
+# thick outside, its coating included (the printed core is drawn thinner under a coating), so
+# that a swing width means the same squeeze on every material.
 HANDLE_HALF = (0.008, 0.005, 0.015)  # m: width (x), half-thickness (y), length (z)
 HANDLE_MASS = 0.006  # kg
 # Rack: a thin rod from the handle's lower end down to RACK_END.
@@ -37,9 +39,10 @@ class Material:
 
     name: str
     mu: float
-    solref_timeconst: float  # s: a larger time constant is a softer contact (foam)
+    solref_timeconst: float  # s: the nominal handle on the nominal gel (rig.contact_timeconst)
     layer_modulus_pa: float  # Young's modulus of the handle's surface layer
     layer_thickness_m: float
+    coated: bool = True  # the layer is a coating on each face (False: the printed body itself)
 
 
 # The layers (the gel: E 0.15 MPa, 1.5 mm, GelSettings):
@@ -51,7 +54,9 @@ class Material:
 # - tape: PTFE ("slick") tape, 0.08 mm on the plastic, E ~ 0.5 GPa (PTFE datasheets): rigid.
 MATERIALS: dict[str, Material] = {
     "foam": Material("foam", 0.7, 0.008, layer_modulus_pa=7e4, layer_thickness_m=0.0016),
-    "plastic": Material("plastic", 0.5, 0.004, layer_modulus_pa=3.5e9, layer_thickness_m=0.005),
+    "plastic": Material(
+        "plastic", 0.5, 0.004, layer_modulus_pa=3.5e9, layer_thickness_m=0.005, coated=False
+    ),
     "tape": Material("tape", 0.3, 0.004, layer_modulus_pa=5e8, layer_thickness_m=0.00008),
 }
 
@@ -66,13 +71,26 @@ def object_id(material: str, disk_g: float, disk_mm: float) -> str:
 
 
 def make_object(material: str, disk_g: float, disk_mm: float) -> ObjectSpec:
-    """The template object with the given handle material and disk."""
+    """The template object with the given handle material and disk, as drawn."""
     if material not in MATERIALS:
         raise ValueError(f"unknown handle material {material!r} (known: {', '.join(MATERIALS)})")
     disk_m, pos = disk_g / 1000.0, disk_mm / 1000.0
     if not RACK_START <= pos <= RACK_END:
         rack = f"{RACK_START * 1e3:g}-{RACK_END * 1e3:g} mm"
         raise ValueError(f"disk position {disk_mm:g} mm is off the rack ({rack})")
+    oid = object_id(material, disk_g, disk_mm)
+    return build_object(oid, material, MATERIALS[material].mu, disk_m, pos)
+
+
+def build_object(
+    oid: str,
+    material: str,
+    mu: float,
+    disk_m: float,
+    pos: float,
+    handle_thickness_m: float = 2 * HANDLE_HALF[1],
+) -> ObjectSpec:
+    """An object's properties from its parts (drawn or as built: backends.sim.specimens)."""
     rack_com = 0.5 * (RACK_START + RACK_END)
     mass = HANDLE_MASS + RACK_MASS + disk_m
     com = (RACK_MASS * rack_com + disk_m * pos) / mass
@@ -81,12 +99,13 @@ def make_object(material: str, disk_g: float, disk_mm: float) -> ObjectSpec:
     disk_i = disk_m * (DISK_RADIUS**2 / 4 + (2 * DISK_HALF_THICKNESS) ** 2 / 12 + pos**2)
     moi = handle_i + _rod_inertia(RACK_MASS, RACK_START, RACK_END) + disk_i
     return ObjectSpec(
-        object_id=object_id(material, disk_g, disk_mm),
+        object_id=oid,
         material=material,
-        mu=MATERIALS[material].mu,
+        mu=mu,
         disk_mass_kg=disk_m,
         disk_pos_m=pos,
         mass_kg=mass,
         com_m=com,
         moi_kgm2=moi,
+        handle_thickness_m=handle_thickness_m,
     )

@@ -13,12 +13,13 @@ elliptic cones at a 1 ms step gives a final angle that is smooth and monotonic i
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
 
-from backends.base import ObjectSpec
 from backends.sim import objects as obj
+from backends.sim.specimens import Specimen
 
 TIMESTEP = 0.001
 # The step of quasi-static trajectories (grasp, tilt, release, the fall into the box): measured
@@ -63,13 +64,36 @@ def handle_friction(mu: float) -> tuple[float, float, float]:
     return (mu, mu * 0.004, 0.0001)
 
 
-def build_xml(spec: ObjectSpec, gains: ServoGains = ServoGains()) -> str:
-    """The rig's MJCF, with `spec` seated at the pick-up pose (in-hand angle 0)."""
-    mat = obj.MATERIALS[spec.material]
-    hx, hy, hz = obj.HANDLE_HALF
+# s: the handle contact's time constant of a rigid handle on the nominal gel. The handle has the
+# higher priority, so MuJoCo takes its solref for both pads' contacts with it.
+GEL_TIMECONST = 0.004
+
+
+def contact_timeconst(specimen: Specimen, gel_modulus_factor: float = 1.0) -> float:
+    """The handle contact's solref time constant: the gel in series with the handle's coating.
+
+    MuJoCo's contact stiffness goes as 1/timeconst^2, so compliances in series add as squared
+    time constants. The gel's compliance goes as 1/E; a coating's (h/E per unit area) as its
+    thickness. The nominal material's time constant fixes the nominal coating's share, so an
+    object as drawn on the nominal gel keeps the time constant measured before specimens."""
+    mat = specimen.material
+    gel_sq = GEL_TIMECONST**2 / gel_modulus_factor
+    coat_sq = (mat.solref_timeconst**2 - GEL_TIMECONST**2) * (
+        specimen.layer_thickness_m / mat.layer_thickness_m
+    )
+    return math.sqrt(gel_sq + coat_sq)
+
+
+def build_xml(
+    specimen: Specimen, gains: ServoGains = ServoGains(), gel_modulus_factor: float = 1.0
+) -> str:
+    """The rig's MJCF, with `specimen` seated at the pick-up pose (in-hand angle 0)."""
+    spec = specimen.actual
+    hx, _, hz = obj.HANDLE_HALF
+    hy = specimen.half_thickness_m
     px, py, pz = PAD_HALF
     g = gains
-    solref_handle = _v(mat.solref_timeconst, 1.0)
+    solref_handle = _v(contact_timeconst(specimen, gel_modulus_factor), 1.0)
     return f"""
 <mujoco model="swingbot_rig">
   <compiler angle="radian" autolimits="true"/>
@@ -151,5 +175,7 @@ def build_xml(spec: ObjectSpec, gains: ServoGains = ServoGains()) -> str:
 """
 
 
-def compile_model(spec: ObjectSpec, gains: ServoGains = ServoGains()) -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_string(build_xml(spec, gains))
+def compile_model(
+    specimen: Specimen, gains: ServoGains = ServoGains(), gel_modulus_factor: float = 1.0
+) -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(build_xml(specimen, gains, gel_modulus_factor))

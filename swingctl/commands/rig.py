@@ -147,7 +147,7 @@ def stage_command(
     backend_name = resolve_backend(r, backend_given)
     spec = r.object(object_id) if object_id is not None else r.object_specs()[0]
     if name == "scene":
-        stage_run.write_scene(spec, out)
+        stage_run.write_scene(r, spec, out)
         return console.out.print(
             f"wrote {out} ({spec.object_id}); open it with: python -m mujoco.viewer --mjcf {out}"
         )
