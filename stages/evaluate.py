@@ -25,13 +25,20 @@ def friction_accuracy(pred: np.ndarray, true: np.ndarray) -> float:
     return float(np.mean(np.asarray(pred) == np.asarray(true)))
 
 
+def property_trial_errors(
+    pred: np.ndarray, true: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Each trial's absolute error of each property on the 0-1 scale given by `lo` and `hi`."""
+    span = np.maximum(np.asarray(hi) - np.asarray(lo), 1e-12)
+    err = np.abs(np.asarray(pred) - np.asarray(true)) / span
+    return {name: err[:, i] for i, name in enumerate(PROPERTIES)}
+
+
 def property_errors(
     pred: np.ndarray, true: np.ndarray, lo: np.ndarray, hi: np.ndarray
 ) -> dict[str, float]:
     """Mean absolute error of each property on the 0-1 scale given by `lo` and `hi`."""
-    span = np.maximum(np.asarray(hi) - np.asarray(lo), 1e-12)
-    err = np.abs(np.asarray(pred) - np.asarray(true)) / span
-    return {name: float(err[:, i].mean()) for i, name in enumerate(PROPERTIES)}
+    return {k: float(v.mean()) for k, v in property_trial_errors(pred, true, lo, hi).items()}
 
 
 def random_properties(

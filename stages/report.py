@@ -1,17 +1,21 @@
 """The evaluation report: Tables I and II beside the paper's numbers, findings, Fig. 6.
 
-Input is plain numbers (see `Results`); this module only renders, it computes no metric.
+Input is plain numbers (see `Results`) and their bootstrap resamples; this module computes no
+metric: it renders them, and decides each finding from its interval (`stages.intervals`).
 """
 
 from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from stages import intervals as iv
 
 SPLITS = ("seen", "unseen")
 TABLE1_ROWS = ("random", "none", "pp", "tilt", "shake", "combined", "noise-floor")
@@ -68,6 +72,12 @@ class Results:
     seed_mae: dict[str, float] = field(default_factory=dict)  # combined unseen, by train seed
     notes: list[str] = field(default_factory=list)
     scale: dict[str, Any] = field(default_factory=dict)  # trials per object, combined's epochs
+    # split -> Table I row -> (B,) MAE over each bootstrap resample of the test objects (the
+    # same resamples for every row of a split: paired); not written to report.json
+    resamples: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    # split -> Table II model -> column -> (B,), the same resamples
+    table2_resamples: dict[str, dict[str, dict[str, np.ndarray]]] = field(default_factory=dict)
+    training_seeds: dict[str, int] = field(default_factory=dict)  # "split/row" -> seeds resampled
 
 
 # Below these, a run shows that the pipeline works, not whether the paper's claims hold.
@@ -113,11 +123,6 @@ def _get(d: Any, *keys: str) -> float | None:
             return None
         d = d[k]
     return d
-
-
-def _claim(text: str, holds: bool | None, evidence: str, why: str = "") -> dict[str, Any]:
-    """One of the paper's claims; `why` says, where it fails, what in the numbers explains it."""
-    return {"claim": text, "holds": holds, "evidence": evidence, "why": why if not holds else ""}
 
 
 # The `_why_*` helpers give, where a claim fails, the measured numbers that bear on it; what
@@ -176,73 +181,210 @@ def _why_tilt(r: Results) -> str:
     return "; ".join(parts)
 
 
-def findings(r: Results) -> list[dict[str, Any]]:
-    """Each of the paper's claims, tested against our numbers (None: not testable here)."""
-    u = r.table1.get("unseen", {})
-    out = []
-    learned = {k: u[k] for k in ("none", "pp", "tilt", "shake", "combined") if k in u}
-    comb = u.get("combined")
-    if comb is None or len(learned) < 2:
-        out.append(
-            _claim("Combined has the lowest unseen error", None, "needs combined and another")
-        )
+@dataclass(frozen=True)
+class AngleClaim:
+    """One of the paper's Table I claims on the unseen split: `statistic` ("a / b" or "a - b"
+    of two rows) lies below `line`; `why` gives the measured numbers that bear on it where it
+    is not held."""
+
+    text: str
+    statistic: str
+    line: float
+    why: Callable[[Results], str] | None = None
+
+    @property
+    def kind(self) -> iv.Kind:
+        return "ratio" if " / " in self.statistic else "difference"
+
+    @property
+    def rows(self) -> tuple[str, str]:
+        a, b = self.statistic.split(" / " if self.kind == "ratio" else " - ")
+        return a, b
+
+
+ANGLE_CLAIMS = (
+    AngleClaim("Touch beats no touch: Combined's unseen error below None's", "combined - none", 0),
+    AngleClaim("Combined unseen error is at most half of None's", "combined / none", 0.5),
+    AngleClaim("Tilt unseen error is at most 0.75x None's", "tilt / none", 0.75, _why_tilt),
+    AngleClaim("Combined beats Tilt, unseen", "combined - tilt", 0),
+    AngleClaim("Combined beats Shake, unseen", "combined - shake", 0),
+    AngleClaim("Combined beats PP (true properties), unseen", "combined - pp", 0, _why_pp),
+    AngleClaim(
+        "Combined unseen error is within 1.5x the noise floor", "combined / noise-floor", 1.5,
+        _why_floor,
+    ),
+)  # fmt: skip
+
+
+def n_test_objects(r: Results, split: str) -> int:
+    return int(r.split_sizes.get(split, {}).get("test_objects", 0))
+
+
+def _finding(
+    text: str, verdict: str, evidence: str, why: str = "", parts: list[dict] | None = None
+) -> dict[str, Any]:
+    """One claim's line: its verdict, the numbers behind it, and (where it is not held) `why`."""
+    return {
+        "claim": text,
+        "verdict": verdict,
+        "holds": iv.as_bool(verdict),
+        "evidence": evidence,
+        "parts": parts or [],
+        "why": why if verdict != iv.HOLDS else "",
+    }
+
+
+def _part(name: str, est: iv.Estimate, line: float, verdict: str) -> dict[str, Any]:
+    return {"statistic": name, **est.as_dict(), "line": line, "verdict": verdict}
+
+
+def _stated(name: str, est: iv.Estimate, line: float, digits: str, unit: str = "") -> str:
+    """'combined / none = 1.07 [0.90, 1.31] (line 0.5)'"""
+    point, ci = digits.format(est.point), iv.fmt_interval(est.interval, digits)
+    return f"{name} = {point}{unit} {ci} (line {line:g})"
+
+
+def _angle_finding(r: Results, c: AngleClaim) -> dict[str, Any]:
+    u, boot = r.table1.get("unseen", {}), r.resamples.get("unseen", {})
+    a, b = c.rows
+    if a not in u or b not in u:
+        return _finding(c.text, iv.NOT_TESTED, f"needs {a} and {b}")
+    points, samples = (u[a], u[b]), (boot.get(a), boot.get(b))
+    if samples[0] is None or samples[1] is None:
+        est = iv.Estimate(float(iv.combine(c.kind, *points)), None)
     else:
-        best = min(learned, key=lambda k: learned[k])
-        out.append(
-            _claim(
-                "Combined has the lowest unseen error",
-                best == "combined",
-                f"lowest is {best} at {learned[best]:.1f} deg; combined {comb:.1f}",
-                _why_pp(r) if best == "pp" else "",
-            )
-        )
-    for text, other, factor, key, why in (
-        ("Combined unseen error is at most half of None's", "none", 0.5, "none", ""),
-        ("Combined beats PP (true properties) on unseen objects", "pp", 1.0, "pp", _why_pp(r)),
-        (
-            "Combined unseen error is within 1.5x the noise floor",
-            "noise-floor",
-            1.5,
-            "noise-floor",
-            _why_floor(r),
+        est = iv.paired(c.kind, points, (samples[0], samples[1]), n_test_objects(r, "unseen"))
+    verdict = iv.verdict(est, c.line)
+    digits, unit = ("{:.2f}", "") if c.kind == "ratio" else ("{:+.1f}", " deg")
+    evidence = f"{a} {u[a]:.1f}, {b} {u[b]:.1f} deg; " + _stated(
+        c.statistic, est, c.line, digits, unit
+    )
+    why = c.why(r) if c.why is not None and verdict != iv.HOLDS else ""
+    return _finding(c.text, verdict, evidence, why, [_part(c.statistic, est, c.line, verdict)])
+
+
+def _table2_estimate(r: Results, col: str) -> iv.Estimate | None:
+    """tilt - shake on one Table II column (unseen), paired over the resampled objects."""
+    t2, boot = r.table2.get("unseen", {}), r.table2_resamples.get("unseen", {})
+    if "tilt" not in t2 or "shake" not in t2:
+        return None
+    points = (t2["tilt"][col], t2["shake"][col])
+    samples = (boot.get("tilt", {}).get(col), boot.get("shake", {}).get(col))
+    if samples[0] is None or samples[1] is None:
+        return iv.Estimate(points[0] - points[1], None)
+    return iv.paired("difference", points, (samples[0], samples[1]), n_test_objects(r, "unseen"))
+
+
+def _table2_findings(r: Results) -> list[dict[str, Any]]:
+    """Tilt reads mass and centre of mass better than shake; shake reads friction better."""
+    mass, com, acc = (_table2_estimate(r, c) for c in ("mass_kg", "com_m", "friction_acc"))
+    mass_text = "Tilt beats shake on mass and centre of mass (unseen)"
+    fric_text = "Shake beats tilt on friction (unseen)"
+    if mass is None or com is None or acc is None:
+        return [
+            _finding(mass_text, iv.NOT_TESTED, "needs tilt and shake"),
+            _finding(fric_text, iv.NOT_TESTED, "needs tilt and shake"),
+        ]
+    parts = [
+        _part("tilt - shake, mass", mass, 0.0, iv.verdict(mass, 0.0)),
+        _part("tilt - shake, com", com, 0.0, iv.verdict(com, 0.0)),
+    ]
+    mass_evidence = (
+        "0-1 error, "
+        + _stated("tilt - shake, mass", mass, 0.0, "{:+.3f}")
+        + "; "
+        + _stated("com", com, 0.0, "{:+.3f}")
+    )
+    fric = iv.verdict(acc, 0.0)  # tilt's accuracy below shake's
+    t2 = r.table2["unseen"]
+    fric_evidence = (
+        f"accuracy shake {t2['shake']['friction_acc']:.1%}, tilt {t2['tilt']['friction_acc']:.1%}; "
+        + _stated("tilt - shake", acc, 0.0, "{:+.1%}")
+    )
+    return [
+        _finding(
+            mass_text, iv.all_of([p["verdict"] for p in parts]), mass_evidence, _why_tilt(r), parts
         ),
-    ):
-        ref = u.get(key)
-        if comb is None or ref is None:
-            out.append(_claim(text, None, f"needs combined and {other}"))
-            continue
-        holds = comb <= factor * ref if factor != 1.0 else comb < ref
-        out.append(
-            _claim(
-                text,
-                bool(holds),
-                f"combined {comb:.1f} vs {factor:g} x {other} {ref:.1f} = {factor * ref:.1f} deg",
-                why,
-            )
-        )
-    t2 = r.table2.get("unseen", {})
-    tilt, shake = t2.get("tilt"), t2.get("shake")
-    if tilt is None or shake is None:
-        out.append(_claim("Tilt beats shake on mass and centre of mass", None, "needs tilt, shake"))
-        out.append(_claim("Shake beats tilt on friction", None, "needs tilt and shake"))
-    else:
-        holds = tilt["mass_kg"] < shake["mass_kg"] and tilt["com_m"] < shake["com_m"]
-        out.append(
-            _claim(
-                "Tilt beats shake on mass and centre of mass (unseen)",
-                bool(holds),
-                f"mass {tilt['mass_kg']:.3f} vs {shake['mass_kg']:.3f}, "
-                f"com {tilt['com_m']:.3f} vs {shake['com_m']:.3f} (tilt vs shake, 0-1 error)",
-                _why_tilt(r),
-            )
-        )
-        out.append(
-            _claim(
-                "Shake beats tilt on friction (unseen)",
-                bool(shake["friction_acc"] > tilt["friction_acc"]),
-                f"accuracy shake {shake['friction_acc']:.1%} vs tilt {tilt['friction_acc']:.1%}",
-            )
-        )
+        _finding(fric_text, fric, fric_evidence, parts=[_part("tilt - shake", acc, 0.0, fric)]),
+    ]
+
+
+def findings(r: Results) -> list[dict[str, Any]]:
+    """Each of the paper's claims on the unseen split: `holds` or `fails` where its 95 %
+    interval lies wholly on one side of the claim's line, `unresolved at this size` where it
+    straddles it (or the test objects are too few for one), `not tested` where a run is missing."""
+    return [_angle_finding(r, c) for c in ANGLE_CLAIMS] + _table2_findings(r)
+
+
+def findings_basis(r: Results) -> dict[str, Any]:
+    """What the findings rest on: the unseen split's test objects and trials, its training
+    objects, the training seeds resampled, the resamples and the level."""
+    sizes = r.split_sizes.get("unseen", {})
+    resamples = len(next(iter(r.resamples.get("unseen", {}).values()), ()))
+    seeds = r.training_seeds.get("unseen/combined", 1)
+    n_objects, trials = sizes.get("test_objects", 0), sizes.get("test", 0)
+    few = f" (below {iv.MIN_OBJECTS} objects: no interval)" if n_objects < iv.MIN_OBJECTS else ""
+    text = (
+        f"{n_objects} unseen test object{'s' * (n_objects != 1)} ({trials} trials){few}, "
+        f"{sizes.get('train_objects', 0)} training objects; training seeds: combined {seeds}, "
+        f"the others 1; {iv.LEVEL:.0%} intervals from {resamples} bootstrap resamples of the "
+        "test objects" + (" and of combined's seeds" if seeds > 1 else "")
+    )
+    return {
+        "test_objects": n_objects,
+        "test_trials": trials,
+        "train_objects": sizes.get("train_objects", 0),
+        "combined_training_seeds": seeds,
+        "resamples": resamples,
+        "level": iv.LEVEL,
+        "text": text,
+    }
+
+
+def pp_seen_to_unseen(r: Results) -> dict[str, Any] | None:
+    """pp's unseen error minus its seen error, with an interval (the splits' objects are
+    resampled independently): the paper's pp loses 7.5 deg on new objects (11.0 -> 18.5)."""
+    seen, unseen = r.table1.get("seen", {}).get("pp"), r.table1.get("unseen", {}).get("pp")
+    if seen is None or unseen is None:
+        return None
+    a, b = r.resamples.get("unseen", {}).get("pp"), r.resamples.get("seen", {}).get("pp")
+    n = min(n_test_objects(r, "seen"), n_test_objects(r, "unseen"))
+    est = (
+        iv.Estimate(unseen - seen, None)
+        if a is None or b is None
+        else iv.paired("difference", (unseen, seen), (a, b), n)
+    )
+    paper = PAPER_TABLE1["unseen"]["pp"] - PAPER_TABLE1["seen"]["pp"]  # type: ignore[operator]
+    text = (
+        f"pp, seen {seen:.1f} -> unseen {unseen:.1f} deg: "
+        f"{est.point:+.1f} {iv.fmt_interval(est.interval, '{:+.1f}')} deg (paper {paper:+.1f})"
+    )
+    return {"statistic": "pp unseen - seen", **est.as_dict(), "paper": paper, "text": text}
+
+
+def table1_intervals(r: Results) -> dict[str, dict[str, list[float] | None]]:
+    """split -> Table I row -> its 95 % interval (None where it has none)."""
+    out: dict[str, dict[str, list[float] | None]] = {}
+    for s, rows in r.table1.items():
+        boot, n = r.resamples.get(s, {}), n_test_objects(r, s)
+        out[s] = {}
+        for name in rows:
+            got = iv.interval(boot[name], n) if name in boot else None
+            out[s][name] = None if got is None else [*got]
+    return out
+
+
+def table2_intervals(r: Results) -> dict[str, dict[str, dict[str, list[float] | None]]]:
+    """split -> Table II model -> column -> its 95 % interval (None where it has none)."""
+    out: dict[str, dict[str, dict[str, list[float] | None]]] = {}
+    for s, models in r.table2_resamples.items():
+        n = n_test_objects(r, s)
+        out[s] = {}
+        for model, cols in models.items():
+            out[s][model] = {}
+            for col, samples in cols.items():
+                got = iv.interval(samples, n)
+                out[s][model][col] = None if got is None else [*got]
     return out
 
 
@@ -252,12 +394,20 @@ def _fmt(x: float | None, pct: bool = False) -> str:
     return f"{x:.1%}" if pct else f"{x:.3f}" if abs(x) < 1 else f"{x:.1f}"
 
 
+def _interval_cells(prefix: str, got: list[float] | None) -> dict[str, float | None]:
+    """A 95 % interval as two flat columns (CSV-friendly): PREFIX_ci_low, PREFIX_ci_high."""
+    lo, hi = got if got is not None else (None, None)
+    return {f"{prefix}_ci_low": lo, f"{prefix}_ci_high": hi}
+
+
 def table1_rows(r: Results) -> list[dict[str, Any]]:
     rows = []
+    cis = table1_intervals(r)
     for name in TABLE1_ROWS:
         row: dict[str, Any] = {"variant": name}
         for s in SPLITS:
             row[f"{s}_mae_deg"] = _get(r.table1, s, name)
+            row |= _interval_cells(f"{s}_mae_deg", cis.get(s, {}).get(name))
             row[f"{s}_paper_deg"] = PAPER_TABLE1[s][name]
         rows.append(row)
     return rows
@@ -265,15 +415,41 @@ def table1_rows(r: Results) -> list[dict[str, Any]]:
 
 def table2_rows(r: Results) -> list[dict[str, Any]]:
     rows = []
+    cis = table2_intervals(r)
     for s in SPLITS:
         for name in TABLE2_ROWS:
             row: dict[str, Any] = {"split": s, "model": name}
             paper = PAPER_TABLE2[s][name]
             for i, col in enumerate(TABLE2_COLS):
                 row[col] = _get(r.table2, s, name, col)
+                row |= _interval_cells(col, cis.get(s, {}).get(name, {}).get(col))
                 row[f"{col}_paper"] = paper[i]
             rows.append(row)
     return rows
+
+
+def _cell(row: dict[str, Any], key: str, paper: float | None, pct: bool = False) -> str:
+    """'45.5 [40.1, 50.2] (12.9)': ours, its interval where it has one, the paper's."""
+    lo, hi = row[f"{key}_ci_low"], row[f"{key}_ci_high"]
+    ci = "" if lo is None else f" [{_fmt(lo, pct)}, {_fmt(hi, pct)}]"
+    return f"{_fmt(row[key], pct)}{ci} ({_fmt(paper, pct)})"
+
+
+def _findings_lines(r: Results) -> list[str]:
+    lines = ["", "## Findings", "", f"Resting on {findings_basis(r)['text']}.", ""]
+    lines.append(
+        "A claim **holds** (or **fails**) where its interval lies wholly on its side of the "
+        "line (or wholly beyond it), and is **unresolved at this size** where it straddles it."
+    )
+    lines.append("")
+    for f in findings(r):
+        lines.append(f"- {f['claim']}: **{f['verdict']}** ({f['evidence']})")
+        if f["why"]:
+            lines.append(f"  - measured: {f['why']}")
+    pp = pp_seen_to_unseen(r)
+    if pp is not None:
+        lines += ["", f"Diagnostic: {pp['text']}."]
+    return lines
 
 
 def markdown(r: Results, figure: str | None) -> str:
@@ -290,13 +466,15 @@ def markdown(r: Results, figure: str | None) -> str:
     if note:
         lines += [f"> Note: {note}; more `[train] epochs` may lower its error.", ""]
     lines += [
-        "## Table I: final-angle error (MAE, degrees; paper in brackets)",
+        "## Table I: final-angle error (MAE, degrees; 95 % interval in square brackets; paper "
+        "in parentheses)",
         "",
         md_row("split", *TABLE1_ROWS),
         "|---" * (len(TABLE1_ROWS) + 1) + "|",
     ]
+    rows = table1_rows(r)
     for s in SPLITS:
-        cells = [f"{_fmt(_get(r.table1, s, n))} ({_fmt(PAPER_TABLE1[s][n])})" for n in TABLE1_ROWS]
+        cells = [_cell(row, f"{s}_mae_deg", row[f"{s}_paper_deg"]) for row in rows]
         lines.append(md_row(s, *cells))
     lines += [
         "",
@@ -308,7 +486,8 @@ def markdown(r: Results, figure: str | None) -> str:
         each = ", ".join(f"seed {k} {v:.1f}" for k, v in r.seed_mae.items())
         lines += [
             f"combined, unseen, by training seed (the ensemble's runs): {each}; mean "
-            f"{np.mean(list(r.seed_mae.values())):.1f}. Table I shows the recipe's seed.",
+            f"{np.mean(list(r.seed_mae.values())):.1f}. Table I shows the recipe's seed; its "
+            "interval also resamples which seed trained it.",
             "",
         ]
     lines += [
@@ -318,15 +497,9 @@ def markdown(r: Results, figure: str | None) -> str:
         "|---|---|---|---|---|---|",
     ]
     for row in table2_rows(r):
-        pct = {c: c == "friction_acc" for c in TABLE2_COLS}
-        cells = [f"{_fmt(row[c], pct[c])} ({_fmt(row[c + '_paper'], pct[c])})" for c in TABLE2_COLS]
+        cells = [_cell(row, c, row[c + "_paper"], c == "friction_acc") for c in TABLE2_COLS]
         lines.append(md_row(row["split"], row["model"], *cells))
-    lines += ["", "## Findings", ""]
-    for f in findings(r):
-        mark = {True: "holds", False: "does NOT hold", None: "not tested"}[f["holds"]]
-        lines.append(f"- {f['claim']}: **{mark}** ({f['evidence']})")
-        if f["why"]:
-            lines.append(f"  - measured: {f['why']}")
+    lines += _findings_lines(r)
     if r.split_sizes:
         lines += ["", "## Splits", ""]
         for s, sizes in r.split_sizes.items():
@@ -350,11 +523,16 @@ def write_report(r: Results, out: Path, figure: str | None) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     _csv(out / "table1.csv", table1_rows(r))
     _csv(out / "table2.csv", table2_rows(r))
+    resampled = ("resamples", "table2_resamples")  # thousands of numbers: the intervals say it
     payload = {
-        **asdict(r),
+        **{k: v for k, v in asdict(r).items() if k not in resampled},
         "table1_rows": table1_rows(r),
         "table2_rows": table2_rows(r),
+        "table1_intervals": table1_intervals(r),
+        "table2_intervals": table2_intervals(r),
         "findings": findings(r),
+        "findings_basis": findings_basis(r),
+        "pp_seen_to_unseen": pp_seen_to_unseen(r),
         "figure": figure,
         "too_small": too_small(r),
         "still_improving": still_improving(r),

@@ -20,7 +20,7 @@ from pydantic import ValidationError
 from rich.progress import Progress
 
 from stages import evaluate as metrics
-from stages import report
+from stages import intervals, report
 from stages.train import (
     Arrays,
     Stats,
@@ -458,12 +458,14 @@ def _find_runs(runs_dir: Path, frames: int) -> dict[tuple[str, str], tuple[Any, 
     return runs
 
 
-def _table2_row(
+def _table2_trials(
     pred_props: np.ndarray, pred_fric: np.ndarray, test: Arrays, lo: np.ndarray, hi: np.ndarray
-) -> dict[str, float]:
+) -> dict[str, np.ndarray]:
+    """Table II per test trial: friction right (1) or wrong (0), each property's 0-1 error;
+    a row of the table is their mean, and its interval resamples them by object."""
     return {
-        "friction_acc": metrics.friction_accuracy(pred_fric, test.friction),
-        **metrics.property_errors(pred_props, test.props, lo, hi),
+        "friction_acc": (np.asarray(pred_fric) == test.friction).astype(np.float64),
+        **metrics.property_trial_errors(pred_props, test.props, lo, hi),
     }
 
 
@@ -497,20 +499,22 @@ def evaluate(
             progress.advance(task)
 
     res = report.Results()
+    members = Path(runs_dir) / ENSEMBLE_DIR
+    seeds = _seed_errors(data, members) if "unseen" in splits and members.is_dir() else {}
+    res.seed_mae = {k: float(v.mean()) for k, v in seeds.items()}
     rows: list[dict[str, Any]] = []
     figure = None
     for split_name in splits:
         mine = {v: (m, c) for (v, s), (m, c, _) in runs.items() if s == split_name}
-        split_rows, split_figure = _evaluate_split(data, split_name, mine, res, out, tick)
+        split_rows, split_figure = _evaluate_split(
+            data, split_name, mine, res, out, tick, seeds if split_name == "unseen" else {}
+        )
         rows += split_rows
         figure = figure or split_figure
         tick()
     if figure is None:
         res.notes.append("Fig. 6 needs a combined run on the unseen split; none was found.")
     res.scale = _scale(data, runs)
-    members = Path(runs_dir) / ENSEMBLE_DIR
-    if "unseen" in splits and members.is_dir():
-        res.seed_mae = _seed_errors(data, members)
     res.notes.append(
         "random: uniform over the training angle range (Table I) or over each "
         "property's range and the friction classes (Table II), seeded by the recipe."
@@ -543,8 +547,10 @@ def _evaluate_split(
     res: report.Results,
     out: Path,
     tick: Callable[[], None],
+    combined_seeds: dict[str, np.ndarray],
 ) -> tuple[list[dict[str, Any]], str | None]:
-    """Fill `res` for one split; return its prediction rows and Fig. 6's file, if drawn."""
+    """Fill `res` for one split; return its prediction rows and Fig. 6's file, if drawn.
+    `combined_seeds`: the ensemble's per-trial errors by training seed (for the intervals)."""
     arrays = to_arrays(data)
     seed = int(data.manifest.get("recipe", {}).get("seed", 0))
     lo, hi = arrays.props.min(0), arrays.props.max(0)  # the paper's 0-1 scale: whole dataset
@@ -589,21 +595,28 @@ def _evaluate_split(
             data["object_id"], arrays.width_mm, arrays.angle_deg, split.test
         )[1],
     }
-    t2["random"] = _table2_row(
-        *metrics.random_properties(test.props, lo, hi, len(FRICTIONS), seed), test, lo, hi
-    )
+    trials2 = {
+        "random": _table2_trials(
+            *metrics.random_properties(test.props, lo, hi, len(FRICTIONS), seed), test, lo, hi
+        )
+    }
     figure = None
     for variant, (model, config) in runs.items():
         stats = Stats.from_dict(config["stats"])
         if variant in ANGLE_VARIANTS:
             preds[variant] = predict_angles(model, stats, test)
         else:
-            t2[variant] = _table2_row(*predict_properties(model, stats, test), test, lo, hi)
+            trials2[variant] = _table2_trials(*predict_properties(model, stats, test), test, lo, hi)
         if variant in EMBEDDING_VARIANTS:
-            t2[variant] = _disentangle(model, stats, config, train, test, lo, hi)
+            trials2[variant] = _disentangle(model, stats, config, train, test, lo, hi)
         if variant == "combined" and split_name == "unseen":
             figure = _figure(model, stats, test, objects, out)
         tick()
+    t2.update({v: {c: float(x.mean()) for c, x in cols.items()} for v, cols in trials2.items()})
+    errors = {name: np.abs(p - test.angle_deg) for name, p in preds.items()}
+    if "combined" in runs and combined_seeds:
+        errors["combined"] = _with_seeds(errors["combined"], runs["combined"][1], combined_seeds)
+    _resample(res, split_name, objects, errors, trials2)
     rows = []
     for name, p in preds.items():
         t1[name] = metrics.mae(p, test.angle_deg)
@@ -622,9 +635,41 @@ def _evaluate_split(
     return rows, figure
 
 
-def _seed_errors(data: Dataset, members: Path) -> dict[str, float]:
-    """Unseen test MAE of every training seed of the ensemble: how much Table I's one seed
-    could have read otherwise."""
+def _with_seeds(
+    errors: np.ndarray, config: dict[str, Any], seeds: dict[str, np.ndarray]
+) -> np.ndarray:
+    """(K, N): the recipe's run's per-trial errors, then every other training seed's."""
+    own = str(config["settings"]["seed"])
+    return np.stack([errors] + [e for k, e in seeds.items() if k != own])
+
+
+def _resample(
+    res: report.Results,
+    split_name: str,
+    objects: np.ndarray,
+    errors: dict[str, np.ndarray],
+    trials2: dict[str, dict[str, np.ndarray]],
+) -> None:
+    """Table I's and II's statistics over bootstrap resamples of the split's test objects, the
+    same resamples for every variant (paired); a (K, N) error matrix also resamples its K
+    training seeds. The splits draw independently of each other (`stream`)."""
+    codes, n_objects = intervals.object_codes(objects)
+    draws = intervals.draw(n_objects, stream=SPLITS.index(split_name))
+    res.resamples[split_name] = {
+        name: intervals.resampled_means(e, codes, draws) for name, e in errors.items()
+    }
+    res.table2_resamples[split_name] = {
+        model: {col: intervals.resampled_means(x, codes, draws) for col, x in cols.items()}
+        for model, cols in trials2.items()
+    }
+    res.training_seeds.update(
+        {f"{split_name}/{name}": int(np.atleast_2d(e).shape[0]) for name, e in errors.items()}
+    )
+
+
+def _seed_errors(data: Dataset, members: Path) -> dict[str, np.ndarray]:
+    """Unseen test trials' absolute errors of every training seed of the ensemble: how much
+    Table I's one seed could have read otherwise."""
     arrays = to_arrays(data)
     frames = int(data.shake.shape[1])
     runs = checkpoint.load_ensemble(
@@ -635,9 +680,9 @@ def _seed_errors(data: Dataset, members: Path) -> dict[str, float]:
     settings = TrainSettings(**runs[0][1]["settings"])
     test = arrays.take(make_split(data, "unseen", settings.val_fraction_for("unseen")).test)
     return {
-        str(config["settings"]["seed"]): metrics.mae(
-            predict_angles(angle_model(model), Stats.from_dict(config["stats"]), test),
-            test.angle_deg,
+        str(config["settings"]["seed"]): np.abs(
+            predict_angles(angle_model(model), Stats.from_dict(config["stats"]), test)
+            - test.angle_deg
         )
         for model, config in runs
     }
@@ -651,14 +696,15 @@ def _disentangle(
     test: Arrays,
     lo: np.ndarray,
     hi: np.ndarray,
-) -> dict[str, float]:
-    """Table II: the three-layer MLP on the frozen embedding, trained on the split's train."""
+) -> dict[str, np.ndarray]:
+    """Table II: the three-layer MLP on the frozen embedding, trained on the split's train
+    (per test trial, as `_table2_trials`)."""
     settings = TrainSettings(**config["settings"])
     variant = config["variant"]
     e_train = embed_tensors(model, to_tensors(train, stats, variant))
     e_test = embed_tensors(model, to_tensors(test, stats, variant))
     head = fit_head(e_train, train.friction, train.props, settings)
-    return _table2_row(*predict_head(head, e_test), test, lo, hi)
+    return _table2_trials(*predict_head(head, e_test), test, lo, hi)
 
 
 def _predicted_curves(

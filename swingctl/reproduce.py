@@ -133,6 +133,16 @@ def _table3(r, runs: Path, report: Path, recordings: Path | None, swing_trials: 
     return table3, swing_rec.path
 
 
+TABLE3_HEADLINE = ("error_all_deg", "success_rate", "in_hand_error_deg")
+
+
+def table3_headline(method: dict[str, Any]) -> dict[str, Any]:
+    """One Table III method's error over all swings, success rate and in-hand-only error, each
+    with its 95 % interval, and its drops."""
+    keys = [k for name in TABLE3_HEADLINE for k in (name, f"{name}_interval")]
+    return {k: method[k] for k in keys} | {"dropped": method["dropped"], "swings": method["swings"]}
+
+
 def reproduce(
     recipe: Path,
     out: Path,
@@ -175,12 +185,18 @@ def reproduce(
         "reused_dataset": reuse,
         "runs_trained": sum(not s.get("cached") for s in summaries),
         "table1": payload.get("table1"),
+        "table1_intervals": payload.get("table1_intervals"),
         "findings": payload.get("findings"),
+        "findings_basis": payload.get("findings_basis"),
+        "pp_seen_to_unseen": payload.get("pp_seen_to_unseen"),
         "too_small": payload.get("too_small", []),
-        "table3": {m: s["mean_error_deg"] for m, s in table3["methods"].items()},
+        "table3": {m: s["mean_error_deg"] for m, s in table3["methods"].items()},  # in hand only
+        "table3_intervals": {m: table3_headline(s) for m, s in table3["methods"].items()},
         "table3_checks": table3["checks"],
         "seconds": {k: round(v, 1) for k, v in timings.items()}
         | {"total": round(time.perf_counter() - t0, 1)},
+        "report": str(report / "report.md"),
+        "recordings": None if recordings is None else str(recordings),
     }
     if recordings is not None:  # train_all's: recordings/train-<variant>-<split>.rrd
         trained = [s for s in summaries if not s.get("cached")]

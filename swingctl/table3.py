@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from stages import intervals as iv
 from stages.report import md_row
 from swingctl.backend_factory import make_backend
 from swingctl.dataset import atomic_write_bytes, write_json, write_rows
@@ -39,6 +40,8 @@ RATIO_CHECK = "combined <= 1.3x its Table I unseen error"
 
 CLOSED_LOOP = "closed-loop"  # the method's strategy: the paper's width, then feedback
 CLOSED_CHECK = "closed-loop <= half of combined/closest"
+SUCCESS_WITHIN_DEG = 15.0  # a success: in hand and this close to the target (deploy's tolerance)
+TABLE3_STREAM = 2  # Table III's object resamples, apart from Table I's (streams 0 and 1)
 
 
 def methods(runs: Path, closed_loop: bool = False) -> list[tuple[str, str, Path]]:
@@ -115,62 +118,126 @@ def run_table3(
     return rows
 
 
+def swing_scores(rows: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+    """Per swing: in hand (1/0), success (in hand and within SUCCESS_WITHIN_DEG of the target),
+    and its error over all swings, where a drop scores the whole target angle (as a swing that
+    never left 0 deg would): no method gains by dropping."""
+    in_hand = np.array([r["outcome"] == "ok" for r in rows], dtype=np.float64)
+    error = np.array([r["error_deg"] for r in rows], dtype=np.float64)
+    target = np.array([r["target_deg"] for r in rows], dtype=np.float64)
+    return {
+        "in_hand": in_hand,
+        "error": error,
+        "success": in_hand * (error <= SUCCESS_WITHIN_DEG),
+        "error_all": np.where(in_hand > 0, error, target),
+    }
+
+
+def method_estimates(
+    rows: list[dict[str, Any]], codes: np.ndarray, draws: iv.Draws
+) -> dict[str, dict[str, Any]]:
+    """One method's error over all swings, success rate and in-hand-only error, each with
+    its 95 % interval over the resampled unseen objects (their estimates, and the resamples
+    that pair it with another method)."""
+    sc = swing_scores(rows)
+    stats = {
+        "error_all_deg": (sc["error_all"], None),
+        "success_rate": (sc["success"], None),
+        "in_hand_error_deg": (sc["error"], sc["in_hand"]),
+    }
+    out = {}
+    for name, (values, weights) in stats.items():
+        samples = iv.resampled_means(values, codes, draws, weights)
+        w = np.ones_like(values) if weights is None else weights
+        point = float(np.sum(values * w) / np.sum(w)) if np.sum(w) else float("nan")
+        out[name] = {"estimate": iv.estimate(point, samples, draws.n_objects), "samples": samples}
+    return out
+
+
 def summarise(
     rows: list[dict[str, Any]], table1_unseen: dict[str, float] | None = None
 ) -> dict[str, Any]:
-    """Mean error per method and object (swings that ended in hand), drops, and the checks."""
+    """Per method: its error over all swings (a drop scores the target), its success rate, its
+    error over the swings that ended in hand (the paper's), each with a 95 % interval over the
+    unseen objects; per object and target; drops; and the checks, decided by their intervals."""
     out: dict[str, Any] = {"paper_mean_deg": PAPER_TABLE3_MEAN_DEG, "methods": {}}
+    names = np.unique(np.array([r["object_id"] for r in rows]).astype(str))
+    n_objects = len(names)
+    draws = iv.draw(n_objects, stream=TABLE3_STREAM)  # every method: the same resamples
+    estimates = {}
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
-        per_object = {}
-        for obj in dict.fromkeys(r["object_id"] for r in mine):
-            errs = [r["error_deg"] for r in mine if r["object_id"] == obj and r["outcome"] == "ok"]
-            per_object[obj] = float(np.mean(errs)) if errs else float("nan")
-        ok = [r["error_deg"] for r in mine if r["outcome"] == "ok"]
-        per_target = {
-            str(int(t)): float(
-                np.mean(
-                    [r["error_deg"] for r in mine if r["target_deg"] == t and r["outcome"] == "ok"]
-                    or [np.nan]
-                )
-            )
-            for t in dict.fromkeys(r["target_deg"] for r in mine)
-        }
-        out["methods"][method] = {
-            "mean_error_deg": float(np.mean(ok)) if ok else float("nan"),
-            "mean_error_reachable_deg": _mean_ok([r for r in mine if r["reachable"]]),
-            "per_object": per_object,
-            "per_target": per_target,
-            "per_object_reach": _reach_counts(mine, "object_id"),
-            "per_target_reach": _reach_counts(mine, "target_deg"),
-            "swings": len(mine),
-            "dropped": sum(r["outcome"] != "ok" for r in mine),
-            "unreachable": sum(not r["reachable"] for r in mine),
-            "unreachable_beyond_data": sum(
-                r.get("unreachable_because") == BEYOND_DATA for r in mine
-            ),
-        }
-    m = out["methods"]
-    checks = {}
-    if "combined/closest" in m and "none/closest" in m:
-        c, n = m["combined/closest"]["mean_error_deg"], m["none/closest"]["mean_error_deg"]
-        checks["combined <= half of none"] = bool(c <= 0.5 * n)
-    if table1_unseen and "combined" in table1_unseen and "combined/closest" in m:
-        t1 = table1_unseen["combined"]
-        checks[RATIO_CHECK] = bool(m["combined/closest"]["mean_error_deg"] <= 1.3 * t1)
-        out["table1_unseen_combined_deg"] = t1
-    closed = f"combined/{CLOSED_LOOP}"
-    if closed in m and "combined/closest" in m:
-        c = m["combined/closest"]["mean_error_deg"]
-        checks[CLOSED_CHECK] = bool(m[closed]["mean_error_deg"] <= 0.5 * c)
-    if "combined/confident" in m and "combined/closest" in m:
-        checks["confident beats closest"] = bool(
-            m["combined/confident"]["mean_error_deg"] < m["combined/closest"]["mean_error_deg"]
-        )
-    out["checks"] = checks
-    ratio_failed = checks.get(RATIO_CHECK) is False  # checked only with Table I's number
-    out["why"] = _why(m, table1_unseen) if table1_unseen and ratio_failed else {}
+        codes = np.searchsorted(names, np.array([r["object_id"] for r in mine]).astype(str))
+        estimates[method] = method_estimates(mine, codes, draws)
+        out["methods"][method] = _method_summary(mine) | {
+            name: e["estimate"].point for name, e in estimates[method].items()
+        } | {
+            f"{name}_interval": e["estimate"].as_dict()["interval"]
+            for name, e in estimates[method].items()
+        }  # fmt: skip
+    out["unseen_objects"] = n_objects
+    out["checks"], out["check_evidence"] = _checks(estimates, n_objects, table1_unseen)
+    if table1_unseen and "combined" in table1_unseen:
+        out["table1_unseen_combined_deg"] = table1_unseen["combined"]
+    ratio_failed = out["checks"].get(RATIO_CHECK) == iv.FAILS
+    out["why"] = _why(out["methods"], table1_unseen) if table1_unseen and ratio_failed else {}
     return out
+
+
+def _method_summary(mine: list[dict[str, Any]]) -> dict[str, Any]:
+    """One method's in-hand means per object and target, and its reach and drop counts."""
+    per_object = {}
+    for obj in dict.fromkeys(r["object_id"] for r in mine):
+        errs = [r["error_deg"] for r in mine if r["object_id"] == obj and r["outcome"] == "ok"]
+        per_object[obj] = float(np.mean(errs)) if errs else float("nan")
+    per_target = {
+        str(int(t)): _mean_ok([r for r in mine if r["target_deg"] == t])
+        for t in dict.fromkeys(r["target_deg"] for r in mine)
+    }
+    return {
+        "mean_error_deg": _mean_ok(mine),
+        "mean_error_reachable_deg": _mean_ok([r for r in mine if r["reachable"]]),
+        "per_object": per_object,
+        "per_target": per_target,
+        "per_object_reach": _reach_counts(mine, "object_id"),
+        "per_target_reach": _reach_counts(mine, "target_deg"),
+        "swings": len(mine),
+        "dropped": sum(r["outcome"] != "ok" for r in mine),
+        "unreachable": sum(not r["reachable"] for r in mine),
+        "unreachable_beyond_data": sum(r.get("unreachable_because") == BEYOND_DATA for r in mine),
+    }
+
+
+def _checks(
+    estimates: dict[str, dict[str, Any]], n_objects: int, table1_unseen: dict[str, float] | None
+) -> tuple[dict[str, str], dict[str, str]]:
+    """The checks on the error over all swings, each `holds`, `fails` or `unresolved at this
+    size` from the interval of its paired ratio or difference; and each one's numbers."""
+
+    def stat(method: str) -> tuple[float, np.ndarray]:
+        e = estimates[method]["error_all_deg"]
+        return e["estimate"].point, e["samples"]
+
+    wanted: list[tuple[str, iv.Kind, str, str | float, float]] = [
+        ("combined <= half of none", "ratio", "combined/closest", "none/closest", 0.5),
+        (CLOSED_CHECK, "ratio", f"combined/{CLOSED_LOOP}", "combined/closest", 0.5),
+        ("confident beats closest", "difference", "combined/confident", "combined/closest", 0.0),
+    ]
+    if table1_unseen and "combined" in table1_unseen:
+        wanted.insert(1, (RATIO_CHECK, "ratio", "combined/closest", table1_unseen["combined"], 1.3))
+    checks, evidence = {}, {}
+    for name, kind, a, b, line in wanted:
+        if a not in estimates or (isinstance(b, str) and b not in estimates):
+            continue
+        (pa, sa) = stat(a)
+        (pb, sb) = stat(b) if isinstance(b, str) else (float(b), np.full(len(sa), float(b)))
+        est = iv.paired(kind, (pa, pb), (sa, sb), n_objects)
+        checks[name] = iv.verdict(est, line)
+        digits = "{:.2f}" if kind == "ratio" else "{:+.1f}"
+        evidence[name] = (
+            f"{digits.format(est.point)} {iv.fmt_interval(est.interval, digits)} (line {line:g})"
+        )
+    return checks, evidence
 
 
 def _mean_ok(rows: list[dict[str, Any]]) -> float:
@@ -231,10 +298,43 @@ def _reach_lines(summary: dict[str, Any], part: str, label: str) -> list[str]:
     return lines
 
 
+def _with_interval(value: float, interval: list[float] | None, digits: str) -> str:
+    return f"{digits.format(value)} {iv.fmt_interval(interval, digits)}"
+
+
+def headline_lines(summary: dict[str, Any]) -> list[str]:
+    """Per method: the error over all swings, the success rate and the in-hand-only error,
+    each with its 95 % interval over the unseen objects."""
+    n = summary.get("unseen_objects", 0)
+    lines = [
+        f"95 % intervals over the {n} unseen objects (bootstrap, objects resampled). A dropped "
+        "swing scores its whole target angle in the error over all swings; a success is a "
+        f"swing that ended in hand within {SUCCESS_WITHIN_DEG:g} deg of its target.",
+        "",
+        md_row(
+            "method", "error, all swings (deg)", "success", "error, in hand only (deg)", "dropped"
+        ),
+        "|---|---|---|---|---|",
+    ]
+    for m, s in summary["methods"].items():
+        lines.append(
+            md_row(
+                m,
+                "**" + _with_interval(s["error_all_deg"], s["error_all_deg_interval"], "{:.1f}")
+                + "**",
+                _with_interval(s["success_rate"], s["success_rate_interval"], "{:.0%}"),
+                _with_interval(s["in_hand_error_deg"], s["in_hand_error_deg_interval"], "{:.1f}"),
+                f"{s['dropped']} of {s['swings']}",
+            )
+        )  # fmt: skip
+    return lines + [""]
+
+
 def markdown(summary: dict[str, Any]) -> str:
     methods_ = list(summary["methods"])
     objects = list(next(iter(summary["methods"].values()))["per_object"])
     lines = ["# Table III: swing-up error on unseen objects (deg)", ""]
+    lines += headline_lines(summary)
     reach = [
         (m, s["unreachable"], s["swings"], s.get("unreachable_beyond_data", 0))
         for m, s in summary["methods"].items()
@@ -250,13 +350,14 @@ def markdown(summary: dict[str, Any]) -> str:
             + ". The error over reachable targets alone is below each table.",
             "",
         ]
+    lines += ["In hand only: per object and target, over the swings that ended in hand.", ""]
     lines.append(md_row("object", *methods_))
     lines.append("|---|" + "---|" * len(methods_))
     for i, obj in enumerate(objects, 1):
         vals = [f"{summary['methods'][m]['per_object'][obj]:.1f}" for m in methods_]
         lines.append(md_row(f"{i}: {obj}", *vals))
     means = [f"**{summary['methods'][m]['mean_error_deg']:.1f}**" for m in methods_]
-    lines.append(md_row("mean", *means))
+    lines.append(md_row("mean (in hand only)", *means))
     means_r = [
         f"{summary['methods'][m].get('mean_error_reachable_deg', float('nan')):.1f}"
         for m in methods_
@@ -278,12 +379,9 @@ def markdown(summary: dict[str, Any]) -> str:
     lines += _reach_lines(summary, "per_object_reach", "object")
     lines += _reach_lines(summary, "per_target_reach", "target (deg)")
     lines += ["", f"Paper (combined, real robot): {summary['paper_mean_deg']} deg.", ""]
-    lines.append(
-        "Errors are means over swings that ended in hand; dropped swings are counted apart."
-    )
-    lines += ["", "## Checks", ""]
+    lines += ["", "## Checks (error over all swings, 95 % interval of the paired statistic)", ""]
     for k, v in summary["checks"].items():
-        lines.append(f"- {k}: {'holds' if v else 'does NOT hold'}")
+        lines.append(f"- {k}: **{v}** ({summary.get('check_evidence', {}).get(k, '')})")
         if k in summary.get("why", {}):
             lines.append(f"  - why: {summary['why'][k]}")
     return "\n".join(lines) + "\n"
@@ -300,6 +398,9 @@ def write_report(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any])
         for obj, e in s["per_object"].items():
             w.writerow([m, obj, f"{e:.3f}"])
         w.writerow([m, "mean", f"{s['mean_error_deg']:.3f}"])
+        w.writerow(
+            [m, "mean over all swings (a drop scores its target)", f"{s['error_all_deg']:.3f}"]
+        )
     atomic_write_bytes(out / "table3.csv", buf.getvalue().encode())
 
 

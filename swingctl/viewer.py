@@ -134,7 +134,17 @@ def _reap(proc: subprocess.Popen) -> None:
         proc.returncode = os.waitstatus_to_exitcode(status)
 
 
-def _serve_web_command(path: Path, web_port: int, grpc_port: int) -> list[str]:
+def recordings_in(folder: Path) -> list[Path]:
+    """The .rrd recordings directly in `folder` (a reproduce's recordings/), sorted; empty
+    for a dataset folder (it has a manifest) or a folder without recordings."""
+    from swingctl.dataset import MANIFEST
+
+    if (folder / MANIFEST).is_file():
+        return []
+    return sorted(p for p in folder.glob("*.rrd") if p.is_file())
+
+
+def _serve_web_command(paths: list[Path], web_port: int, grpc_port: int) -> list[str]:
     return [
         rerun_executable(),
         "--serve-web",
@@ -144,7 +154,7 @@ def _serve_web_command(path: Path, web_port: int, grpc_port: int) -> list[str]:
         str(web_port),
         "--port",
         str(grpc_port),
-        str(path),
+        *map(str, paths),
     ]
 
 
@@ -171,13 +181,15 @@ def _read_ports(proc: subprocess.Popen) -> tuple[dict[str, int], list[str]]:
     return ports, log
 
 
-def start_web(path: Path, *, web_port: int = 0, grpc_port: int = 0) -> tuple[subprocess.Popen, str]:
-    """Serve the web viewer and `path` on 127.0.0.1; return the process and the URL.
+def start_web(
+    paths: list[Path], *, web_port: int = 0, grpc_port: int = 0
+) -> tuple[subprocess.Popen, str]:
+    """Serve the web viewer and `paths` on 127.0.0.1; return the process and the URL.
 
     Ports 0 let the CLI pick free ones; it reports them in its log, read here. `--serve-web`
     (not `--web-viewer`) because the latter also tries to open a browser."""
     proc = _popen(
-        _serve_web_command(path, web_port, grpc_port),
+        _serve_web_command(paths, web_port, grpc_port),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         stdin=subprocess.DEVNULL,
@@ -200,15 +212,15 @@ def wait(proc: subprocess.Popen) -> int:
         stop_group(proc)
 
 
-def open_native(path: Path) -> None:
-    """Open `path` in the native viewer and wait until it is closed; no display, or a viewer
-    that gives up at once, is a UserError."""
+def open_native(paths: list[Path], shown: Path) -> None:
+    """Open `paths` in the native viewer and wait until it is closed; no display, or a viewer
+    that gives up at once, is a UserError (`shown`: what the user named, for its advice)."""
     if not has_display():
         raise UserError(
             "no display (DISPLAY and WAYLAND_DISPLAY are unset) for the native viewer; "
-            f"use: swingctl view --web {path}"
+            f"use: swingctl view --web {shown}"
         )
-    proc = _popen([rerun_executable(), str(path)])
+    proc = _popen([rerun_executable(), *map(str, paths)])
     started = time.monotonic()
     code = wait(proc)
     if code != 0 and time.monotonic() - started < 10:

@@ -148,30 +148,49 @@ def eval_command(
         _eval_tables(tcon, payload, out, time.perf_counter() - start)
 
 
+def _mae_cell(row: dict[str, Any], split: str) -> str:
+    """'45.5 [40.1, 50.2] (12.9)': ours, its 95 % interval where it has one, the paper's."""
+    ours, paper = row[f"{split}_mae_deg"], row[f"{split}_paper_deg"]
+    lo, hi = row.get(f"{split}_mae_deg_ci_low"), row.get(f"{split}_mae_deg_ci_high")
+    return (
+        ("-" if ours is None else f"{ours:.1f}")
+        + ("" if lo is None else f" [{lo:.1f}, {hi:.1f}]")
+        + ("" if paper is None else f" ({paper:.1f})")
+    )
+
+
+VERDICT_STYLE = {
+    "holds": "green",
+    "fails": "red",
+    "unresolved at this size": "yellow",
+    "not tested": "dim",
+}
+
+
+def findings_table(findings: list[dict[str, Any]], basis: dict[str, Any] | None) -> Table:
+    """The paper's claims, each with its verdict from its 95 % interval, and what they rest on."""
+    t = Table(title="Findings (the paper's claims, here)", title_justify="left")
+    if basis:
+        t.caption, t.caption_justify = f"Resting on {escape(basis['text'])}.", "left"
+    t.add_column("claim")
+    t.add_column("verdict")
+    t.add_column("evidence (95 % interval)")
+    for f in findings:
+        verdict = f.get("verdict", "not tested")
+        style = VERDICT_STYLE.get(verdict, "")
+        t.add_row(escape(f["claim"]), f"[{style}]{escape(verdict)}[/]", escape(f["evidence"]))
+    return t
+
+
 def _eval_tables(console: Console, payload: dict[str, Any], out: Path, seconds: float) -> None:
-    t = Table(title="Table I: final-angle MAE, deg (paper)")
+    t = Table(title="Table I: final-angle MAE, deg [95 % interval] (paper)")
     t.add_column("variant")
     for s in SPLIT_NAMES:
         t.add_column(s, justify="right")
     for row in payload["table1_rows"]:
-        cells = []
-        for s in SPLIT_NAMES:
-            ours, paper = row[f"{s}_mae_deg"], row[f"{s}_paper_deg"]
-            cells.append(
-                ("-" if ours is None else f"{ours:.1f}")
-                + ("" if paper is None else f" ({paper:.1f})")
-            )
-        t.add_row(row["variant"], *cells)
+        t.add_row(row["variant"], *(_mae_cell(row, s) for s in SPLIT_NAMES))
     console.print(t)
-    f = Table(title="Findings")
-    f.add_column("claim")
-    f.add_column("holds")
-    f.add_column("evidence")
-    for item in payload["findings"]:
-        f.add_row(
-            item["claim"], {True: "yes", False: "NO", None: "-"}[item["holds"]], item["evidence"]
-        )
-    console.print(f)
+    console.print(findings_table(payload["findings"], payload.get("findings_basis")))
     if payload.get("too_small"):
         console.print(
             "[bold yellow]Too small to test the paper's claims:[/] "

@@ -7,7 +7,7 @@ swingctl/reproduce.py; this module parses the options and renders the result."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -54,35 +54,43 @@ def reproduce_command(
     if json:
         console.print_json(result)
         return
-    rows_ = {
-        f"Table I unseen {k}": v
-        for k, v in (done.payload.get("table1", {}).get("unseen", {}) or {}).items()
+    console.out.print(
+        console.summary_table(f"reproduce {done.recipe_name} -> {out}", _rows(result))
+    )
+    print_findings(result)
+    console.out.print(f"report: {report / 'report.md'} (Table III: {report / 'table3.md'})")
+    if result["recordings"] is not None:
+        console.out.print(f"recordings: swingctl view {result['recordings']}")
+
+
+def _rows(result: dict) -> dict[str, Any]:
+    """The summary: Table I's unseen row and Table III's methods with their 95 % intervals,
+    and the time each step took."""
+    from stages.intervals import fmt_interval
+
+    cis = (result.get("table1_intervals") or {}).get("unseen", {})
+    rows = {
+        f"Table I unseen {k}": f"{v:.1f} {fmt_interval(cis.get(k))}"
+        for k, v in (result.get("table1") or {}).get("unseen", {}).items()
     }
-    rows_ |= {f"Table III {k}": v for k, v in result["table3"].items()}
-    rows_ |= {k: v for k, v in result["seconds"].items()}
-    console.out.print(console.summary_table(f"reproduce {done.recipe_name} -> {out}", rows_))
-    print_findings(result["findings"] or [], result["too_small"])
-    console.out.print(f"report: {report / 'report.md'} and {report / 'table3.md'}")
-    if result["meta"]["recordings"]:
-        console.out.print(f"recordings: {', '.join(result['meta']['recordings'])}")
+    for m, s in result["table3_intervals"].items():
+        rows[f"Table III {m}, all swings"] = (
+            f"{s['error_all_deg']:.1f} {fmt_interval(s['error_all_deg_interval'])}, success "
+            f"{s['success_rate']:.0%} {fmt_interval(s['success_rate_interval'], '{:.0%}')}"
+        )
+    return rows | result["seconds"]
 
 
-def print_findings(findings: list[dict], too_small: list[str]) -> None:
+def print_findings(result: dict) -> None:
     """What the run says of the paper's claims, and whether it is big enough to say it."""
     from rich.markup import escape
-    from rich.table import Table
 
-    if too_small:
+    from swingctl.commands.learn import findings_table
+
+    if result["too_small"]:
         console.out.print(
             "[bold yellow]Too small to test the paper's claims:[/] "
-            + escape("; ".join(too_small))
+            + escape("; ".join(result["too_small"]))
             + " (recipes/quick.toml is the smallest run that can)"
         )
-    t = Table(title="Findings (the paper's claims, here)", title_justify="left")
-    t.add_column("claim")
-    t.add_column("holds")
-    t.add_column("evidence")
-    for f in findings:
-        mark = {True: "yes", False: "NO", None: "-"}[f["holds"]]
-        t.add_row(escape(f["claim"]), mark, escape(f["evidence"]))
-    console.out.print(t)
+    console.out.print(findings_table(result["findings"] or [], result.get("findings_basis")))

@@ -1,7 +1,8 @@
 """`swingctl view PATH`: open a recording in the Rerun viewer (native, or `--web` in a browser).
 
-PATH is a .rrd recording, or a dataset folder: then its trials are first written as a
-recording (swingctl/dataset_recording.py; `--save FILE` writes it and opens nothing).
+PATH is a .rrd recording, a folder of recordings (reproduce's recordings/: every .rrd in it,
+in one viewer), or a dataset folder: then its trials are first written as a recording
+(swingctl/dataset_recording.py; `--save FILE` writes it and opens nothing).
 A file that is not a Rerun recording is refused (its magic bytes), not served forever.
 
 Starting, watching and stopping the viewer: swingctl/viewer.py.
@@ -40,28 +41,34 @@ DatasetLevelOpt = Annotated[
 
 
 def view_command(
-    path: Annotated[Path, typer.Argument(help="A .rrd recording, or a dataset folder")],
+    path: Annotated[
+        Path, typer.Argument(help="A .rrd recording, a folder of recordings, or a dataset folder")
+    ],
     web: WebOpt = False,
     web_port: WebPortOpt = 0,
     grpc_port: GrpcPortOpt = 0,
     save: SaveOpt = None,
     level: DatasetLevelOpt = "frames",
 ) -> None:
-    """Open a recording (or a dataset's trials) in the Rerun viewer; `--web` serves it to a
-    browser instead."""
-    if path.is_dir():
+    """Open a recording, a folder of recordings (or a dataset's trials) in the Rerun viewer;
+    `--web` serves it to a browser instead."""
+    shown = path
+    paths = viewer.recordings_in(path) if path.is_dir() else [path]
+    if path.is_dir() and not paths:
         path, trials = viewer.dataset_recording(path, save, level)
         console.err.print(f"recording of {trials} trials written to {path}")
+        paths = [path]
         if save is not None:
             return
     elif save is not None:
         raise UserError(f"--save: {path} is not a dataset folder")
-    viewer.check_recording(path)
+    for p in paths:
+        viewer.check_recording(p)
     viewer.guard_children()
     if web:
-        proc, url = viewer.start_web(path, web_port=web_port, grpc_port=grpc_port)
+        proc, url = viewer.start_web(paths, web_port=web_port, grpc_port=grpc_port)
         # the URL alone on stdout, flushed: scripts (and the tests) read it from there
         print(url, flush=True)
         console.err.print("serving the web viewer; stop with Ctrl-C")
         raise typer.Exit(viewer.wait(proc))
-    viewer.open_native(path)
+    viewer.open_native(paths, shown)
