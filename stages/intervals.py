@@ -7,10 +7,14 @@ resampled together (a resample draws whole objects, with replacement), and where
 training seeds exist each resample also draws which seed's run it reads. Every variant of one
 split uses the same draws, so the difference of two variants is paired, object for object.
 
-With few objects a percentile bootstrap is too narrow (it treats the objects' spread as known);
-the interval is the expanded percentile interval (Hesterberg, "What teachers should know about
-the bootstrap", The American Statistician 69(4), 2015): the bootstrap's quantiles at the tail
-where a normal reaches sqrt(n / (n - 1)) t(n - 1), which widens it as Student's t does.
+With few objects a percentile bootstrap is too narrow: it treats the objects' spread as known
+(its variance is (n - 1) / n of the sample's), and it cannot reach beyond the objects it has,
+so two objects that agree would "decide" a claim. The interval is therefore the bootstrap's
+2.5-97.5 % percentiles widened about their median by sqrt(n / (n - 1)) t(n - 1) / z, as
+Student's t widens a normal interval: for many objects the plain percentile interval, for two
+objects nine times wider (the correction behind Hesterberg's expanded percentile interval,
+"What teachers should know about the bootstrap", The American Statistician 69(4), 2015,
+applied as a scale so that it is not capped by the resamples' range).
 """
 
 from __future__ import annotations
@@ -109,26 +113,35 @@ def t975(dof: int) -> float:
     return z + (z**3 + z) / (4 * dof) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * dof**2)
 
 
-def tail_probability(n_objects: int) -> float:
-    """The expanded percentile interval's lower tail for `n_objects` (0.025 as n grows)."""
-    expand = math.sqrt(n_objects / (n_objects - 1)) * t975(n_objects - 1)
-    return 0.5 * math.erfc(expand / math.sqrt(2.0))
+def widening(n_objects: int) -> float:
+    """How much wider than the bootstrap's own percentiles the interval is: 1 as n grows."""
+    return math.sqrt(n_objects / (n_objects - 1)) * t975(n_objects - 1) / _Z975
 
 
-def interval(samples: np.ndarray, n_objects: int) -> tuple[float, float] | None:
-    """The 95 % interval of a resampled statistic; None below MIN_OBJECTS objects or where the
-    resamples hold no number."""
+Bounds = tuple[float, float]
+UNBOUNDED: Bounds = (-math.inf, math.inf)
+ERROR: Bounds = (0.0, math.inf)  # a mean absolute error
+RATE: Bounds = (0.0, 1.0)  # an accuracy, a success rate
+
+
+def interval(
+    samples: np.ndarray, n_objects: int, bounds: Bounds = UNBOUNDED
+) -> tuple[float, float] | None:
+    """The 95 % interval of a resampled statistic, within the values it can take (`bounds`);
+    None below MIN_OBJECTS objects or where the resamples hold no number."""
     s = np.asarray(samples, np.float64)
     s = s[np.isfinite(s)]
     if n_objects < MIN_OBJECTS or len(s) == 0:
         return None
-    tail = tail_probability(n_objects)
-    lo, hi = np.quantile(s, [tail, 1.0 - tail])
-    return float(lo), float(hi)
+    lo, mid, hi = np.quantile(s, [(1 - LEVEL) / 2, 0.5, (1 + LEVEL) / 2])
+    k = widening(n_objects)
+    return float(max(mid - k * (mid - lo), bounds[0])), float(min(mid + k * (hi - mid), bounds[1]))
 
 
-def estimate(point: float, samples: np.ndarray, n_objects: int) -> Estimate:
-    return Estimate(float(point), interval(samples, n_objects))
+def estimate(
+    point: float, samples: np.ndarray, n_objects: int, bounds: Bounds = UNBOUNDED
+) -> Estimate:
+    return Estimate(float(point), interval(samples, n_objects, bounds))
 
 
 def combine(kind: Kind, a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray:

@@ -256,9 +256,7 @@ def _angle_finding(r: Results, c: AngleClaim) -> dict[str, Any]:
         est = iv.paired(c.kind, points, (samples[0], samples[1]), n_test_objects(r, "unseen"))
     verdict = iv.verdict(est, c.line)
     digits, unit = ("{:.2f}", "") if c.kind == "ratio" else ("{:+.1f}", " deg")
-    evidence = f"{a} {u[a]:.1f}, {b} {u[b]:.1f} deg; " + _stated(
-        c.statistic, est, c.line, digits, unit
-    )
+    evidence = _stated(c.statistic, est, c.line, digits, unit)
     why = c.why(r) if c.why is not None and verdict != iv.HOLDS else ""
     return _finding(c.text, verdict, evidence, why, [_part(c.statistic, est, c.line, verdict)])
 
@@ -369,7 +367,7 @@ def table1_intervals(r: Results) -> dict[str, dict[str, list[float] | None]]:
         boot, n = r.resamples.get(s, {}), n_test_objects(r, s)
         out[s] = {}
         for name in rows:
-            got = iv.interval(boot[name], n) if name in boot else None
+            got = iv.interval(boot[name], n, iv.ERROR) if name in boot else None
             out[s][name] = None if got is None else [*got]
     return out
 
@@ -383,7 +381,7 @@ def table2_intervals(r: Results) -> dict[str, dict[str, dict[str, list[float] | 
         for model, cols in models.items():
             out[s][model] = {}
             for col, samples in cols.items():
-                got = iv.interval(samples, n)
+                got = iv.interval(samples, n, iv.RATE if col == "friction_acc" else iv.ERROR)
                 out[s][model][col] = None if got is None else [*got]
     return out
 

@@ -141,16 +141,17 @@ def method_estimates(
     that pair it with another method)."""
     sc = swing_scores(rows)
     stats = {
-        "error_all_deg": (sc["error_all"], None),
-        "success_rate": (sc["success"], None),
-        "in_hand_error_deg": (sc["error"], sc["in_hand"]),
+        "error_all_deg": (sc["error_all"], None, iv.ERROR),
+        "success_rate": (sc["success"], None, iv.RATE),
+        "in_hand_error_deg": (sc["error"], sc["in_hand"], iv.ERROR),
     }
     out = {}
-    for name, (values, weights) in stats.items():
+    for name, (values, weights, bounds) in stats.items():
         samples = iv.resampled_means(values, codes, draws, weights)
         w = np.ones_like(values) if weights is None else weights
         point = float(np.sum(values * w) / np.sum(w)) if np.sum(w) else float("nan")
-        out[name] = {"estimate": iv.estimate(point, samples, draws.n_objects), "samples": samples}
+        est = iv.estimate(point, samples, draws.n_objects, bounds)
+        out[name] = {"estimate": est, "samples": samples}
     return out
 
 
@@ -306,9 +307,10 @@ def headline_lines(summary: dict[str, Any]) -> list[str]:
     """Per method: the error over all swings, the success rate and the in-hand-only error,
     each with its 95 % interval over the unseen objects."""
     n = summary.get("unseen_objects", 0)
+    few = f", none below {iv.MIN_OBJECTS}" if n < iv.MIN_OBJECTS else ""
     lines = [
-        f"95 % intervals over the {n} unseen objects (bootstrap, objects resampled). A dropped "
-        "swing scores its whole target angle in the error over all swings; a success is a "
+        f"95 % intervals over the unseen objects ({n}{few}; bootstrap, objects resampled). A "
+        "dropped swing scores its whole target angle in the error over all swings; a success is a "
         f"swing that ended in hand within {SUCCESS_WITHIN_DEG:g} deg of its target.",
         "",
         md_row(

@@ -66,15 +66,17 @@ def reproduce_command(
 def _rows(result: dict) -> dict[str, Any]:
     """The summary: Table I's unseen row and Table III's methods with their 95 % intervals,
     and the time each step took."""
+    from rich.markup import escape
+
     from stages.intervals import fmt_interval
 
     cis = (result.get("table1_intervals") or {}).get("unseen", {})
     rows = {
-        f"Table I unseen {k}": f"{v:.1f} {fmt_interval(cis.get(k))}"
+        f"Table I unseen {k}": escape(f"{v:.1f} {fmt_interval(cis.get(k))}")
         for k, v in (result.get("table1") or {}).get("unseen", {}).items()
     }
     for m, s in result["table3_intervals"].items():
-        rows[f"Table III {m}, all swings"] = (
+        rows[f"Table III {m}, all swings"] = escape(
             f"{s['error_all_deg']:.1f} {fmt_interval(s['error_all_deg_interval'])}, success "
             f"{s['success_rate']:.0%} {fmt_interval(s['success_rate_interval'], '{:.0%}')}"
         )

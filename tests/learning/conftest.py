@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from swingctl.dataset import SCHEMA_VERSION, write_json, write_shard
+from swingctl.dataset import SCHEMA_VERSION, SPECIMEN_COLUMNS, write_json, write_shard
 
 FRICTIONS = ("foam", "tape", "plastic")
 TINY_TRAIN = {
@@ -90,6 +90,8 @@ def make_dataset(
                     "grasp_offset_mm": 0.0,
                     "contact_mu": spec["mu"],
                     "steps": 100,
+                    # the specimen as built: its nominal description (NaN where it has none)
+                    **{c: spec.get(a, float("nan")) for c, a in SPECIMEN_COLUMNS.items()},
                     "tilt": tilt,
                     "shake": shake.astype(np.float32),
                 }

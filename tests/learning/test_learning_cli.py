@@ -158,9 +158,36 @@ def test_eval_writes_the_report(evaluated) -> None:
             "combined",
             "end-to-end",
         }
-    assert len(payload["findings"]) == 6
+    assert len(payload["findings"]) == 9
+    assert {f["verdict"] for f in payload["findings"]} <= {
+        "holds",
+        "fails",
+        "unresolved at this size",
+        "not tested",
+    }
+    assert payload["findings_basis"]["test_objects"] == 2
+    assert "resamples" not in payload  # the resamples stay out of report.json
     md = (report / "report.md").read_text()
     assert "Table I" in md and "Table II" in md and "(12.9)" in md and "Findings" in md
+    assert "Resting on 2 unseen test objects" in md
+
+
+def test_eval_intervals_resample_the_predictions_files_objects(evaluated) -> None:
+    """Each Table I interval, recomputed from predictions.parquet: the same bootstrap over the
+    split's test objects (their trials together) gives the same interval, and holds the MAE."""
+    from stages import intervals as iv
+    from swingctl.splits import SPLITS
+
+    _, report, payload = evaluated
+    preds = pd.read_parquet(report / "predictions.parquet")
+    for (variant, split), g in preds.groupby(["variant", "split"]):
+        codes, n = iv.object_codes(g["object_id"].to_numpy())
+        errors = np.abs(g["predicted_angle_deg"] - g["final_angle_deg"]).to_numpy()
+        draws = iv.draw(n, stream=SPLITS.index(split))
+        got = iv.interval(iv.resampled_means(errors, codes, draws), n)
+        assert got is not None
+        assert payload["table1_intervals"][split][variant] == pytest.approx(list(got))
+        assert got[0] <= payload["table1"][split][variant] <= got[1]
 
 
 def test_eval_numbers_match_the_predictions_file(evaluated, small_dataset: Path) -> None:

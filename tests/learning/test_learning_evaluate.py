@@ -75,6 +75,18 @@ def test_pca_finds_the_long_axis() -> None:
     assert abs(np.corrcoef(scores[:, 0], x @ np.array([0.6, 0.8, 0]))[0, 1]) > 0.999
 
 
+def exact(r: Results, n_objects: int = 8) -> Results:
+    """`r` with resamples that never move (every resample reads the point): intervals of
+    zero width, so each verdict follows the point values alone."""
+    r.split_sizes["unseen"] = {"test_objects": n_objects, "test": 10 * n_objects}
+    r.resamples["unseen"] = {k: np.full(100, v) for k, v in r.table1.get("unseen", {}).items()}
+    r.table2_resamples["unseen"] = {
+        model: {c: np.full(100, v) for c, v in cols.items()}
+        for model, cols in r.table2.get("unseen", {}).items()
+    }
+    return r
+
+
 def test_findings_follow_the_numbers() -> None:
     r = Results(
         table1={
@@ -94,11 +106,15 @@ def test_findings_follow_the_numbers() -> None:
             }
         },
     )
-    got = {f["claim"]: f["holds"] for f in findings(r)}
-    assert list(got.values()) == [True, True, True, False, False, False]
+    # no resamples: no interval, so nothing is decided, and nothing is a bare NO
+    assert {f["verdict"] for f in findings(r)} == {"unresolved at this size"}
+    got = [f["holds"] for f in findings(exact(r))]
+    # combined 12 below none 30 and its half, tilt 16 below 0.75 x 30, combined below tilt,
+    # shake and pp 14; not within 1.5x the floor 7; tilt loses com, shake loses friction
+    assert got == [True, True, True, True, True, True, False, False, False]
     r.table1["unseen"]["pp"] = 11.0
-    assert [f["holds"] for f in findings(r)][:3] == [False, True, False]
-    assert all(f["holds"] is None for f in findings(Results()))
+    assert [f["holds"] for f in findings(exact(r))][5] is False
+    assert all(f["verdict"] == "not tested" for f in findings(Results()))
 
 
 def test_a_failed_finding_says_why_with_the_measured_numbers() -> None:
@@ -108,14 +124,16 @@ def test_a_failed_finding_says_why_with_the_measured_numbers() -> None:
         table2={"unseen": {"combined": {"mass_kg": 0.125, "com_m": 0.1, "friction_acc": 0.9}}},
     )
     r.table1["unseen"]["noise-floor"] = 5.0
-    why = {f["claim"]: f["why"] for f in findings(r)}
-    pp_why = why["Combined beats PP (true properties) on unseen objects"]
+    why = {f["claim"]: f["why"] for f in findings(exact(r))}
+    pp_why = why["Combined beats PP (true properties), unseen"]
     # 19% of the variance: the scatter's sd shrinks to sqrt(0.81) = 0.9, 10% off at most
     assert "19.0%" in pp_why and "10% off the error" in pp_why and "mass to 0.125" in pp_why
     assert "1.60x the floor" in why["Combined unseen error is within 1.5x the noise floor"]
     assert why["Combined unseen error is at most half of None's"] == ""  # it holds
     r.table1["unseen"]["combined"] = 7.0  # now below pp and within 1.5x the floor: no why
-    assert all(f["why"] == "" for f in findings(r) if f["holds"])
+    decided = findings(exact(r))
+    assert all(f["why"] == "" for f in decided if f["holds"])
+    assert sum(bool(f["holds"]) for f in decided) == 5
 
 
 def test_state_share_finds_the_part_of_the_scatter_trial_state_explains() -> None:

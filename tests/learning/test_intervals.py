@@ -1,0 +1,182 @@
+"""The bootstrap over test objects, and the verdicts it gives, on per-trial errors whose answer
+is known: a clear difference holds, a clear reversal fails, identical variants stay unresolved."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stages import intervals as iv
+from stages.report import Results, findings, findings_basis, pp_seen_to_unseen, table1_intervals
+
+N_OBJECTS, TRIALS = 8, 20
+
+
+OBJECTS = np.repeat([f"obj-{k}" for k in range(N_OBJECTS)], TRIALS)
+# how hard each object is, alike for every variant: its errors are this many times the mean
+DIFFICULTY = np.clip(1 + 0.3 * np.random.default_rng(99).normal(size=N_OBJECTS), 0.5, 1.5)
+
+
+def object_errors(mean_deg: float, seed: int) -> np.ndarray:
+    """Per-trial absolute errors of one variant: each object's level (its difficulty times
+    `mean_deg`), plus the trial's own noise."""
+    rng = np.random.default_rng(seed)
+    level = np.repeat(mean_deg * DIFFICULTY, TRIALS)
+    return np.abs(level + rng.normal(0, 4.0, N_OBJECTS * TRIALS))
+
+
+def difference(a: np.ndarray, b: np.ndarray, seed: int = iv.SEED) -> iv.Estimate:
+    codes, n = iv.object_codes(OBJECTS)
+    draws = iv.draw(n, seed=seed)
+    samples = (iv.resampled_means(a, codes, draws), iv.resampled_means(b, codes, draws))
+    return iv.paired("difference", (a.mean(), b.mean()), samples, n)
+
+
+def test_a_clear_difference_holds_a_reversal_fails_and_identical_variants_are_unresolved() -> None:
+    combined = object_errors(20.0, 1)
+    none = object_errors(40.0, 2)
+    assert iv.verdict(difference(combined, none), 0.0) == iv.HOLDS
+    assert iv.verdict(difference(none, combined), 0.0) == iv.FAILS
+    same_a, same_b = (
+        object_errors(30.0, 3),
+        object_errors(30.0, 4),
+    )
+    est = difference(same_a, same_b)
+    assert est.interval is not None and est.interval[0] < 0 < est.interval[1]
+    assert iv.verdict(est, 0.0) == iv.UNRESOLVED
+
+
+def test_pairing_removes_what_the_objects_share() -> None:
+    """The objects' own difficulty moves both variants alike: a paired difference ignores it,
+    so a 3 deg gain on objects whose errors spread by some 8 deg is still resolved."""
+    a, b = object_errors(27.0, 5), object_errors(30.0, 6)
+    paired = difference(a, b)
+    assert paired.interval is not None and paired.interval[1] < 0
+    codes, n = iv.object_codes(OBJECTS)
+    alone = iv.interval(iv.resampled_means(a, codes, iv.draw(n)), n)
+    assert alone is not None and alone[1] - alone[0] > 3 * (paired.interval[1] - paired.interval[0])
+
+
+def test_the_bootstrap_is_fixed_by_its_seed() -> None:
+    a, b = object_errors(20.0, 1), object_errors(25.0, 2)
+    assert difference(a, b) == difference(a, b)
+    assert difference(a, b).interval != difference(a, b, seed=7).interval
+
+
+def test_an_objects_trials_stay_together() -> None:
+    """Object a: one trial of error 0; b: three of error 4. Drawing whole objects, a resample's
+    mean is 0 (a, a), 3 (a, b: 12 / 4) or 4 (b, b); drawing trials would give 1 and 2 too."""
+    codes, n = iv.object_codes(np.array(["a", "b", "b", "b"]))
+    samples = iv.resampled_means(np.array([0.0, 4.0, 4.0, 4.0]), codes, iv.draw(n))
+    assert set(np.round(samples, 9)) == {0.0, 3.0, 4.0}
+    assert np.mean(samples == 3.0) == pytest.approx(0.5, abs=0.05)
+
+
+def test_each_resample_reads_one_training_seed() -> None:
+    """(K, N) errors: seed 0's run errs by 1 on every trial, seed 1's by 3."""
+    codes, n = iv.object_codes(OBJECTS)
+    seeds = np.stack([np.ones(len(OBJECTS)), np.full(len(OBJECTS), 3.0)])
+    samples = iv.resampled_means(seeds, codes, iv.draw(n))
+    assert set(samples) == {1.0, 3.0} and np.mean(samples == 3.0) == pytest.approx(0.5, abs=0.05)
+
+
+def test_a_mean_over_some_trials_only_resamples_the_same_objects() -> None:
+    codes, n = iv.object_codes(np.array(["a", "a", "b", "b"]))
+    weights = np.array([1.0, 0.0, 1.0, 1.0])  # the second trial of a was dropped
+    samples = iv.resampled_means(np.array([2.0, 99.0, 4.0, 6.0]), codes, iv.draw(n), weights)
+    assert set(np.round(samples, 9)) == {2.0, 4.0, 5.0}  # (2+4+6)/3 = 4, never 99
+
+
+def test_one_object_has_no_interval_and_few_objects_widen_it() -> None:
+    assert iv.interval(np.arange(10.0), 1) is None
+    assert iv.verdict(iv.Estimate(-5.0, None), 0.0) == iv.UNRESOLVED
+    # widened as Student's t widens a normal: nine times for two objects, not at all for many
+    assert iv.widening(2) == pytest.approx(9.17, abs=0.01)
+    assert iv.widening(6) == pytest.approx(1.437, abs=0.002)
+    assert iv.widening(5000) == pytest.approx(1.0, abs=1e-3)
+    assert iv.t975(40) == pytest.approx(2.021, abs=2e-3)
+    # two objects, 10 and 20: the resamples' range is [10, 20]; widened about 15, cut at 0
+    codes, n = iv.object_codes(np.array(["a", "b"]))
+    samples = iv.resampled_means(np.array([10.0, 20.0]), codes, iv.draw(n))
+    assert iv.interval(samples, n) == pytest.approx((15 - 9.17 * 5, 15 + 9.17 * 5), abs=0.1)
+    assert iv.interval(samples, n, iv.ERROR) == pytest.approx((0.0, 15 + 9.17 * 5), abs=0.1)
+
+
+def test_a_claim_of_parts_fails_with_one_part_and_holds_with_all() -> None:
+    assert iv.all_of([iv.HOLDS, iv.HOLDS]) == iv.HOLDS
+    assert iv.all_of([iv.HOLDS, iv.UNRESOLVED]) == iv.UNRESOLVED
+    assert iv.all_of([iv.UNRESOLVED, iv.FAILS]) == iv.FAILS
+
+
+def synthetic_results(errors: dict[str, np.ndarray], seen_pp: np.ndarray) -> Results:
+    """A report's Results as learning.evaluate fills them, from per-trial errors."""
+    codes, n = iv.object_codes(OBJECTS)
+    unseen, seen = iv.draw(n, stream=1), iv.draw(n, stream=0)
+    return Results(
+        table1={
+            "unseen": {k: float(e.mean()) for k, e in errors.items()},
+            "seen": {"pp": float(seen_pp.mean())},
+        },
+        resamples={
+            "unseen": {k: iv.resampled_means(e, codes, unseen) for k, e in errors.items()},
+            "seen": {"pp": iv.resampled_means(seen_pp, codes, seen)},
+        },
+        split_sizes={
+            "unseen": {"test": len(OBJECTS), "test_objects": n, "train_objects": 20},
+            "seen": {"test_objects": n},
+        },
+    )  # fmt: skip
+
+
+def test_findings_say_holds_fails_or_unresolved_from_the_paired_intervals() -> None:
+    errors = {
+        "none": object_errors(40.0, 1),
+        "tilt": object_errors(20.0, 2),  # 0.5x none: below 0.75 holds
+        "shake": object_errors(15.0, 3),  # level with combined
+        "combined": object_errors(15.0, 4),
+        "pp": object_errors(8.0, 5),  # clearly better than combined
+        "noise-floor": object_errors(14.0, 6),
+    }
+    r = synthetic_results(errors, object_errors(8.0, 7))
+    got = {f["claim"].split(":")[0]: f["verdict"] for f in findings(r)}
+    assert got == {
+        "Touch beats no touch": iv.HOLDS,
+        "Combined unseen error is at most half of None's": iv.HOLDS,
+        "Tilt unseen error is at most 0.75x None's": iv.HOLDS,
+        "Combined beats Tilt, unseen": iv.HOLDS,
+        "Combined beats Shake, unseen": iv.UNRESOLVED,
+        "Combined beats PP (true properties), unseen": iv.FAILS,
+        "Combined unseen error is within 1.5x the noise floor": iv.HOLDS,
+        "Tilt beats shake on mass and centre of mass (unseen)": iv.NOT_TESTED,
+        "Shake beats tilt on friction (unseen)": iv.NOT_TESTED,
+    }
+    by_claim = {f["claim"]: f for f in findings(r)}
+    pp = by_claim["Combined beats PP (true properties), unseen"]
+    assert pp["holds"] is False and pp["parts"][0]["interval"][0] > 0
+    assert "combined - pp = +" in pp["evidence"] and "(line 0)" in pp["evidence"]
+    shake = by_claim["Combined beats Shake, unseen"]
+    assert shake["holds"] is None and "[" in shake["evidence"]  # the straddling interval, shown
+    basis = findings_basis(r)
+    assert (basis["test_objects"], basis["resamples"], basis["combined_training_seeds"]) == (
+        N_OBJECTS,
+        iv.RESAMPLES,
+        1,
+    )
+    assert "8 unseen test objects (160 trials), 20 training objects" in basis["text"]
+    cells = table1_intervals(r)["unseen"]
+    assert cells["pp"][0] < r.table1["unseen"]["pp"] < cells["pp"][1]
+    change = pp_seen_to_unseen(r)
+    assert change is not None and change["interval"][0] < 0 < change["interval"][1]
+
+
+def test_a_single_unseen_object_leaves_every_claim_unresolved() -> None:
+    errors = {k: np.array([10.0, 12.0]) for k in ("none", "combined")}
+    errors["none"] = errors["none"] * 4
+    r = Results(
+        table1={"unseen": {k: float(e.mean()) for k, e in errors.items()}},
+        resamples={"unseen": {k: np.full(iv.RESAMPLES, e.mean()) for k, e in errors.items()}},
+        split_sizes={"unseen": {"test": 2, "test_objects": 1, "train_objects": 3}},
+    )
+    first = findings(r)[0]
+    assert first["verdict"] == iv.UNRESOLVED and "[no interval]" in first["evidence"]
+    assert "no interval" in findings_basis(r)["text"]
