@@ -120,3 +120,16 @@ def test_readme_command(where, args, small_recipe, tmp_path, home) -> None:
     r = run_cli(args, home, cwd=tmp_path, timeout=600)
     assert r.returncode == 0, (where, r.stderr[-2000:])
     assert "Traceback" not in r.stderr
+    if args[0] == "reproduce" and "--json" not in args and "--no-record" not in args:
+        check_short_ending(r.stdout, args)
+
+
+def check_short_ending(stdout: str, args: list[str]) -> None:
+    """The main job ends with its findings table, the report's path and one `swingctl view`
+    command for the recordings folder, not a list of every recording."""
+    out = args[args.index("--out") + 1] if "--out" in args else "runs/experiment"
+    lines = stdout.strip().splitlines()
+    assert "Findings (the paper's claims, here)" in stdout
+    assert lines[-2].startswith("report: ") and f"{out}/report/report.md" in lines[-2]
+    assert lines[-1] == f"recordings: swingctl view {out}/recordings"
+    assert ".rrd" not in stdout

@@ -49,6 +49,9 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
     check_meta(out, result, recipe)
     # a tiny run says at the top of its report that it cannot test the claims, and why
     assert any("unseen test object" in why for why in result["too_small"])
+    check_intervals(result)
+    assert result["recordings"] == str(out / "recordings")
+    check_view_accepts_the_recordings_folder(result, home)
     report_md = (out / "report" / "report.md").read_text()
     assert report_md.splitlines()[2].startswith("> **Too small to test the paper's claims**")
     again = run_cli(
@@ -58,10 +61,50 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
     )
     assert again.returncode == 0, again.stderr
     assert "Too small to test the paper's claims" in again.stdout  # and its findings, printed
-    assert "Findings (the paper's claims, here)" in again.stdout and "holds" in again.stdout
+    check_ending(again.stdout, out)
     second = json.loads((out / "reproduce.json").read_text())
     assert second["reused_dataset"] and second["runs_trained"] == 0
     assert second["table1"] == result["table1"]  # same data, same runs, same numbers
+
+
+def check_intervals(result: dict) -> None:
+    """--json carries the intervals; one unseen object has none, so no claim is decided."""
+    assert result["findings_basis"]["test_objects"] == 1
+    assert result["findings_basis"]["combined_training_seeds"] == 2  # the ensemble's
+    assert {f["verdict"] for f in result["findings"]} == {"unresolved at this size"}
+    assert all(f["holds"] is None for f in result["findings"])  # never a bare NO
+    assert result["table1_intervals"]["unseen"]["combined"] is None
+    seen = result["table1_intervals"]["seen"]  # the seen split tests every object: intervals
+    assert all(lo <= result["table1"]["seen"][k] <= hi for k, (lo, hi) in seen.items())
+    t3 = result["table3_intervals"]["combined/closest"]
+    assert {"error_all_deg", "error_all_deg_interval", "success_rate", "in_hand_error_deg"} <= set(
+        t3
+    )
+    assert 0.0 <= t3["success_rate"] <= 1.0 and t3["swings"] == 4
+    assert result["pp_seen_to_unseen"]["statistic"] == "pp unseen - seen"
+
+
+def check_ending(stdout: str, out) -> None:
+    """Without recordings (--no-record) the command ends with the findings and the report's
+    path: no list of files, no view command (tests/test_readme_commands.py: with them)."""
+    lines = stdout.strip().splitlines()
+    assert "Findings (the paper's claims, here)" in stdout and "unresolved at this size" in stdout
+    assert lines[-1].startswith("report: ") and str(out / "report" / "report.md") in lines[-1]
+    assert ".rrd" not in stdout and "swingctl view" not in stdout
+
+
+def check_view_accepts_the_recordings_folder(result: dict, home) -> None:
+    """The one `swingctl view` command that reproduce prints opens the recordings folder (no
+    display here: it is accepted, every recording checked, and the advice is to use --web)."""
+    import subprocess
+
+    from tests.conftest import SWINGCTL, clean_env
+
+    folder = result["recordings"]
+    env = {k: v for k, v in clean_env(home).items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    view = subprocess.run([*SWINGCTL, "view", folder], env=env, capture_output=True, text=True)
+    assert view.returncode == 2 and "Traceback" not in view.stderr
+    assert f"use: swingctl view --web {folder}" in view.stderr
 
 
 def check_meta(out, result, recipe) -> None:

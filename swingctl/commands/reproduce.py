@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.markup import escape
 
 from swingctl import console
 from swingctl.commands.options import DeviceOpt, JsonOpt, NoRecordOpt, RecipeArg, use_device
@@ -58,16 +59,17 @@ def reproduce_command(
         console.summary_table(f"reproduce {done.recipe_name} -> {out}", _rows(result))
     )
     print_findings(result)
-    console.out.print(f"report: {report / 'report.md'} (Table III: {report / 'table3.md'})")
+    # unwrapped: a path or a command split over two lines cannot be pasted
+    report_line = f"report: {report / 'report.md'} (Table III: {report / 'table3.md'})"
+    console.out.print(escape(report_line), soft_wrap=True)
     if result["recordings"] is not None:
-        console.out.print(f"recordings: swingctl view {result['recordings']}")
+        view = f"recordings: swingctl view {result['recordings']}"
+        console.out.print(escape(view), soft_wrap=True)
 
 
 def _rows(result: dict) -> dict[str, Any]:
     """The summary: Table I's unseen row and Table III's methods with their 95 % intervals,
     and the time each step took."""
-    from rich.markup import escape
-
     from stages.intervals import fmt_interval
 
     cis = (result.get("table1_intervals") or {}).get("unseen", {})
@@ -85,8 +87,6 @@ def _rows(result: dict) -> dict[str, Any]:
 
 def print_findings(result: dict) -> None:
     """What the run says of the paper's claims, and whether it is big enough to say it."""
-    from rich.markup import escape
-
     from swingctl.commands.learn import findings_table
 
     if result["too_small"]:

@@ -184,7 +184,7 @@ def test_eval_intervals_resample_the_predictions_files_objects(evaluated) -> Non
         codes, n = iv.object_codes(g["object_id"].to_numpy())
         errors = np.abs(g["predicted_angle_deg"] - g["final_angle_deg"]).to_numpy()
         draws = iv.draw(n, stream=SPLITS.index(split))
-        got = iv.interval(iv.resampled_means(errors, codes, draws), n)
+        got = iv.interval(iv.resampled_means(errors, codes, draws), n, iv.ERROR)
         assert got is not None
         assert payload["table1_intervals"][split][variant] == pytest.approx(list(got))
         assert got[0] <= payload["table1"][split][variant] <= got[1]
