@@ -25,7 +25,7 @@ from typing import Literal
 
 import numpy as np
 
-LEVEL = 0.95
+LEVEL = 0.95  # fixed: the t table below holds its 97.5 % quantiles
 RESAMPLES = 2000
 SEED = 2020  # fixed: the same data give the same intervals
 MIN_OBJECTS = 2  # one object has no spread to resample
@@ -95,6 +95,7 @@ def resampled_means(
     rows = np.atleast_2d(np.asarray(values, np.float64))
     w = np.ones(rows.shape[1]) if weights is None else np.asarray(weights, np.float64)
     n = draws.n_objects
+    # a trial that does not count adds 0, even where its value is NaN (a dropped swing's)
     sums = np.stack(
         [np.bincount(codes, weights=np.where(w > 0, row * w, 0.0), minlength=n) for row in rows]
     )
