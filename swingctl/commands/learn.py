@@ -167,15 +167,20 @@ VERDICT_STYLE = {
 }
 
 
-def findings_table(findings: list[dict[str, Any]], basis: dict[str, Any] | None) -> Table:
-    """The paper's claims, each with its verdict from its 95 % interval, and what they rest on."""
+def findings_table(payload: dict[str, Any]) -> Table:
+    """The paper's claims (a report's or reproduce's `findings`), each with its verdict from its
+    95 % interval; below, what they rest on and pp's seen-to-unseen change."""
     t = Table(title="Findings (the paper's claims, here)", title_justify="left")
-    if basis:
-        t.caption, t.caption_justify = f"Resting on {escape(basis['text'])}.", "left"
+    basis, pp = payload.get("findings_basis"), payload.get("pp_seen_to_unseen")
+    notes = ([f"Resting on {basis['text']}."] if basis else []) + (
+        [f"Diagnostic: {pp['text']}."] if pp else []
+    )
+    if notes:
+        t.caption, t.caption_justify = escape("\n".join(notes)), "left"
     t.add_column("claim")
     t.add_column("verdict")
     t.add_column("evidence (95 % interval)")
-    for f in findings:
+    for f in payload.get("findings") or []:
         verdict = f.get("verdict", "not tested")
         style = VERDICT_STYLE.get(verdict, "")
         t.add_row(escape(f["claim"]), f"[{style}]{escape(verdict)}[/]", escape(f["evidence"]))
@@ -190,7 +195,7 @@ def _eval_tables(console: Console, payload: dict[str, Any], out: Path, seconds: 
     for row in payload["table1_rows"]:
         t.add_row(row["variant"], *(_mae_cell(row, s) for s in SPLIT_NAMES))
     console.print(t)
-    console.print(findings_table(payload["findings"], payload.get("findings_basis")))
+    console.print(findings_table(payload))
     if payload.get("too_small"):
         console.print(
             "[bold yellow]Too small to test the paper's claims:[/] "

@@ -95,4 +95,4 @@ def print_findings(result: dict) -> None:
             + escape("; ".join(result["too_small"]))
             + " (recipes/quick.toml is the smallest run that can)"
         )
-    console.out.print(findings_table(result["findings"] or [], result.get("findings_basis")))
+    console.out.print(findings_table(result))
