@@ -23,10 +23,10 @@ import mujoco
 import threadpoolctl
 
 from backends.sim.backend import SimBackend
-from swingctl.backend_factory import make_backend
-from swingctl.pipeline import plan, run_trial
-from swingctl.recipe import load
-from swingctl.recording import Recorder
+from swingctl.config.recipe import load
+from swingctl.record.recording import Recorder
+from swingctl.rig.factory import make_backend
+from swingctl.rig.pipeline import plan, run_trial
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -85,7 +85,7 @@ def main() -> None:
     recipe = load(ROOT / "recipes" / "paper.toml")
     n = recipe.trials_per_object
     trials = [t for t in plan(recipe) if t.trial_id % n < args.per_object]
-    # one BLAS thread, as every collect worker has (swingctl.collect)
+    # one BLAS thread, as every collect worker has (swingctl.rig.collect)
     with threadpoolctl.threadpool_limits(1), tempfile.TemporaryDirectory() as tmp:
         rec_path = Path(tmp) / "bench.rrd"
         m = measure(recipe, trials, rec_path)

@@ -39,7 +39,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     if args.run:
-        from swingctl.checkpoint import load_run
+        from swingctl.learn.runs import load_run
 
         model, config = load_run(args.run)
         stats, frames = Stats.from_dict(config["stats"]), config["inputs"]["shake"][0]

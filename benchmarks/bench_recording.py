@@ -15,10 +15,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from swingctl.backend_factory import make_backend
-from swingctl.pipeline import plan, run_trial
-from swingctl.recipe import load
-from swingctl.recording import LEVELS, Recorder
+from swingctl.config.recipe import load
+from swingctl.record.recording import LEVELS, Recorder
+from swingctl.rig.factory import make_backend
+from swingctl.rig.pipeline import plan, run_trial
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -29,7 +29,6 @@ from torch.nn import functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from stages.evaluate import mae  # noqa: E402
 from stages.models import build_model  # noqa: E402
 from stages.train import (  # noqa: E402
     Arrays,
@@ -41,6 +40,7 @@ from stages.train import (  # noqa: E402
     predict_angles,
     to_tensors,
 )
+from swingctl.learn.metrics import mae  # noqa: E402
 
 
 def synthesise(objects: int = 33, trials: int = 50, frames: int = 65, seed: int = 0) -> Arrays:
@@ -68,8 +68,8 @@ def synthesise(objects: int = 33, trials: int = 50, frames: int = 65, seed: int 
 
 
 def from_dataset(path: Path) -> tuple[Arrays, np.ndarray, np.ndarray, np.ndarray]:
-    from swingctl.learning import load_dataset, to_arrays
-    from swingctl.splits import make_split
+    from swingctl.data.splits import make_split
+    from swingctl.learn.train import load_dataset, to_arrays
 
     data = load_dataset(path)
     split = make_split(data, "seen", 0.1)

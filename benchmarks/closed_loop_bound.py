@@ -22,9 +22,9 @@ import numpy as np
 from stages import swing
 from stages.feedback import RetightenAt, close_tail
 from stages.trial import run as run_trial
-from swingctl import recipe as recipes
-from swingctl.backend_factory import make_backend
-from swingctl.deployment import design_objects, design_swings, load_predictor, swing_up
+from swingctl.config import recipe as recipes
+from swingctl.deploy.swing_up import design_objects, design_swings, load_predictor, swing_up
+from swingctl.rig.factory import make_backend
 
 
 def main() -> None:

@@ -19,10 +19,10 @@ import numpy as np
 
 from stages.deploy import SwingUp
 from stages.feedback import MAX_LATENCY_MS
-from swingctl import recipe as recipes
-from swingctl.backend_factory import make_backend
-from swingctl.deployment import design_objects, design_swings, load_predictor, swing_up
-from swingctl.latency_study import WORSE_BY_DEG, parse_list, with_sensor
+from swingctl.config import recipe as recipes
+from swingctl.deploy.latency import WORSE_BY_DEG, parse_list, with_sensor
+from swingctl.deploy.swing_up import design_objects, design_swings, load_predictor, swing_up
+from swingctl.rig.factory import make_backend
 
 
 def main() -> None:

@@ -18,10 +18,10 @@ import time
 
 import numpy as np
 
-from stages import evaluate as metrics
 from stages.train import fit, predict_angles
-from swingctl.learning import load_dataset, settings_for, to_arrays
-from swingctl.splits import make_split
+from swingctl.data.splits import make_split
+from swingctl.learn import metrics
+from swingctl.learn.train import load_dataset, settings_for, to_arrays
 
 HELD_OUT = (
     "tape-7.3g@160mm",

@@ -21,8 +21,8 @@ import numpy as np
 from stages import swing
 from stages.feedback import RetightenAt, close_tail, stop_travel
 from stages.trial import run as run_trial
-from swingctl import recipe as recipes
-from swingctl.backend_factory import make_backend
+from swingctl.config import recipe as recipes
+from swingctl.rig.factory import make_backend
 
 
 def main() -> None:

@@ -7,7 +7,7 @@ left out in turn:
 (a) the nominal-properties ceiling: the final angle fitted on what pp is given (the material,
     the nominal mass, centre of mass and moment of inertia) and the width, by least squares on
     a cubic in the width per material whose coefficients are linear in the three properties;
-    beside the repeat-noise floor (each object's own curve, `stages.evaluate.noise_floor`);
+    beside the repeat-noise floor (each object's own curve, `swingctl.learn.metrics.noise_floor`);
 (b) how much of that fit's residual the tilt and the shake fields explain linearly: ridge on
     the first principal components of the 0/20/45 degree fields and of the shake's mean and
     standard deviation over its frames, each also times the fitted curve's slope in the width
@@ -27,8 +27,8 @@ import argparse
 
 import numpy as np
 
-from stages.evaluate import noise_floor
-from swingctl.dataset import Dataset, load
+from swingctl.data.dataset import Dataset, load
+from swingctl.learn.metrics import noise_floor
 
 COMPONENTS = 5  # principal components per field block: 26 objects to fit across
 RIDGE = 1e-3  # relative to the design's mean squared column: a guard, not a tuning knob

@@ -13,7 +13,7 @@
    2 threads, runs/paper/dataset): CV 28.1 deg for the recipe's settings, 25.7 for the best
    trial, whose unseen-object MAE was 13.2 deg against the default's 8.4: 3-fold CV over 27
    objects (18 per fold's training) ranks settings too noisily for 5 trials to help. Hence
-   best.toml's one-standard-error rule (swingctl.sweep.choose). Measured with it, on the
+   best.toml's one-standard-error rule (swingctl.sweep.study.choose). Measured with it, on the
    current physics (6 trials, 2 threads, 27 min): CV 22.9 for the recipe's settings, 21.6 for
    the best trial (1.30 better per object, SE 1.33): best.toml kept the recipe's settings,
    11.1 deg on the unseen objects for both; the lowest-CV trial would have scored 8.3.
@@ -36,12 +36,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from stages.evaluate import mae  # noqa: E402
 from stages.train import TrainSettings, fit, predict_angles  # noqa: E402
-from swingctl import recipe as recipes  # noqa: E402
-from swingctl import sweep as sw  # noqa: E402
-from swingctl.learning import load_dataset, to_arrays  # noqa: E402
-from swingctl.splits import make_split  # noqa: E402
+from swingctl.config import recipe as recipes  # noqa: E402
+from swingctl.data.splits import make_split  # noqa: E402
+from swingctl.learn.metrics import mae  # noqa: E402
+from swingctl.learn.train import load_dataset, to_arrays  # noqa: E402
+from swingctl.sweep import study as sw  # noqa: E402
 
 SHORT = """
 [sweep]

@@ -20,13 +20,13 @@ import argparse
 
 import numpy as np
 
-from stages.evaluate import (
+from swingctl.data.dataset import load
+from swingctl.learn.metrics import (
     classify_leave_one_object_out,
     field_moments,
     leave_one_object_out,
     tilt_moments,
 )
-from swingctl.dataset import load
 
 
 def variance_ratio(x: np.ndarray, objects: np.ndarray) -> float:

@@ -4,7 +4,7 @@ Every caller runs a trial through `run`: collection (a random width per trial), 
 (the width chosen from what the exploration felt) and `swingctl stage` (one stage alone after
 the grasp it needs: `only`). An object that leaves the hand is an outcome, not a crash: a failed
 grasp skips the rest but the reset, an object dropped in the exploration is not swung.
-The result is a typed `TrialRecord`; `swingctl.dataset.trial_row` makes the dataset row of it.
+The result is a typed `TrialRecord`; `swingctl.data.dataset.trial_row` makes the dataset row of it.
 """
 
 from __future__ import annotations

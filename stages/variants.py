@@ -4,7 +4,7 @@
 ANGLE_VARIANTS = ("none", "pp", "tilt", "shake", "combined")
 PROPERTY_VARIANTS = ("end-to-end",)
 VARIANTS = ANGLE_VARIANTS + PROPERTY_VARIANTS
-# The random baseline has no model: `stages.evaluate.random_angles` draws its predictions.
+# The random baseline has no model: `swingctl.learn.metrics.random_angles` draws its predictions.
 BASELINES = ("random",)
 
 FRICTIONS = ("foam", "tape", "plastic")

@@ -17,8 +17,8 @@ from typer.core import TyperOption
 from swingctl import __version__
 from swingctl.commands import dataset as dataset_command
 from swingctl.commands import learn, objects, reproduce, rig, sweep, swing, view
-from swingctl.console import error_line
-from swingctl.errors import UserError
+from swingctl.common.console import error_line
+from swingctl.common.errors import UserError
 
 app = typer.Typer(
     name="swingctl",

@@ -1,4 +1,4 @@
-"""`swingctl reproduce`: the whole experiment as one library call, under one progress view.
+"""`swingctl reproduce`: the whole experiment as one library call, on the Progress it is given.
 
 collect (or reuse / resume) -> train every variant on both splits (+ an ensemble of the
 combined model for the confident strategy) -> eval (Tables I, II, Fig. 6) -> Table III.
@@ -14,9 +14,8 @@ from typing import Any
 
 from rich.progress import Progress
 
-from swingctl import console
-from swingctl.errors import UserError
-from swingctl.recipe_overrides import load_recipe
+from swingctl.common.errors import UserError
+from swingctl.config.overrides import load_recipe
 
 
 @dataclass
@@ -38,8 +37,8 @@ def parallel_runs(train_jobs: int, device: str) -> int:
 def _collect_request(r, data_dir: Path, workers: int):
     """The collection of `r` into `data_dir`: resumed, or reused when complete; a folder
     holding another recipe's dataset is refused."""
-    from swingctl import dataset
-    from swingctl.collect import CollectRequest, check_output, selected_trials
+    from swingctl.data import dataset
+    from swingctl.rig.collect import CollectRequest, check_output, selected_trials
 
     req = CollectRequest(recipe=r, out=data_dir, workers=workers, resume=data_dir.exists())
     trials = selected_trials(r, None)
@@ -57,8 +56,8 @@ def _collect_request(r, data_dir: Path, workers: int):
 
 def _collect(req, recipe: Path, trials: list, recordings: Path | None, bar: Progress):
     """Collect what is missing; the recording it wrote (None without recordings)."""
-    from swingctl.collect import collect
-    from swingctl.recording import Recorder, fresh_path
+    from swingctl.record.recording import Recorder, fresh_path
+    from swingctl.rig.collect import collect
 
     r = req.recipe
     task = bar.add_task(f"collect {r.name}", total=len(trials))
@@ -79,8 +78,8 @@ def _collect(req, recipe: Path, trials: list, recordings: Path | None, bar: Prog
 
 def _train(r, data_dir: Path, runs: Path, recordings: Path | None, parallel: int, bar: Progress):
     """Every variant on both splits, then the ensemble; the summaries of the runs."""
-    from swingctl.learning import train_all, train_ensemble
-    from swingctl.table3 import ENSEMBLE_DIR
+    from swingctl.deploy.table3 import ENSEMBLE_DIR
+    from swingctl.learn.train import train_all, train_ensemble
 
     # the recipe's [train], not the dataset's: a tuned best.toml reuses the same data
     summaries = train_all(
@@ -107,9 +106,9 @@ def _table3(r, runs: Path, report: Path, recordings: Path | None, swing_trials: 
             started: str, bar: Progress):  # fmt: skip
     """Table III: every method's swing-ups on the unseen objects, written to the report;
     its summary and the recording it wrote."""
-    from swingctl.recording import Recorder, fresh_path
-    from swingctl.run_meta import write_meta
-    from swingctl.table3 import run_table3, summarise, table1_unseen, write_report
+    from swingctl.common.run_meta import write_meta
+    from swingctl.deploy.table3 import run_table3, summarise, table1_unseen, write_report
+    from swingctl.record.recording import Recorder, fresh_path
 
     n_swings = 3 * len(r.splits.unseen_test_objects) * 4 * swing_trials
     task = bar.add_task("swing-up (Table III)", total=n_swings)
@@ -152,12 +151,12 @@ def reproduce(
     record: bool,
     parallel: int,
     started: str,
-    show_progress: bool,
+    bar: Progress,
 ) -> Reproduced:
     """Collect, train all variants on seen and unseen, evaluate, and run the swing-up table;
     write OUT/reproduce.json and OUT/meta.json."""
-    from swingctl.learning import evaluate
-    from swingctl.run_meta import write_meta
+    from swingctl.common.run_meta import write_meta
+    from swingctl.learn.train import evaluate
 
     r = load_recipe(recipe)
     data_dir, runs, report = out / "dataset", out / "runs", out / "report"
@@ -166,20 +165,19 @@ def reproduce(
     t0 = time.perf_counter()
     timings = {}
     written: list[Path | None] = []  # the recordings this run writes
-    with console.progress(show_progress) as bar:
-        if not reuse:
-            written.append(_collect(req, recipe, trials, recordings, bar))
-        timings["collect_s"] = time.perf_counter() - t0
-        t = time.perf_counter()
-        summaries = _train(r, data_dir, runs, recordings, parallel, bar)
-        timings["train_s"] = time.perf_counter() - t
-        t = time.perf_counter()
-        payload = evaluate(data_dir, runs, report, progress=bar)
-        timings["eval_s"] = time.perf_counter() - t
-        t = time.perf_counter()
-        table3, swing_path = _table3(r, runs, report, recordings, swing_trials, started, bar)
-        written.append(swing_path)
-        timings["swing_s"] = time.perf_counter() - t
+    if not reuse:
+        written.append(_collect(req, recipe, trials, recordings, bar))
+    timings["collect_s"] = time.perf_counter() - t0
+    t = time.perf_counter()
+    summaries = _train(r, data_dir, runs, recordings, parallel, bar)
+    timings["train_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    payload = evaluate(data_dir, runs, report, progress=bar)
+    timings["eval_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    table3, swing_path = _table3(r, runs, report, recordings, swing_trials, started, bar)
+    written.append(swing_path)
+    timings["swing_s"] = time.perf_counter() - t
     result = {
         "out": str(out),
         "reused_dataset": reuse,

@@ -19,14 +19,14 @@ SWINGCTL = [sys.executable, "-m", "swingctl"]
 
 @pytest.fixture(scope="session")
 def paper_recipe():
-    from swingctl.recipe import load
+    from swingctl.config.recipe import load
 
     return load(RECIPES / "paper.toml")
 
 
 @pytest.fixture(scope="session")
 def smoke_recipe():
-    from swingctl.recipe import load
+    from swingctl.config.recipe import load
 
     return load(RECIPES / "smoke.toml")
 

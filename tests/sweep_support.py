@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swingctl.dataset import SCHEMA_VERSION, write_json, write_shard
+from swingctl.data.dataset import SCHEMA_VERSION, write_json, write_shard
 
 ROOT = Path(__file__).resolve().parents[1]
 MATERIALS = ("foam", "tape", "plastic")

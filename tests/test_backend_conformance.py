@@ -13,7 +13,7 @@ from backends.base import Backend, BackendError, Trajectory
 from backends.check import ConformanceError, check_backend, check_result
 from backends.sim.backend import SimBackend, SimTrajectoryResult
 from stages import tilt
-from swingctl.backend_factory import sim_config
+from swingctl.rig.factory import sim_config
 
 
 def test_the_sim_conforms(smoke_recipe) -> None:

@@ -13,7 +13,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from swingctl import dataset
+from swingctl.data import dataset, schema
 from tests.conftest import SWINGCTL, clean_env, run_cli
 
 COLUMNS = {
@@ -77,8 +77,8 @@ def test_dataset_has_the_schema_and_loads_with_plain_pyarrow_and_pandas(
     files = sorted((out / "shards").glob("*.parquet"))
     t = pq.read_table(files[0])
     assert set(t.column_names) >= COLUMNS
-    assert dataset.tensor_shape(t.schema.field("tilt").type) == (3, 12, 14, 2)
-    assert dataset.tensor_shape(t.schema.field("shake").type) == (65, 12, 14, 2)
+    assert schema.tensor_shape(t.schema.field("tilt").type) == (3, 12, 14, 2)
+    assert schema.tensor_shape(t.schema.field("shake").type) == (65, 12, 14, 2)
     df = pd.concat([pd.read_parquet(f) for f in files])
     assert len(df) == 16 and set(df["friction"]) == {"foam", "tape"}
     assert nested(df["tilt"].iloc[0]).shape == (3, 12, 14, 2)  # pandas: arrays of arrays

@@ -3,9 +3,9 @@ bar's rate and ETA are real from the first trial on."""
 
 from __future__ import annotations
 
-from swingctl.collect import CollectRequest, collect
-from swingctl.recipe import load
-from swingctl.recording import Recorder
+from swingctl.config.recipe import load
+from swingctl.record.recording import Recorder
+from swingctl.rig.collect import CollectRequest, collect
 
 
 def test_progress_per_trial_with_workers(tiny_recipe_file, tmp_path) -> None:

@@ -15,7 +15,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from swingctl import dataset
+from swingctl.data import dataset
 from tests.conftest import run_cli
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")  # `datasets` reads local files; never the Hub

@@ -110,7 +110,7 @@ def test_swing_command_explores_chooses_and_reports(combined_run, home, tmp_path
 def test_bad_input_never_moves_the_robot(
     args, message, combined_run, tmp_path, monkeypatch, capsys
 ):
-    import swingctl.backend_factory as factory
+    import swingctl.rig.factory as factory
     from swingctl import cli
 
     def robot_moved(*a, **k):

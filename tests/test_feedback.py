@@ -11,9 +11,9 @@ from backends.base import AngleReading, SensorSpec
 from backends.sim.angle_sensor import SimSensor
 from stages import trial
 from stages.feedback import AngleKalman, FeedbackSettings, stop_travel
-from swingctl import recipe as recipes
-from swingctl.backend_factory import make_backend
-from swingctl.latency_study import with_sensor
+from swingctl.config import recipe as recipes
+from swingctl.deploy.latency import with_sensor
+from swingctl.rig.factory import make_backend
 from tests.conftest import RECIPES
 
 NOISE = np.deg2rad(0.5)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stages.report import figure6
+from swingctl.learn.report import figure6
 
 
 def _overlap(labels) -> bool:
@@ -48,15 +48,15 @@ def test_the_predicted_curve_is_the_models_own_prediction(tmp_path) -> None:
     """Each object's curve is the mean over its explorations of what the model predicts at each
     width: the same numbers as the deploy path (predict_widths) gives."""
     from stages.train import embed, predict_widths, to_tensors
-    from swingctl.checkpoint import load_run
-    from swingctl.learning import (
+    from swingctl.data.splits import make_split
+    from swingctl.learn.runs import load_run
+    from swingctl.learn.train import (
         _predicted_curves,
         load_dataset,
         settings_for,
         to_arrays,
         train_run,
     )
-    from swingctl.splits import make_split
     from tests.learning.conftest import make_dataset
 
     root = make_dataset(tmp_path / "data", n_objects=8, trials=10)

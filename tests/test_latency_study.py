@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 
-from swingctl.latency_study import markdown, summarise
+from swingctl.deploy.latency import markdown, summarise
 
 
 def swing(k: int, target: float, error: float, latency: float | None) -> dict[str, Any]:

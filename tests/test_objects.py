@@ -44,7 +44,7 @@ def test_objects_shows_each_specimen_beside_its_drawing_and_off_when_turned_off(
 
 
 def test_close_matches_name_the_ids_a_typo_meant() -> None:
-    from swingctl.object_table import close_matches
+    from swingctl.config.recipe import close_matches
 
     known = ["foam-7.3g@115mm", "foam-14.5g@160mm", "tape-7.3g@115mm"]
     assert close_matches("foam-7g", known)[0] == "foam-7.3g@115mm"

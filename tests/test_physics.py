@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from backends.objects import make_object
 from backends.sim.backend import SimBackend, SimConfig, SimNoise
-from backends.sim.objects import make_object
 from stages import grasp, shake, swing, tilt
-from swingctl.recipe import load
+from swingctl.config.recipe import load
 from tests.conftest import RECIPES
 
 PAPER = load(RECIPES / "paper.toml")

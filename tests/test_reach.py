@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from backends.sim.objects import make_object
+from backends.objects import make_object
 from stages.deploy import Decision, SwingUp
-from swingctl import deployment as deploy
-from swingctl.deployment import BEYOND_DATA, BEYOND_MODEL, reach, unreachable_message
+from swingctl.deploy import swing_up as deploy
+from swingctl.deploy.swing_up import BEYOND_DATA, BEYOND_MODEL, reach, unreachable_message
 
 
 class FakePredictor:

@@ -21,18 +21,18 @@ import typer
 from typer.testing import CliRunner
 
 from stages import tilt as tilt_stage
-from swingctl import recipe as recipes
-from swingctl import viewer
 from swingctl.commands import learn, rig, view
 from swingctl.commands import swing as deploy_commands
 from swingctl.commands.options import open_recorder
-from swingctl.errors import UserError
-from swingctl.recording import (
+from swingctl.common.errors import UserError
+from swingctl.config import recipe as recipes
+from swingctl.record.recording import (
     MARKER_PITCH_PX,
     TRIAL_SLOT_S,
     frame_grid_px,
     log_embeddings,
 )
+from swingctl.view import viewer
 from tests.conftest import clean_env, rerun_cli, run_cli
 
 runner = CliRunner()

@@ -6,7 +6,7 @@ import json
 import shutil
 from importlib import metadata
 
-from swingctl.run_meta import NOT_A_CHECKOUT, make_meta, now, write_meta
+from swingctl.common.run_meta import NOT_A_CHECKOUT, make_meta, now, write_meta
 from tests.conftest import ROOT, run_cli
 
 

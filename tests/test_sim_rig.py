@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from backends.base import Trajectory
+from backends.objects import make_object
 from backends.sim import rig, specimens
 from backends.sim.backend import SimBackend, SimConfig, SimNoise
-from backends.sim.objects import make_object
 from stages import grasp
-from swingctl.pipeline import plan, run_trial
-from swingctl.recipe import load
+from swingctl.config.recipe import load
+from swingctl.rig.pipeline import plan, run_trial
 from tests.conftest import RECIPES
 
 PAPER = load(RECIPES / "paper.toml")

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from backends.objects import make_object
 from backends.sim import rig, specimens
 from backends.sim.backend import SimBackend, SimConfig, SimNoise
-from backends.sim.objects import make_object
 from backends.sim.specimens import Tolerances
 
 FOAM = make_object("foam", 7.3, 115)

@@ -13,12 +13,12 @@ import pytest
 import torch
 
 from stages.deploy import DeploySettings
-from swingctl import recipe as recipes
-from swingctl import sweep as sw
-from swingctl.errors import UserError
-from swingctl.learning import load_dataset
-from swingctl.sweep_objective import CrossValidation, Oracle, excluded_objects
-from swingctl.sweep_space import search_space, to_toml
+from swingctl.common.errors import UserError
+from swingctl.config import recipe as recipes
+from swingctl.learn.train import load_dataset
+from swingctl.sweep import study as sw
+from swingctl.sweep.objective import CrossValidation, Oracle, excluded_objects
+from swingctl.sweep.space import search_space, to_toml
 from tests.conftest import rerun_cli
 from tests.sweep_support import UNSEEN, make_dataset, recipe_text, run_sweep_cli
 
@@ -332,7 +332,7 @@ def test_a_study_refuses_another_space_objective_or_dataset(tmp_path, tiny):
 
 def test_sampling_space_trains_each_fold_model_once(tmp_path, tiny, monkeypatch):
     """Only the deploy rule changes between sampling trials: fold models are trained once."""
-    import swingctl.sweep_objective as objective
+    import swingctl.sweep.objective as objective
 
     data_dir, recipe_path = tiny
     calls: list[int] = []

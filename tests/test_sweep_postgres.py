@@ -17,7 +17,7 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-from swingctl.sweep import open_storage, with_driver
+from swingctl.sweep.study import open_storage, with_driver
 from tests.sweep_support import (
     ROOT,
     cli_args,

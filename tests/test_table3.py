@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from swingctl.table3 import RATIO_CHECK, markdown, summarise
+from swingctl.deploy.table3 import RATIO_CHECK, markdown, summarise
 
 
 def swing(method: str, obj: str, target: float, error: float, outcome: str = "ok") -> dict:

@@ -16,7 +16,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from swingctl import dataset
+from swingctl.data import dataset
 from tests.conftest import ROOT, SWINGCTL, clean_env, rerun_cli, run_cli
 
 

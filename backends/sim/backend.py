@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from backends import objects as obj
 from backends.base import (
     Backend,
     BackendError,
@@ -30,7 +31,6 @@ from backends.base import (
     hold_last,
 )
 from backends.sim import contact, rig, specimens
-from backends.sim import objects as obj
 from backends.sim.angle_sensor import SimSensor, unwrap_near
 from backends.sim.gelsight import GelSettings, Loads, MarkerModel
 from backends.sim.specimens import Specimen, Tolerances
@@ -109,9 +109,9 @@ def render_frame(field: np.ndarray, size_hw: tuple[int, int] = FRAME_HW) -> np.n
     """The tactile frame of a field: dots on the gel at their displaced positions (BGR).
 
     Marker (row, col) rests at ((col + 0.5) W/14, (row + 0.5) H/12) px and moves by the field
-    (pitches, right and down), the layout that swingctl.recording.frame_grid_px draws over.
+    (pitches, right and down), the layout that swingctl.record.recording.frame_grid_px draws over.
     No image noise: it would take numbers from the trial's generator and change its data."""
-    from backends.hardware.tactile_image import render_markers
+    from backends.tactile_image import render_markers
 
     h, w = size_hw
     rows, cols = np.mgrid[0 : field.shape[0], 0 : field.shape[1]]

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import mujoco
 
-from backends.sim import objects as obj
+from backends import objects as obj
 from backends.sim.specimens import Specimen
 
 TIMESTEP = 0.001

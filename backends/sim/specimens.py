@@ -46,8 +46,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from backends import objects as obj
 from backends.base import ObjectSpec
-from backends.sim import objects as obj
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """`swingctl dataset info DIR` and `swingctl dataset migrate DIR`: what a dataset holds, and
 its shards and card brought to the current schema.
 
-`info` reads the scalar columns only (never the tensors; swingctl/dataset_summary.py), so it
+`info` reads the scalar columns only (never the tensors; swingctl/data/summary.py), so it
 is quick on a paper-sized dataset. Heavy modules are imported inside the commands:
 `swingctl --help` stays light.
 """
@@ -37,8 +37,8 @@ def _fmt(r: list[float] | None, digits: int = 2) -> str:
 @app.command("info")
 def info_command(path: DirArg, json: JsonFlag = False) -> None:
     """Objects, trials per object, outcomes, width and angle ranges, schema, per material."""
-    from swingctl import console
-    from swingctl.dataset_summary import summarise
+    from swingctl.common import console
+    from swingctl.data.summary import summarise
 
     s = summarise(path)
     if json:
@@ -111,7 +111,8 @@ def _materials_table(s: dict[str, Any]) -> Table:
 def migrate_command(path: DirArg, json: JsonFlag = False) -> None:
     """Rewrite the shards of an older schema in the current one (values bit for bit), then
     the manifest's schema version and the dataset card."""
-    from swingctl import console, dataset
+    from swingctl.common import console
+    from swingctl.data import dataset
 
     manifest = dataset.read_manifest(path)
     rewritten = dataset.migrate(path)

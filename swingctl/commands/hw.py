@@ -24,8 +24,8 @@ from rich.table import Table
 from backends.base import BackendError
 from backends.hardware import control_table as ct
 from backends.hardware.calibration import ARM_JOINTS, GRIPPER
-from swingctl.errors import UserError
-from swingctl.hw_check import BusScan, scan
+from swingctl.common.errors import UserError
+from swingctl.hw.check import BusScan, scan
 
 PortOpt = Annotated[str, typer.Option(help="serial device of the U2D2, e.g. /dev/ttyUSB0")]
 BaudOpt = Annotated[int, typer.Option(help="bus rate, bps")]
@@ -124,7 +124,7 @@ def track(
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
 ) -> None:
     """Track the markers through VIDEO and save their displacement from the first frame."""
-    from swingctl.hw_track import track_video
+    from swingctl.hw.track import track_video
 
     progress = Progress(
         TextColumn("tracking"),
@@ -175,7 +175,7 @@ def calibrate(
 
     Prompts go to stdout and answers come from stdin, so a script can answer them.
     """
-    from swingctl import hw_calibrate
+    from swingctl.hw import calibrate as hw_calibrate
 
     with _failing():
         summary = hw_calibrate.calibrate(
@@ -200,26 +200,3 @@ def _calibration_table(summary: dict[str, Any]) -> Table:
         f"{g['open_mm']:g} mm",
     )
     return table
-
-
-def print_plan(plans: list, recipe_name: str, as_json: bool) -> None:
-    """--dry-run's output: what each stage of a trial asks of the robot (nothing moved)."""
-    rows = [p.as_dict() for p in plans]
-    trial_s = round(sum(p.duration_s for p in plans), 2)
-    if as_json:
-        payload = {"recipe": recipe_name, "backend": "hardware", "dry_run": True}
-        print(json.dumps(payload | {"trial_s": trial_s, "stages": rows}, indent=2))
-        return
-    table = Table(title=f"dry run of {recipe_name} on the robot (nothing moved): {trial_s} s")
-    for col in ("stage", "s", "samples", "peak joint speed", "peak current", "closest limit"):
-        table.add_column(col, justify="right" if col in ("s", "samples") else "left")
-    for p in plans:
-        table.add_row(
-            p.stage,
-            f"{p.duration_s:.2f}",
-            str(p.samples),
-            f"{p.peak_joint} {p.peak_joint_speed_rad_s:.2f} rad/s",
-            f"{p.peak_current_a:.2f} A",
-            f"{p.closest_limit} ({p.limit_use:.0%})",
-        )
-    Console().print(table)

@@ -1,4 +1,4 @@
-"""`swingctl train` and `swingctl eval`. The work is in `swingctl.learning`, imported when a
+"""`swingctl train` and `swingctl eval`. The work is in `swingctl.learn.train`, imported when a
 command runs: it brings torch, which every other command (and every collect worker, which
 re-imports the CLI) would otherwise pay for at start-up."""
 
@@ -18,11 +18,12 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from stages.variants import BASELINES
+from swingctl.commands import render
 from swingctl.commands.options import DeviceOpt, use_device
-from swingctl.console import error_line
-from swingctl.errors import UserError
+from swingctl.common.console import error_line
+from swingctl.common.errors import UserError
 
-# the choices shown in help; tests check them against stages.variants and swingctl.splits
+# the choices shown in help; tests check them against stages.variants and swingctl.data.splits
 Variant = Literal["none", "pp", "tilt", "shake", "combined", "end-to-end"]
 Split = Literal["seen", "unseen"]
 SPLIT_NAMES = ("seen", "unseen")
@@ -85,9 +86,9 @@ def train_command(
     device: DeviceOpt = "auto",
 ) -> None:
     """Train one model variant on one split (never touches the test trials)."""
-    from swingctl import learning
-    from swingctl import recipe as recipes
-    from swingctl.splits import make_split
+    from swingctl.config import recipe as recipes
+    from swingctl.data.splits import make_split
+    from swingctl.learn import train as learning
 
     with _user_errors():
         use_device(device)
@@ -136,7 +137,7 @@ def eval_command(
     as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
 ) -> None:
     """Evaluate every run: Tables I and II, Fig. 6, findings, predictions.parquet."""
-    from swingctl import learning
+    from swingctl.learn import train as learning
 
     with _user_errors():
         pcon, tcon = _consoles(as_json)
@@ -159,34 +160,6 @@ def _mae_cell(row: dict[str, Any], split: str) -> str:
     )
 
 
-VERDICT_STYLE = {
-    "holds": "green",
-    "fails": "red",
-    "unresolved at this size": "yellow",
-    "not tested": "dim",
-}
-
-
-def findings_table(payload: dict[str, Any]) -> Table:
-    """The paper's claims (a report's or reproduce's `findings`), each with its verdict from its
-    95 % interval; below, what they rest on and pp's seen-to-unseen change."""
-    t = Table(title="Findings (the paper's claims, here)", title_justify="left")
-    basis, pp = payload.get("findings_basis"), payload.get("pp_seen_to_unseen")
-    notes = ([f"Resting on {basis['text']}."] if basis else []) + (
-        [f"Diagnostic: {pp['text']}."] if pp else []
-    )
-    if notes:
-        t.caption, t.caption_justify = escape("\n".join(notes)), "left"
-    t.add_column("claim")
-    t.add_column("verdict")
-    t.add_column("evidence (95 % interval)")
-    for f in payload.get("findings") or []:
-        verdict = f.get("verdict", "not tested")
-        style = VERDICT_STYLE.get(verdict, "")
-        t.add_row(escape(f["claim"]), f"[{style}]{escape(verdict)}[/]", escape(f["evidence"]))
-    return t
-
-
 def _eval_tables(console: Console, payload: dict[str, Any], out: Path, seconds: float) -> None:
     t = Table(title="Table I: final-angle MAE, deg [95 % interval] (paper)")
     t.add_column("variant")
@@ -195,7 +168,7 @@ def _eval_tables(console: Console, payload: dict[str, Any], out: Path, seconds: 
     for row in payload["table1_rows"]:
         t.add_row(row["variant"], *(_mae_cell(row, s) for s in SPLIT_NAMES))
     console.print(t)
-    console.print(findings_table(payload))
+    console.print(render.findings_table(payload))
     if payload.get("too_small"):
         console.print(
             "[bold yellow]Too small to test the paper's claims:[/] "

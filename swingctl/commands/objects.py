@@ -7,8 +7,8 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from swingctl import console
 from swingctl.commands.options import JsonOpt
+from swingctl.common import console
 
 if TYPE_CHECKING:
     from rich.console import JustifyMethod
@@ -26,8 +26,8 @@ def objects_command(
     split; on the sim, each specimen's actual values beside the nominal ones."""
     from rich.table import Table
 
-    from swingctl import recipe as recipes
-    from swingctl.object_table import gel_line, object_rows
+    from swingctl.config import recipe as recipes
+    from swingctl.rig.objects import gel_line, object_rows
 
     r = recipes.load(recipe)
     rows = object_rows(r)

@@ -7,9 +7,9 @@ from typing import Annotated
 
 import typer
 
-from swingctl.command_recorder import open_recorder as open_recorder
-from swingctl.command_recorder import recipe_recorder as recipe_recorder
-from swingctl.record_levels import LEVEL_HELP, Level
+from swingctl.commands.recorder import open_recorder as open_recorder
+from swingctl.commands.recorder import recipe_recorder as recipe_recorder
+from swingctl.record.levels import LEVEL_HELP, Level
 
 RecordingOpt = Annotated[
     Path | None, typer.Option("--recording", help="Rerun file to write (default: recordings/...)")
@@ -46,7 +46,7 @@ DeviceOpt = Annotated[
 
 def use_device(name: str) -> str:
     """Make `name` the device that training runs on; a bad or missing one is a UserError."""
-    from swingctl.errors import UserError
+    from swingctl.common.errors import UserError
 
     try:
         from stages.train import set_default_device

@@ -12,8 +12,9 @@ from typing import Annotated, Any
 import typer
 from rich.markup import escape
 
-from swingctl import console
+from swingctl.commands import render
 from swingctl.commands.options import DeviceOpt, JsonOpt, NoRecordOpt, RecipeArg, use_device
+from swingctl.common import console
 
 
 def register(app: typer.Typer) -> None:
@@ -42,15 +43,16 @@ def reproduce_command(
     train_jobs: TrainJobsOpt = 0,
 ) -> None:
     """Collect, train all variants on seen and unseen, evaluate, and run the swing-up table."""
+    from swingctl.common.run_meta import now
     from swingctl.reproduce import parallel_runs, reproduce
-    from swingctl.run_meta import now
 
     started = now()
     parallel = parallel_runs(train_jobs, use_device(device))
-    done = reproduce(
-        recipe, out, workers=workers, swing_trials=swing_trials, record=not no_record,
-        parallel=parallel, started=started, show_progress=not json,
-    )  # fmt: skip
+    with console.progress(not json) as bar:
+        done = reproduce(
+            recipe, out, workers=workers, swing_trials=swing_trials, record=not no_record,
+            parallel=parallel, started=started, bar=bar,
+        )  # fmt: skip
     result, report = done.result, done.report
     if json:
         console.print_json(result)
@@ -70,7 +72,7 @@ def reproduce_command(
 def _rows(result: dict) -> dict[str, Any]:
     """The summary: Table I's unseen row and Table III's methods with their 95 % intervals,
     and the time each step took."""
-    from stages.intervals import fmt_interval
+    from swingctl.learn.intervals import fmt_interval
 
     cis = (result.get("table1_intervals") or {}).get("unseen", {})
     rows = {
@@ -87,7 +89,6 @@ def _rows(result: dict) -> dict[str, Any]:
 
 def print_findings(result: dict) -> None:
     """What the run says of the paper's claims, and whether it is big enough to say it."""
-    from swingctl.commands.learn import findings_table
 
     if result["too_small"]:
         console.out.print(
@@ -95,4 +96,4 @@ def print_findings(result: dict) -> None:
             + escape("; ".join(result["too_small"]))
             + " (recipes/quick.toml is the smallest run that can)"
         )
-    console.out.print(findings_table(result))
+    console.out.print(render.findings_table(result))

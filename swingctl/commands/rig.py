@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import typer
 
-from swingctl import console
+from swingctl.commands import render
 from swingctl.commands.options import (
     ConnectOpt,
     JsonOpt,
@@ -17,8 +17,13 @@ from swingctl.commands.options import (
     RecordingOpt,
     recipe_recorder,
 )
-from swingctl.errors import UserError
-from swingctl.recipe_overrides import load_recipe
+from swingctl.common import console
+from swingctl.config.overrides import load_recipe
+
+if TYPE_CHECKING:
+    from swingctl.record.recording import Recorder
+    from swingctl.rig.collect import CollectRequest, CollectSummary
+    from swingctl.rig.pipeline import TrialSpec
 
 BackendOpt = Annotated[
     str | None, typer.Option("--backend", help="sim or hardware (default: the recipe's backend)")
@@ -90,8 +95,8 @@ def collect_command(
     ray: RayOpt = None,
 ) -> None:
     """Run grasp, tilt, shake, swing (random width) and reset for every trial of RECIPE."""
-    from swingctl.backend_factory import backend_name
-    from swingctl.collect import checked_request, collect_shown, connect_ray
+    from swingctl.rig.collect import checked_request, connect_ray
+    from swingctl.rig.factory import backend_name
 
     r = load_recipe(recipe, seed=seed, trials_per_object=trials_per_object)
     req, trials = checked_request(
@@ -99,12 +104,12 @@ def collect_command(
         backend=backend_name(r, backend), ray=ray,
     )  # fmt: skip
     if dry_run:
-        return show_plan(r, req.backend, None, json)
+        return render.show_plan(r, req.backend, None, json)
     connect_ray(req)  # Ray missing or the cluster unreachable: refused before any file
     rec = recipe_recorder(
         "collect", r, recipe, recording, no_record, connect, level=record_level, backend=req.backend
     )
-    summary = collect_shown(req, rec, trials, not json)
+    summary = _collect_shown(req, rec, trials, not json)
     result = summary.as_dict() | {"recording": str(rec.path) if rec.path else None}
     if json:
         return console.print_json(result)
@@ -113,14 +118,20 @@ def collect_command(
     console.out.print(console.summary_table(f"collect {r.name}", rows))
 
 
-def show_plan(r, backend: str, stage: str | None, as_json: bool) -> None:
-    """--dry-run: the trial's motions on the rig, planned and checked, nothing moved."""
-    if backend != "hardware":
-        raise UserError("--dry-run plans the real rig's motions; it needs --backend hardware")
-    from swingctl.backend_factory import hardware_plan
-    from swingctl.commands.hw import print_plan
+def _collect_shown(
+    req: CollectRequest, rec: Recorder, trials: list[TrialSpec], show: bool
+) -> CollectSummary:
+    """`collect` with a progress bar (on a terminal, if `show`); the stage signals, poses and
+    frames kept as far as the recorder's level asks for them."""
+    from swingctl.rig.collect import collect
 
-    print_plan(hardware_plan(r, stage), r.name, as_json)
+    req.keep_stages = rec.enabled
+    req.record_poses = req.render_frames = rec.enabled and rec.level == "full"
+    with rec, console.progress(show) as bar:
+        task = bar.add_task(f"collect {req.recipe.name}", total=len(trials))
+        summary = collect(req, rec, on_trials=lambda n: bar.advance(task, n))
+        bar.update(task, completed=len(trials))
+    return summary
 
 
 def stage_command(
@@ -139,8 +150,8 @@ def stage_command(
     json: JsonOpt = False,
 ) -> None:
     """Run one stage alone on one object (after the grasp it needs), or write the scene."""
-    from swingctl import stage_run
-    from swingctl.backend_factory import backend_name as resolve_backend
+    from swingctl.rig import stage as stage_run
+    from swingctl.rig.factory import backend_name as resolve_backend
 
     stage_run.check_stage(name)
     r = load_recipe(recipe)
@@ -153,7 +164,7 @@ def stage_command(
         )
     w = stage_run.stage_width(r, name, width)
     if dry_run:
-        return show_plan(r, backend_name, name, json)
+        return render.show_plan(r, backend_name, name, json)
     rec = recipe_recorder(
         f"stage-{name}", r, recipe, recording, no_record, connect,
         name=f"{r.name}-{spec.object_id}", seed=seed, level=record_level, backend=backend_name,

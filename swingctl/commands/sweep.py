@@ -1,15 +1,18 @@
-"""`swingctl sweep`: Optuna over the model and the width sampling (see swingctl.sweep)."""
+"""`swingctl sweep`: Optuna over the model and the width sampling (see swingctl.sweep.study)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import typer
 from rich.table import Table
 
-from swingctl import console
 from swingctl.commands.options import DeviceOpt, JsonOpt, NoRecordOpt, use_device
+from swingctl.common import console
+
+if TYPE_CHECKING:
+    from swingctl.sweep.study import SweepRequest
 
 
 def register(app: typer.Typer) -> None:
@@ -54,8 +57,8 @@ def sweep_command(
     device: DeviceOpt = "auto",
 ) -> None:
     """Tune by cross-validation over the training objects; write best.toml and plots."""
-    from swingctl import sweep as sw
-    from swingctl.run_meta import now, write_meta
+    from swingctl.common.run_meta import now, write_meta
+    from swingctl.sweep import study as sw
 
     use_device(device)  # every fold's fit trains there
     started = now()
@@ -64,7 +67,7 @@ def sweep_command(
         space=space, out=out or Path("runs") / f"sweep-{study}", record=not no_record,
         heartbeat=heartbeat,
     )  # fmt: skip
-    result = sw.run_shown(req, show=not json)
+    result = _run_shown(req, show=not json)
     write_meta(req.out, started, [result["files"].get("recording")], study=study)
     if json:
         console.print_json(result)
@@ -72,6 +75,26 @@ def sweep_command(
     console.out.print(_table(result))
     title = f"sweep {study} ({result['space']}: {result['objective']})"
     console.out.print(console.summary_table(title, _summary_rows(result)))
+
+
+def _run_shown(req: SweepRequest, show: bool = True) -> dict[str, Any]:
+    """`run` behind a progress view (stderr, on a terminal, if `show`): the finished trials
+    of the study, and the epochs of the fold being fitted."""
+    from swingctl.sweep.study import Hooks, run
+
+    with console.progress(show) as bar:
+        overall = bar.add_task(f"sweep {req.study}", total=req.trials)
+        fold = bar.add_task("trial", total=1, visible=False)
+
+        def on_progress(done: int, total: int) -> None:
+            bar.update(overall, completed=min(done, total))
+
+        def on_epoch(label: str, epoch: int, total: int) -> None:
+            bar.update(fold, description=label, completed=epoch, total=total, visible=True)
+
+        result = run(req, Hooks(on_progress=on_progress, on_epoch=on_epoch))
+        bar.update(fold, visible=False)
+    return result
 
 
 def _summary_rows(result: dict[str, Any]) -> dict[str, Any]:

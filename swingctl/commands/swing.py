@@ -7,7 +7,7 @@ from typing import Annotated, Literal
 
 import typer
 
-from swingctl import console
+from swingctl.commands import render
 from swingctl.commands.options import (
     ConnectOpt,
     DeviceOpt,
@@ -18,6 +18,7 @@ from swingctl.commands.options import (
     recipe_recorder,
     use_device,
 )
+from swingctl.common import console
 
 RunOpt = Annotated[
     Path, typer.Option("--run", help="Run folder (or a folder of runs: an ensemble)")
@@ -98,15 +99,13 @@ def swing_command(
     device: DeviceOpt = "auto",
 ) -> None:
     """Explore an object, choose the width whose predicted angle is closest to TARGET, swing."""
-    from swingctl.backend_factory import backend_name
-    from swingctl.swing_run import pick_object, prepare, run_swing
+    from swingctl.deploy.swing_run import pick_object, prepare, run_swing
+    from swingctl.rig.factory import backend_name
 
     predictor, r = prepare(run, target, recipe, variant, use_device(device), closed_loop)
     obj, backend = pick_object(r, object_id), backend_name(r, backend)
     if dry_run:
-        from swingctl.commands.rig import show_plan
-
-        return show_plan(r, backend, None, json)
+        return render.show_plan(r, backend, None, json)
     rec = open_recorder(
         "swing", f"{r.name}-{obj.object_id}-{target:g}", recording=recording, no_record=no_record,
         connect=connect, recipe_name=r.name, seed=seed, backend=backend,
@@ -132,9 +131,9 @@ def eval_swing_command(
     json: JsonOpt = False,
 ) -> None:
     """Table III: every unseen test object, targets 45/90/135/180 deg, TRIALS trials each."""
-    from swingctl import recipe as recipes
-    from swingctl.eval_swing import evaluate, study_grid, swings
-    from swingctl.journal import Journal
+    from swingctl.common.journal import Journal
+    from swingctl.config import recipe as recipes
+    from swingctl.deploy.eval_swing import evaluate, study_grid, swings
 
     r = recipes.load(recipe)
     latencies, rate_list = study_grid(r, latency_sweep, rates)
@@ -150,7 +149,7 @@ def eval_swing_command(
         )  # fmt: skip
     if json:
         return console.print_json(summary)
-    from swingctl.eval_swing import render
+    from swingctl.deploy.eval_swing import render
 
     console.out.print(render(summary))
     console.out.print(f"report: {report}" + (f"\nrecording: {rec.path}" if rec.path else ""))

@@ -2,10 +2,10 @@
 
 PATH is a .rrd recording, a folder of recordings (reproduce's recordings/: every .rrd in it,
 in one viewer), or a dataset folder: then its trials are first written as a recording
-(swingctl/dataset_recording.py; `--save FILE` writes it and opens nothing).
+(swingctl/view/replay.py; `--save FILE` writes it and opens nothing).
 A file that is not a Rerun recording is refused (its magic bytes), not served forever.
 
-Starting, watching and stopping the viewer: swingctl/viewer.py.
+Starting, watching and stopping the viewer: swingctl/view/viewer.py.
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ from typing import Annotated, Literal
 
 import typer
 
-from swingctl import console, viewer
-from swingctl.errors import UserError
+from swingctl.common import console
+from swingctl.common.errors import UserError
+from swingctl.view import viewer
 
 
 def register(app: typer.Typer) -> None:

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from backends.base import FIELD_COLS, FIELD_ROWS
-from backends.hardware.tactile_image import reference_grid, render_markers
 from backends.hardware.tracker import (
     MarkerTracker,
     TrackerError,
@@ -15,6 +14,7 @@ from backends.hardware.tracker import (
     parse_grid,
     to_model_grid,
 )
+from backends.tactile_image import reference_grid, render_markers
 
 
 def test_every_visible_marker_is_found_on_the_reference_frame(gelsight_data):

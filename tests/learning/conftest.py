@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from swingctl.dataset import SCHEMA_VERSION, SPECIMEN_COLUMNS, write_json, write_shard
+from swingctl.data.dataset import SCHEMA_VERSION, SPECIMEN_COLUMNS, write_json, write_shard
 
 FRICTIONS = ("foam", "tape", "plastic")
 TINY_TRAIN = {

@@ -6,8 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages import intervals as iv
-from stages.report import Results, findings, findings_basis, pp_seen_to_unseen, table1_intervals
+from swingctl.learn import intervals as iv
+from swingctl.learn.report import (
+    Results,
+    findings,
+    findings_basis,
+    pp_seen_to_unseen,
+    table1_intervals,
+)
 
 N_OBJECTS, TRIALS = 8, 20
 

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from stages.train import fit, predict_angles
-from swingctl import checkpoint
-from swingctl.errors import UserError
-from swingctl.learning import load_dataset, settings_for, to_arrays
-from swingctl.splits import make_split
+from swingctl.common.errors import UserError
+from swingctl.data.splits import make_split
+from swingctl.learn import runs as checkpoint
+from swingctl.learn.train import load_dataset, settings_for, to_arrays
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +98,7 @@ def test_target_folder_protection(saved, tmp_path: Path) -> None:
 
 
 def test_ensemble_of_seeds_gives_mean_and_spread(small_dataset: Path, tmp_path: Path) -> None:
-    from swingctl.learning import train_ensemble
+    from swingctl.learn.train import train_ensemble
 
     data = load_dataset(small_dataset)
     out = tmp_path / "ens"

@@ -12,9 +12,9 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from stages.evaluate import mae
 from swingctl.commands.learn import register
-from swingctl.learning import train_all
+from swingctl.learn.metrics import mae
+from swingctl.learn.train import train_all
 from tests.learning.conftest import make_dataset
 
 runner = CliRunner()
@@ -115,7 +115,7 @@ def test_bad_input_is_one_line_and_exit_2(app, small_dataset: Path, tmp_path) ->
 def evaluated(app, small_dataset: Path, tmp_path_factory: pytest.TempPathFactory):
     runs = tmp_path_factory.mktemp("runs")
     variants = ("none", "pp", "tilt", "shake", "combined", "end-to-end", "random")
-    from swingctl.learning import load_dataset, settings_for
+    from swingctl.learn.train import load_dataset, settings_for
 
     settings = settings_for(load_dataset(small_dataset), epochs=4)
     summaries = train_all(small_dataset, runs, variants, ("seen", "unseen"), settings)
@@ -175,8 +175,8 @@ def test_eval_writes_the_report(evaluated) -> None:
 def test_eval_intervals_resample_the_predictions_files_objects(evaluated) -> None:
     """Each Table I interval, recomputed from predictions.parquet: the same bootstrap over the
     split's test objects (their trials together) gives the same interval, and holds the MAE."""
-    from stages import intervals as iv
-    from swingctl.splits import SPLITS
+    from swingctl.data.splits import SPLITS
+    from swingctl.learn import intervals as iv
 
     _, report, payload = evaluated
     preds = pd.read_parquet(report / "predictions.parquet")
@@ -210,7 +210,7 @@ def test_eval_numbers_match_the_predictions_file(evaluated, small_dataset: Path)
 
 def test_train_all_reuses_identical_runs(evaluated, small_dataset: Path) -> None:
     runs, _, _ = evaluated
-    from swingctl.learning import load_dataset, settings_for
+    from swingctl.learn.train import load_dataset, settings_for
 
     settings = settings_for(load_dataset(small_dataset), epochs=4)
     again = train_all(small_dataset, runs, ("tilt",), ("seen",), settings)
@@ -234,8 +234,8 @@ def test_eval_refuses_runs_of_another_dataset_or_shape(app, evaluated, tmp_path)
 
 
 def test_losses_go_to_the_epoch_timeline(small_dataset: Path) -> None:
-    from swingctl.learning import load_dataset, settings_for, train_run
-    from swingctl.splits import make_split
+    from swingctl.data.splits import make_split
+    from swingctl.learn.train import load_dataset, settings_for, train_run
 
     class Spy:
         def __init__(self) -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages import evaluate as m
-from stages.report import Results, _why_tilt, findings
+from swingctl.learn import metrics as m
+from swingctl.learn.report import Results, _why_tilt, findings
 
 
 def test_mae_friction_and_property_errors_by_hand() -> None:

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swingctl.errors import UserError
-from swingctl.learning import load_dataset
-from swingctl.splits import make_split
+from swingctl.common.errors import UserError
+from swingctl.data.splits import make_split
+from swingctl.learn.train import load_dataset
 from tests.learning.conftest import make_dataset
 
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from stages.evaluate import mae
 from stages.train import Arrays, TrainSettings, compute_stats, fit, predict_angles
-from swingctl.learning import load_dataset, settings_for, to_arrays
-from swingctl.splits import make_split
+from swingctl.data.splits import make_split
+from swingctl.learn.metrics import mae
+from swingctl.learn.train import load_dataset, settings_for, to_arrays
 
 
 @pytest.fixture(scope="module")

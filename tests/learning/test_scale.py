@@ -13,8 +13,8 @@ import pytest
 import torch
 
 from stages.train import TrainSettings, fit, resolve_device, set_default_threads
-from swingctl.learning import load_dataset, to_arrays, train_all
-from swingctl.splits import make_split
+from swingctl.data.splits import make_split
+from swingctl.learn.train import load_dataset, to_arrays, train_all
 from tests.learning.conftest import TINY_TRAIN
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -114,7 +114,7 @@ def test_device_cuda_without_a_gpu_is_one_line_exit_2(
 
 
 def test_checkpoints_load_with_the_model_on_the_device_asked(small_dataset: Path, tmp_path) -> None:
-    from swingctl.deployment import load_predictor
+    from swingctl.deploy.swing_up import load_predictor
 
     train_all(small_dataset, tmp_path / "runs", variants=("tilt",), splits=("seen",))
     p = load_predictor(tmp_path / "runs" / "tilt-seen", device="cpu")
@@ -124,7 +124,7 @@ def test_checkpoints_load_with_the_model_on_the_device_asked(small_dataset: Path
 
 
 def test_ensemble_seeds_side_by_side(small_dataset: Path, tmp_path: Path) -> None:
-    from swingctl.learning import train_ensemble
+    from swingctl.learn.train import train_ensemble
 
     s = TrainSettings(**{**TINY_TRAIN, "epochs": 3})
     seq = train_ensemble(small_dataset, tmp_path / "a", "tilt", "seen", (0, 1), s)

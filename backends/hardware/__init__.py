@@ -1,0 +1,3 @@
+"""The real robot (Dynamixel arm, GelSight camera) and its servo emulator.
+
+Never imports backends.sim."""

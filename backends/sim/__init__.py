@@ -1,0 +1,1 @@
+"""The MuJoCo rig and its GelSight marker model. Never imports backends.hardware."""

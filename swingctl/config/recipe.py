@@ -1,0 +1,208 @@
+"""Recipes: TOML experiment descriptions, validated with errors that name the field.
+
+A recipe names the template objects, the trials, the splits, and the settings of every stage.
+A bad recipe is refused before anything moves (`load` raises `UserError`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import Field, ValidationError, model_validator
+
+from backends.base import ObjectSpec
+from backends.hardware.config import HardwareConfig
+from backends.objects import MATERIALS, make_object, object_id
+from stages.deploy import DeploySettings
+from stages.grasp import GraspSettings
+from stages.settings import Settings
+from stages.shake import ShakeSettings
+from stages.swing import SwingSettings
+from stages.tilt import TiltSettings
+from stages.train_settings import TrainSettings
+from swingctl.common.errors import UserError
+from swingctl.config.sweep_table import SweepSettings
+
+
+def close_matches(name: str, known: Sequence[str], n: int = 3) -> list[str]:
+    """The ids most like `name`: by difflib, else by a shared material (`foam-7g` -> foam-...)."""
+    found = difflib.get_close_matches(name, known, n=n, cutoff=0.5)
+    if not found:
+        head = name.split("@")[0].split("-")[0]
+        found = [k for k in known if k.startswith(head)][:n]
+    return found
+
+
+def unknown_object_message(name: str, known: Sequence[str], recipe_name: str) -> str:
+    near = close_matches(name, known)
+    hint = f"; did you mean {' or '.join(near)}?" if near else ""
+    return (
+        f"unknown object {name!r} in recipe {recipe_name!r}{hint} "
+        f"(`swingctl objects RECIPE` lists all {len(known)})"
+    )
+
+
+class ObjectSet(Settings):
+    """The template objects: every handle material with every (disk mass, disk position)."""
+
+    materials: list[str] = Field(min_length=1)
+    disks: list[tuple[float, float]] = Field(min_length=1, description="[disk grams, disk mm]")
+    exclude: list[str] = Field(default_factory=list, description="object ids left out")
+
+    @model_validator(mode="after")
+    def _known(self) -> ObjectSet:
+        for m in self.materials:
+            if m not in MATERIALS:
+                raise ValueError(f"unknown material {m!r} (known: {', '.join(MATERIALS)})")
+        ids = {object_id(m, g, p) for m in self.materials for g, p in self.disks}
+        for x in self.exclude:
+            if x not in ids:
+                raise ValueError(f"exclude names unknown object {x!r}")
+        return self
+
+    def specs(self) -> list[ObjectSpec]:
+        out = []
+        for m in self.materials:
+            for g, p in self.disks:
+                if object_id(m, g, p) not in self.exclude:
+                    out.append(make_object(m, g, p))
+        return out
+
+
+class Splits(Settings):
+    seen_test_fraction: float = Field(0.1, gt=0, lt=1)
+    unseen_test_objects: list[str] = Field(default_factory=list)
+
+
+class SimSettings(Settings):
+    """The simulated robot's imperfections. noise_scale multiplies every actuation noise;
+    specimens: each object as a lab built it, within its tolerances (backends.sim.specimens),
+    fixed by the recipe's seed; false: every object exactly as drawn (the ideal objects)."""
+
+    noise_scale: float = Field(1.0, ge=0)
+    render_frames: bool = False
+    specimens: bool = True
+
+
+COLLECTION_FIELDS = {
+    "seed",
+    "backend",
+    "trials_per_object",
+    "objects",
+    "sim",
+    "grasp",
+    "tilt",
+    "shake",
+    "swing",
+}
+
+
+class Recipe(Settings):
+    name: str = "recipe"
+    seed: int = 0
+    backend: Literal["sim", "hardware"] = "sim"
+    trials_per_object: int = Field(50, ge=1)
+    objects: ObjectSet
+    splits: Splits = Field(default_factory=Splits)
+    sim: SimSettings = Field(default_factory=SimSettings)
+    # the real rig (`--backend hardware`): one definition, backends/hardware/config.py
+    hardware: HardwareConfig = Field(default_factory=HardwareConfig)
+    grasp: GraspSettings = Field(default_factory=GraspSettings)
+    tilt: TiltSettings = Field(default_factory=TiltSettings)
+    shake: ShakeSettings = Field(default_factory=ShakeSettings)
+    swing: SwingSettings = Field(default_factory=SwingSettings)
+    train: TrainSettings = Field(default_factory=TrainSettings)
+    deploy: DeploySettings = Field(default_factory=DeploySettings)
+    sweep: SweepSettings = Field(default_factory=SweepSettings)
+
+    @model_validator(mode="after")
+    def _splits(self) -> Recipe:
+        ids = {s.object_id for s in self.objects.specs()}
+        for x in self.splits.unseen_test_objects:
+            if x not in ids:
+                raise ValueError(f"splits.unseen_test_objects names unknown object {x!r}")
+        return self
+
+    def object_specs(self) -> list[ObjectSpec]:
+        return self.objects.specs()
+
+    def training_specs(self) -> list[ObjectSpec]:
+        """The objects that are not unseen test objects: where the sim and the loop are
+        designed and measured before the test objects are read."""
+        unseen = set(self.splits.unseen_test_objects)
+        return [s for s in self.object_specs() if s.object_id not in unseen]
+
+    def object(self, object_id_: str) -> ObjectSpec:
+        for s in self.object_specs():
+            if s.object_id == object_id_:
+                return s
+        known = [s.object_id for s in self.object_specs()]
+        raise UserError(unknown_object_message(object_id_, known, self.name))
+
+    def as_dict(self) -> dict[str, Any]:
+        return self.model_dump(mode="json")
+
+    def digest(self) -> str:
+        """A hash of what shapes the collected data: equal digests collect equal datasets.
+
+        Learning, deploy and sweep settings are left out, so that tuning them (or a new
+        setting with a default) never orphans a dataset."""
+        data = self.model_dump(mode="json", include=COLLECTION_FIELDS)
+        data["swing"].pop("feedback", None)  # the closed loop's sensor: deploy, not collection
+        return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _describe(err: ValidationError, source: str) -> str:
+    e = err.errors()[0]
+    where = ".".join(str(p) for p in e["loc"]) or "recipe"
+    msg = e["msg"].removeprefix("Value error, ")
+    if e["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
+        msg = "unknown field"
+    more = f" (and {len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
+    return f"{source}: {where}: {msg}{more}"
+
+
+def from_dict(data: dict[str, Any], source: str = "recipe") -> Recipe:
+    try:
+        return Recipe.model_validate(data)
+    except ValidationError as err:
+        raise UserError(_describe(err, source)) from None
+
+
+def load(path: Path | str) -> Recipe:
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: no such recipe file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UserError(f"{path}: not a valid TOML recipe ({exc})") from None
+    return from_dict(resolve_paths(data, path.parent), str(path))
+
+
+HARDWARE_PATHS = ("calibration", "camera", "angle_camera")
+
+
+def _is_file_path(value: object) -> bool:
+    """A relative file name, not a device index ("0"), a device ("/dev/video2") or a URL."""
+    if not isinstance(value, str) or not value or value.isdigit() or "://" in value:
+        return False
+    return not Path(value).is_absolute()
+
+
+def resolve_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """Relative file paths in the [hardware] table, against the recipe's own folder."""
+    hw = data.get("hardware")
+    if not isinstance(hw, dict):
+        return data
+    fixed = {
+        k: str((folder / v).resolve()) if k in HARDWARE_PATHS and _is_file_path(v) else v
+        for k, v in hw.items()
+    }
+    return {**data, "hardware": fixed}

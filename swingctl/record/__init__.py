@@ -1,0 +1,3 @@
+"""The one Rerun convention: recordings, their blueprint, their levels.
+
+Knows no recipe: callers hand it rows, stage results and settings."""
