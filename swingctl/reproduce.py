@@ -156,7 +156,7 @@ def reproduce(
     """Collect, train all variants on seen and unseen, evaluate, and run the swing-up table;
     write OUT/reproduce.json and OUT/meta.json."""
     from swingctl.common.run_meta import write_meta
-    from swingctl.learn.train import evaluate
+    from swingctl.learn.evaluate import evaluate
 
     r = load_recipe(recipe)
     data_dir, runs, report = out / "dataset", out / "runs", out / "report"

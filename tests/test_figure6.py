@@ -49,9 +49,9 @@ def test_the_predicted_curve_is_the_models_own_prediction(tmp_path) -> None:
     width: the same numbers as the deploy path (predict_widths) gives."""
     from stages.train import embed, predict_widths, to_tensors
     from swingctl.data.splits import make_split
+    from swingctl.learn.evaluate import _predicted_curves
     from swingctl.learn.runs import load_run
     from swingctl.learn.train import (
-        _predicted_curves,
         load_dataset,
         settings_for,
         to_arrays,

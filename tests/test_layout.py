@@ -179,23 +179,38 @@ def test_every_package_states_its_rule() -> None:
             assert doc, f"{init.relative_to(ROOT)} states no rule (no docstring)"
 
 
-def _loaded_after(statement: str) -> set[str]:
-    code = f"import sys; {statement}; print(' '.join(sys.modules))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+def _loaded_after(code: str, cwd: Path = ROOT) -> set[str]:
+    """The top-level packages loaded once `code` has run (and exited) in a fresh interpreter."""
+    report = "import atexit, sys; atexit.register(lambda: print('LOADED', *sys.modules))"
+    out = subprocess.run(
+        [sys.executable, "-c", f"{report}\n{code}"], capture_output=True, text=True, cwd=cwd
+    )
     assert out.returncode == 0, out.stderr
-    return {m.split(".")[0] for m in out.stdout.split()}
+    line = next(x for x in out.stdout.splitlines()[::-1] if x.startswith("LOADED "))
+    return {m.split(".")[0] for m in line.split()[1:]}
+
+
+HEAVY = {"optuna", "mujoco", "torch"}
 
 
 def test_reading_a_recipe_loads_no_optuna_mujoco_or_torch() -> None:
+    """Every collect worker and `swingctl objects` reads a recipe: it must not cost a sweep's,
+    a simulator's or a network's import."""
     loaded = _loaded_after(
-        "from swingctl.config.recipe import load; load('recipes/hardware.toml'); load('recipes/smoke.toml')"
+        "from swingctl.config.recipe import load\n"
+        "load('recipes/hardware.toml'); load('recipes/smoke.toml')"
     )
-    assert not loaded & {"optuna", "mujoco", "torch"}, loaded & {"optuna", "mujoco", "torch"}
+    assert "swingctl" in loaded and not loaded & HEAVY, loaded & HEAVY
 
 
-def test_the_hardware_backend_factory_loads_no_mujoco() -> None:
+def test_a_hardware_dry_run_loads_no_mujoco(tmp_path: Path) -> None:
+    """`swingctl collect --backend hardware --dry-run`: the factory imports the sim lazily."""
+    recipe = ROOT / "recipes" / "hardware.toml"
     loaded = _loaded_after(
-        "from swingctl.rig import collect, factory; from swingctl.config.recipe import load; "
-        "factory.hardware_plan(load('recipes/hardware.toml'))"
+        "import sys\nfrom swingctl.cli import main\n"
+        f"sys.argv = ['swingctl', 'collect', {str(recipe)!r}, '--backend', 'hardware', "
+        f"'--dry-run', '--json', '--out', {str(tmp_path / 'ds')!r}]\n"
+        "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code",
+        cwd=tmp_path,
     )
-    assert "mujoco" not in loaded
+    assert "backends" in loaded and "mujoco" not in loaded

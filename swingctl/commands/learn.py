@@ -137,13 +137,13 @@ def eval_command(
     as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
 ) -> None:
     """Evaluate every run: Tables I and II, Fig. 6, findings, predictions.parquet."""
-    from swingctl.learn import train as learning
+    from swingctl.learn.evaluate import evaluate
 
     with _user_errors():
         pcon, tcon = _consoles(as_json)
         start = time.perf_counter()
         with _progress(pcon) as progress:
-            payload = learning.evaluate(dataset, runs, out, progress)
+            payload = evaluate(dataset, runs, out, progress)
         if as_json:
             typer.echo(json.dumps(payload, indent=2))
         _eval_tables(tcon, payload, out, time.perf_counter() - start)

@@ -99,7 +99,7 @@ def swing_command(
     device: DeviceOpt = "auto",
 ) -> None:
     """Explore an object, choose the width whose predicted angle is closest to TARGET, swing."""
-    from swingctl.deploy.swing_run import pick_object, prepare, run_swing
+    from swingctl.deploy.swing_up import pick_object, prepare, run_swing
     from swingctl.rig.factory import backend_name
 
     predictor, r = prepare(run, target, recipe, variant, use_device(device), closed_loop)
@@ -110,7 +110,13 @@ def swing_command(
         "swing", f"{r.name}-{obj.object_id}-{target:g}", recording=recording, no_record=no_record,
         connect=connect, recipe_name=r.name, seed=seed, backend=backend,
     )  # fmt: skip
-    result = run_swing(r, predictor, obj, target, seed, backend, strategy, closed_loop, rec)
+    result, warning = run_swing(
+        r, predictor, obj, target, seed, backend, strategy, closed_loop, rec
+    )
+    if warning is not None:
+        from rich.markup import escape
+
+        console.err.print(f"[yellow]{escape(warning)}[/]")
     if json:
         return console.print_json(result)
     console.out.print(console.summary_table(f"swing {obj.object_id} to {target:g} deg", result))

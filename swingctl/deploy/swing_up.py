@@ -317,3 +317,61 @@ def design_swings(r: Recipe) -> Iterator[tuple[ObjectSpec, float, int]]:
         for target in TARGETS_DEG:
             yield obj, target, deploy_seed(r, k)
             k += 1
+
+
+# --- `swingctl swing`: one deployed swing-up, refused before the robot moves if it must be ---
+
+
+def prepare(
+    run: Path,
+    target: float,
+    recipe: Path | None,
+    variant: str | None,
+    device: str,
+    closed_loop: bool,
+) -> tuple[Predictor, Recipe]:
+    """Everything refused before the robot moves: the target, the run, the recipe, the sensor."""
+    check_target_angle(target)
+    predictor = load_predictor(run, variant, device=device)
+    r = recipe_of(predictor, recipe)
+    if closed_loop:
+        check_sensor(r, "--closed-loop")
+    return predictor, r
+
+
+def pick_object(r: Recipe, object_id: str | None):
+    """The object asked for, else the first unseen test object, else the recipe's first."""
+    if object_id:
+        return r.object(object_id)
+    return r.object((r.splits.unseen_test_objects or [r.object_specs()[0].object_id])[0])
+
+
+def run_swing(
+    r: Recipe,
+    predictor: Predictor,
+    obj,
+    target: float,
+    seed: int,
+    backend: str,
+    strategy: str | None,
+    closed_loop: bool,
+    rec,
+) -> tuple[dict[str, Any], str | None]:
+    """The swing-up on `backend`, logged to `rec`; its result, and why the target looks
+    unreachable (None when it does not): the command shows it as a warning."""
+    from swingctl.rig.factory import make_backend
+
+    settings = r.deploy if strategy is None else r.deploy.model_copy(update={"strategy": strategy})
+    with make_backend(r, backend) as robot:
+        up = swing_up(robot, r, obj, seed, target, predictor, settings, closed_loop)
+    why = reach(up, obj, predictor)
+    result = result_dict(up, obj, settings.strategy) | why
+    result |= {
+        "variant": predictor.variant,
+        "seed": seed,
+        "recording": str(rec.path) if rec.path else None,
+    }
+    with rec:
+        log_swing(rec, up, 0)
+    warning = None if up.decision.reachable else unreachable_message(target, obj, why)
+    return result, warning

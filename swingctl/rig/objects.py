@@ -1,5 +1,5 @@
-"""The recipe's objects as the rig builds them (`swingctl objects`): nominal, and where the sim
-makes specimens, actual. The message for an unknown id is the recipe's (`unknown_object_message`)."""
+"""The recipe's objects as the rig builds them (`swingctl objects`): nominal, and where the
+sim makes specimens, actual. An unknown id's message is the recipe's (unknown_object_message)."""
 
 from __future__ import annotations
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any, Literal
+from typing import Any
 
 import optuna
 from optuna.distributions import (
@@ -28,13 +28,11 @@ from optuna.distributions import (
     FloatDistribution,
     IntDistribution,
 )
-from pydantic import Field, model_validator
 
 from stages.deploy import DeploySettings
 from stages.settings import Settings
 from stages.train_settings import TrainSettings
 from swingctl.common.errors import UserError
-
 from swingctl.config.sweep_table import SPACES, Dist, SweepSettings
 
 # --- the Optuna space -------------------------------------------------------------------------
