@@ -1,5 +1,5 @@
-"""The stages of a SwingBot trial and of learning: grasp, tilt, shake, swing, reset, train, deploy.
+"""The stages of the design card: grasp, tilt, shake, swing, reset, train, deploy.
 
-A stage receives a backend and its settings and returns plain results; it knows nothing of
-the CLI, the dataset or the recordings.
+A stage receives a backend (or arrays) and its settings and returns plain results;
+`stages/trial.py` composes a trial of them, once. Imports backends only: nothing of swingctl.
 """

@@ -78,8 +78,7 @@ def _collect(req, recipe: Path, trials: list, recordings: Path | None, bar: Prog
 
 def _train(r, data_dir: Path, runs: Path, recordings: Path | None, parallel: int, bar: Progress):
     """Every variant on both splits, then the ensemble; the summaries of the runs."""
-    from swingctl.deploy.table3 import ENSEMBLE_DIR
-    from swingctl.learn.train import train_all, train_ensemble
+    from swingctl.learn.train import ENSEMBLE_DIR, train_all, train_ensemble
 
     # the recipe's [train], not the dataset's: a tuned best.toml reuses the same data
     summaries = train_all(

@@ -179,6 +179,26 @@ def test_every_package_states_its_rule() -> None:
             assert doc, f"{init.relative_to(ROOT)} states no rule (no docstring)"
 
 
+def _third_party(path: Path) -> set[str]:
+    """The top-level names of every package `path` imports, wherever in the file."""
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            found.add(node.module.split(".")[0])
+    return found
+
+
+def test_optuna_is_imported_in_sweep_only() -> None:
+    bad = [
+        m
+        for m, p in modules().items()
+        if "optuna" in _third_party(p) and not m.startswith("swingctl.sweep.")
+    ]
+    assert not bad, bad
+
+
 def _loaded_after(code: str, cwd: Path = ROOT) -> set[str]:
     """The top-level packages loaded once `code` has run (and exited) in a fresh interpreter."""
     report = "import atexit, sys; atexit.register(lambda: print('LOADED', *sys.modules))"

@@ -6,14 +6,16 @@ Commands import this, never each other.
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
 from swingctl.common.errors import UserError
-from swingctl.config.recipe import Recipe
+
+if TYPE_CHECKING:
+    from swingctl.config.recipe import Recipe
 
 
 def show_plan(r: Recipe, backend: str, stage: str | None, as_json: bool) -> None:
