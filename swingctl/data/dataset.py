@@ -51,6 +51,7 @@ from swingctl.data.schema import (
 if TYPE_CHECKING:
     from stages.trial import TrialRecord
 
+
 def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
     """A list of flat rows as one Parquet file, atomically (reports' per-swing tables)."""
     sink = pa.BufferOutputStream()
