@@ -1,15 +1,20 @@
 """`HardwareBackend`: the Backend verbs on the ReactorX-150, the GelSight and the angle camera.
 
-Safety is the frame around everything: every verb runs inside `_guarded`, so any error (a
-bus failure, a hardware error, a camera, Ctrl-C) disables torque on every servo that still answers
-before it propagates as a BackendError (KeyboardInterrupt propagates as itself, after the
-torque is off). The one exception is LimitError: a command refused before anything was sent
-leaves the rig exactly as it was, so it stays powered and the caller may go on.
+Safety is the frame around everything. The RX150 has no brakes: torque off with the arm up
+drops it onto the GelSight and the object. So every verb runs inside `_guarded`, and any
+error ends in `_safe_stop`:
+- a software fault (a camera, the recycle box's timeout, the arrival check, a collision, a
+  transient bus error, Ctrl-C): hold torque, let the servos' own slow profile take the arm
+  to the sleep pose, then torque off (`park`); a second Ctrl-C meanwhile is held back;
+- a servo hardware fault or a lost bus (a servo or the adapter gone): torque off at once on
+  every servo that answers, since nothing can be commanded safely any more.
+A LimitError (a command refused before anything was sent) leaves the rig as it was, powered.
 Nothing is opened by the constructor: `connect()` (or `with`, or the first verb) opens the
-cameras, then the bus, and configures and powers the servos.
-`close()` (also registered with atexit) moves the arm to its sleep pose
-when the rig is healthy, then disables torque. The gripper's current is capped twice: the
-servo's Current Limit register, and a refusal of any command above it before it is sent.
+cameras, then the bus, and configures the servos (`_configure`: EEPROM written only where it
+differs, Drive Mode refused if it differs, profiles, limits), then powers them holding where
+they are. Every goal continues from the last goal commanded, never from the present
+position (a P-controlled joint sits below its goal under gravity, and would sag further at
+every move). `close()` (also registered with atexit) parks the arm when it is healthy.
 """
 
 from __future__ import annotations
@@ -18,11 +23,12 @@ import atexit
 import contextlib
 import logging
 import math
+import signal
+import threading
 import time
 import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,16 +46,25 @@ from backends.base import (
 )
 from backends.hardware import control_table as ct
 from backends.hardware.angle import ArucoAngleSensor
-from backends.hardware.bus import DynamixelBus
-from backends.hardware.calibration import ARM_JOINTS, GRIPPER, JOINT_IDS, Calibration
+from backends.hardware.bus import BusLostError, DynamixelBus, ServoFaultError
+from backends.hardware.calibration import (
+    ARM_JOINTS,
+    GRIPPER,
+    JOINT_IDS,
+    SERVO_MODELS,
+    Calibration,
+)
 from backends.hardware.config import HardwareConfig
-from backends.hardware.executor import Execution, TimingStats, run_plan
-from backends.hardware.gelsight import CameraError, GelSight, open_capture, require_frames
+from backends.hardware.executor import Execution, Guards, TimingStats, run_plan
+from backends.hardware.gelsight import CameraSettings, GelSight, LatestFrame
 from backends.hardware.kinematics import ArmGeometry
-from backends.hardware.motion import JointPlan, LimitError, check_gripper, plan
-
-if TYPE_CHECKING:
-    import cv2
+from backends.hardware.motion import (
+    JointPlan,
+    LimitError,
+    check_gripper,
+    gripper_range_ticks,
+    plan,
+)
 
 log = logging.getLogger(__name__)
 
@@ -92,17 +107,31 @@ class HardwareBackend(Backend):
             Calibration.load(config.calibration) if config.calibration else Calibration()
         )
         self.geometry = ArmGeometry()
+        self.models = SERVO_MODELS[config.servos]
         self.bus = DynamixelBus(
-            config.port, JOINT_IDS, config.baudrate, config.latency_ms, config.retries
+            config.port,
+            JOINT_IDS,
+            config.baudrate,
+            config.latency_ms,
+            config.retries,
+            expected_model=self.models,
+            arm=config.servos,
         )
         self.gripper_id = JOINT_IDS[GRIPPER]
+        self.arm_ids = [JOINT_IDS[n] for n in ARM_JOINTS]
+        # the stock XL430 gripper has no current-based mode: PWM, with a PWM limit (Interbotix)
+        self.pwm_gripper = self.models[self.gripper_id] == ct.XL430_W250
+        self.pwm_limit = config.gripper_pwm_limit if self.pwm_gripper else None
         self.last_timing: TimingStats | None = None
+        self.last_stop: str | None = None  # how the last fault ended: "parked" or "torque off"
         self._healthy = False
         self._grasp_width: float | None = None
+        self._goal: dict[int, int] = {}  # the last Goal Position commanded to each servo
+        self._profile: tuple[int, int] | None = None  # (velocity, acceleration) units written
         self.gelsight = gelsight
         self.angle_sensor = angle_sensor
         self._angle_frames = angle_frames
-        self._angle_capture: cv2.VideoCapture | None = None
+        self._angle_camera: LatestFrame | None = None
 
     # -- lifecycle --
     def _connect(self) -> None:
@@ -111,13 +140,14 @@ class HardwareBackend(Backend):
             # the cameras first: one that gives no frames is refused before a servo is powered
             if self.gelsight is None and config.camera is not None:
                 self.gelsight = GelSight(
-                    config.camera, *config.grid, dot_diameter_px=config.dot_diameter_px
+                    config.camera,
+                    *config.grid,
+                    dot_diameter_px=config.dot_diameter_px,
+                    settings=CameraSettings.from_config(config),
                 )
             if self._angle_frames is None and config.angle_camera is not None:
-                capture, live = open_capture(config.angle_camera)
-                self._angle_capture = capture
-                require_frames(capture, config.angle_camera, live)
-                self._angle_frames = self._read_angle_frame
+                self._angle_camera = LatestFrame.open(config.angle_camera)
+                self._angle_frames = self._angle_camera.read
         except BaseException:
             self._close_cameras()
             raise
@@ -131,38 +161,184 @@ class HardwareBackend(Backend):
                 )
             self._healthy = True
         except BaseException:
-            self._shutdown(sleep=False)
+            # refused at connect: leave torque as it was found (a held arm must not drop
+            # because a register was wrong), unless this connect had already powered it
+            self.bus.close(torque_off=bool(self._goal))
             self._close_cameras()
             raise
         atexit.register(_weak_close, weakref.ref(self))
 
-    # -- safety --
+    # -- configuration --
     def _configure(self) -> None:
-        cal = self.calibration
-        modes = {JOINT_IDS[n]: ct.MODE_POSITION for n in ARM_JOINTS}
-        modes[self.gripper_id] = ct.MODE_CURRENT_BASED_POSITION
-        limits: dict[int, tuple[int, int]] = {}
-        for n in ARM_JOINTS:
-            c = cal.joint(n)
-            lo, hi = sorted((c.to_tick(c.min_rad), c.to_tick(c.max_rad)))
-            limits[JOINT_IDS[n]] = (max(0, lo), min(ct.TICKS_PER_REV - 1, hi))
-        g = cal.gripper
-        g_lo, g_hi = sorted((g.closed_tick, g.open_tick))
-        limits[self.gripper_id] = (g_lo, g_hi)
-        self.bus.configure(modes, {self.gripper_id: g.current_limit_units}, limits)
-        self.bus.write(self.gripper_id, ct.GOAL_CURRENT, g.current_limit_units // 2)
-        self.bus.set_torque(JOINT_IDS.values(), True)
+        """What Interbotix and LeRobot configure, checked and written only where it differs;
+        then torque on, each servo holding the goal it had (or where it is, if unpowered)."""
+        cal, config, bus = self.calibration, self.config, self.bus
+        self._check_drive_modes()
+        torque = {i: bus.read(i, ct.TORQUE_ENABLE) for i in JOINT_IDS.values()}
+        eeprom = self._eeprom_plan()
+        pending = {
+            i: regs
+            for i, regs in eeprom.items()
+            if any(bus.read(i, r) != ct.to_unsigned(v, r.size) for r, v in regs)
+        }
+        held = [i for i in pending if torque[i]]
+        if held:
+            names = ", ".join(f"ID {i} ({bus.ids[i]})" for i in held)
+            raise BackendError(
+                f"servo {names} on {bus.port_name} holds torque and its EEPROM settings need "
+                "writing (torque off would drop the arm): run `swingctl hw park` first"
+            )
+        for i, regs in pending.items():
+            for reg, value in regs:
+                bus.write_eeprom(i, reg, value)
+        bus.alerts.clear()
+        # goals: a powered servo keeps the goal it holds; an unpowered one holds where it is
+        rows = bus.sync_read([ct.GOAL_POSITION, ct.PRESENT_POSITION], JOINT_IDS.values())
+        for i, row in rows.items():
+            goal = row[ct.GOAL_POSITION] if torque[i] else row[ct.PRESENT_POSITION]
+            if i == self.gripper_id:
+                goal = max(self._gripper_lo, min(self._gripper_hi, goal))
+            if not torque[i]:
+                bus.write(i, ct.GOAL_POSITION, goal)
+            self._goal[i] = goal
+        if self.pwm_gripper:
+            bus.write(self.gripper_id, ct.GOAL_PWM, 0)
+        else:
+            bus.write(self.gripper_id, ct.GOAL_CURRENT, cal.gripper.current_limit_units // 2)
+        self._set_profile(config.max_joint_speed_rad_s, config.max_joint_accel_rad_s2)
+        bus.set_torque(JOINT_IDS.values(), True)
 
-    def _shutdown(self, sleep: bool) -> list[int]:
-        """Torque off on every servo that answers (after the sleep pose, if asked)."""
-        if sleep:
+    @property
+    def _gripper_lo(self) -> int:
+        return gripper_range_ticks(self.calibration)[0]
+
+    @property
+    def _gripper_hi(self) -> int:
+        return gripper_range_ticks(self.calibration)[1]
+
+    def _check_drive_modes(self) -> None:
+        """Drive Mode bit 0 (direction) as the calibration says, or refuse: a servo reading
+        the other way round would move mirrored. The profile bit is ours and is set."""
+        bus = self.bus
+        wrong = []
+        for name, dxl_id in JOINT_IDS.items():
+            want = self.calibration.joint(name).reverse if name != GRIPPER else False
+            have = bus.read(dxl_id, ct.DRIVE_MODE)
+            if bool(have & ct.DRIVE_REVERSE) != want:
+                wrong.append(
+                    f"ID {dxl_id} ({name}) has Drive Mode {have} "
+                    f"({'reverse' if have & ct.DRIVE_REVERSE else 'normal'}), the calibration "
+                    f"expects {'reverse (1)' if want else 'normal (0)'}"
+                )
+        if wrong:
+            raise BackendError(
+                f"servo directions on {bus.port_name} differ from the calibration: "
+                + "; ".join(wrong)
+                + ": run `swingctl hw calibrate` (it sets Drive Mode as Interbotix's rx150) "
+                "or set it in Dynamixel Wizard; nothing was moved"
+            )
+
+    def _eeprom_plan(self) -> dict[int, list[tuple[ct.Register, int]]]:
+        """Each servo's EEPROM settings: Return Delay Time 0, Drive Mode (velocity-based
+        profile), Operating Mode, Velocity Limit, Current (XM430) or PWM Limit, position
+        limits. Written with torque off, and only where they differ."""
+        cal, config = self.calibration, self.config
+        velocity_limit = ct.velocity_units(config.max_joint_speed_rad_s)
+        arm_current = round(config.arm_current_limit_a / ct.AMP_PER_CURRENT_UNIT)
+        out: dict[int, list[tuple[ct.Register, int]]] = {}
+        for name, dxl_id in JOINT_IDS.items():
+            model = self.models[dxl_id]
+            have_drive = self.bus.read(dxl_id, ct.DRIVE_MODE)
+            regs: list[tuple[ct.Register, int]] = [
+                (ct.RETURN_DELAY_TIME, 0),  # 500 us each reply at the factory's 250
+                (ct.DRIVE_MODE, have_drive & ~ct.DRIVE_TIME_PROFILE),
+                (ct.VELOCITY_LIMIT, velocity_limit),
+            ]
+            if name == GRIPPER:
+                g = cal.gripper
+                if self.pwm_gripper:
+                    regs.append((ct.OPERATING_MODE, ct.MODE_PWM))
+                    pwm = round(config.gripper_pwm_limit * ct.MAX_PWM_UNITS)
+                    regs.append((ct.PWM_LIMIT, pwm))
+                else:
+                    regs.append((ct.OPERATING_MODE, ct.MODE_CURRENT_BASED_POSITION))
+                    regs.append((ct.CURRENT_LIMIT, g.current_limit_units))
+                # ignored by the firmware in modes 5 and 16: written for Dynamixel Wizard's
+                # sake; the software checks every gripper goal against the same range
+                lo, hi = self._gripper_lo, self._gripper_hi
+            else:
+                c = cal.joint(name)
+                regs.append((ct.OPERATING_MODE, ct.MODE_POSITION))
+                if ct.has_current(model):
+                    regs.append((ct.CURRENT_LIMIT, min(1193, arm_current)))
+                lo, hi = sorted((c.to_tick(c.min_rad), c.to_tick(c.max_rad)))
+                lo, hi = max(0, lo), min(ct.TICKS_PER_REV - 1, hi)
+            regs += [(ct.MIN_POSITION_LIMIT, lo), (ct.MAX_POSITION_LIMIT, hi)]
+            out[dxl_id] = regs
+        return out
+
+    def _set_profile(self, speed_rad_s: float, accel_rad_s2: float) -> None:
+        """Profile Velocity and Acceleration of every position-controlled servo: the servo
+        shapes each goal's move with them, so a goal that jumps (a late sample's catch-up, a
+        park) never runs at full speed."""
+        profile = (ct.velocity_units(speed_rad_s), ct.accel_units(accel_rad_s2))
+        if profile == self._profile:
+            return
+        ids = self.arm_ids if self.pwm_gripper else list(JOINT_IDS.values())
+        self.bus.sync_write(ct.PROFILE_ACCELERATION, {i: profile[1] for i in ids})
+        self.bus.sync_write(ct.PROFILE_VELOCITY, {i: profile[0] for i in ids})
+        self._profile = profile
+
+    # -- safety --
+    def park(self) -> None:
+        """Hold torque, go to the sleep pose at the slow park profile, then torque off."""
+        with _sigint_held():
             try:
-                self._move_joints(SLEEP_POSE)
-            except BaseException as exc:  # torque off regardless of why the move failed
-                log.error("could not reach the sleep pose: %s", exc)
-        failed = self.bus.close(torque_off=True)
+                self._park()
+            finally:
+                self.bus.close(torque_off=True)
+                self._healthy = False
+
+    def _park(self) -> None:
+        config, bus = self.config, self.bus
+        torque = {i: bus.read(i, ct.TORQUE_ENABLE) for i in self.arm_ids}
+        for i in self.arm_ids:
+            if not torque[i]:  # powered where it is, not wherever its old goal was
+                here = ct.to_signed(bus.read(i, ct.PRESENT_POSITION), 4)
+                bus.write(i, ct.GOAL_POSITION, here)
+                bus.write(i, ct.TORQUE_ENABLE, 1)
+        self._set_profile(config.park_speed_rad_s, config.park_accel_rad_s2)
+        cal = self.calibration
+        sleep = {JOINT_IDS[n]: cal.joint(n).to_tick(q) for n, q in SLEEP_POSE.items()}
+        bus.sync_write(ct.GOAL_POSITION, sleep)
+        self._goal.update(sleep)
+        log.info("parking: to the sleep pose at %.2f rad/s", config.park_speed_rad_s)
+        self._wait_arrival(sleep, timeout_s=config.park_timeout_s, settled=True)
+
+    def _safe_stop(self, exc: BaseException) -> str:
+        """After a fault: park, unless a servo is faulty or gone (then torque off at once).
+        Returns what was done, for the error's line."""
+        bus = self.bus
+        if not bus.is_open:
+            return "torque off"
+        at_once = isinstance(exc, BusLostError | ServoFaultError)
+        if not at_once:
+            try:  # is the bus whole and every servo well? (a transient error, a camera...)
+                gone = bus.silent(JOINT_IDS.values())
+                at_once = bool(gone) or bool(bus.hardware_errors())
+            except BaseException:
+                at_once = True
+        if not at_once:
+            try:
+                self.park()
+                self.last_stop = "parked at the sleep pose, then torque off"
+                return self.last_stop
+            except BaseException as park_exc:  # torque off regardless of why parking failed
+                log.error("could not park the arm: %s", park_exc)
+        failed = bus.close(torque_off=True)
         self._healthy = False
-        return failed
+        self.last_stop = f"torque off failed on IDs {failed}" if failed else "torque off at once"
+        return self.last_stop
 
     @contextlib.contextmanager
     def _guarded(self, what: str) -> Iterator[None]:
@@ -171,46 +347,66 @@ class HardwareBackend(Backend):
             yield
         except LimitError:
             raise  # refused before anything was sent: the rig is as it was, keep it powered
-        except KeyboardInterrupt:
-            self._shutdown(sleep=False)
+        except KeyboardInterrupt as exc:
+            self._safe_stop(exc)
             self._closed = True
             raise
         except Exception as exc:
-            failed = self._shutdown(sleep=False)
+            note = f" ({self._safe_stop(exc)})"
             self._closed = True
-            note = f" (torque off failed on IDs {failed})" if failed else " (torque off)"
             if isinstance(exc, BackendError):
                 raise type(exc)(f"{exc}{note}") from exc
             raise BackendError(f"{what}: {exc}{note}") from exc
 
     def _disconnect(self) -> None:
-        failed = self._shutdown(sleep=self._healthy and self.config.sleep_on_close)
-        if failed:
-            log.error("torque could not be disabled on IDs %s", failed)
+        if self._healthy and self.config.sleep_on_close:
+            self._safe_stop(RuntimeError("close"))
+        else:
+            failed = self.bus.close(torque_off=True)
+            if failed:
+                log.error("torque could not be disabled on IDs %s", failed)
         self._close_cameras()
 
     def _close_cameras(self) -> None:
         if self.gelsight is not None:
             self.gelsight.close()
-        if self._angle_capture is not None:
-            self._angle_capture.release()
+        if self._angle_camera is not None:
+            self._angle_camera.close()
 
     # -- motion --
     def _present(self) -> dict[int, int]:
         rows = self.bus.sync_read([ct.PRESENT_POSITION], JOINT_IDS.values())
         return {i: r[ct.PRESENT_POSITION] for i, r in rows.items()}
 
+    def _guards(self) -> Guards:
+        config = self.config
+        limits: dict[int, int] = {}
+        for i in self.arm_ids:
+            if ct.has_current(self.models[i]):
+                limits[i] = round(config.arm_current_limit_a / ct.AMP_PER_CURRENT_UNIT)
+            else:  # XL430: Present Load, 0.1 %
+                limits[i] = round(config.arm_load_limit / ct.LOAD_PER_UNIT)
+        return Guards(
+            max_following_error_ticks=round(config.max_following_error_rad / ct.RAD_PER_TICK),
+            following_samples=config.following_samples,
+            arm_effort_limits=limits,
+            gripper_range=(self._gripper_lo, self._gripper_hi),
+            gripper_pwm=self.pwm_gripper,
+        )
+
     def _run(
         self, joint_plan: JointPlan, on_sample: Callable[[int], None] | None = None
     ) -> Execution:
-        following = round(self.config.max_following_error_rad / ct.RAD_PER_TICK)
-        execution = run_plan(self.bus, joint_plan, self.gripper_id, on_sample, following)
+        self._set_profile(self.config.max_joint_speed_rad_s, self.config.max_joint_accel_rad_s2)
+        execution = run_plan(
+            self.bus, joint_plan, self.gripper_id, on_sample, self._guards(), sent=self._goal
+        )
         self.last_timing = execution.timing
         return execution
 
     def _ramp(self, targets: dict[int, int], gripper_current: int) -> Execution:
-        """Move every servo linearly from where it is to `targets` at the move speed."""
-        start = self._present()
+        """Move every servo linearly from its last goal to `targets` at the move speed."""
+        start = {i: self._goal[i] for i in targets}
         span = max(abs(targets[i] - start[i]) for i in targets) * ct.RAD_PER_TICK
         rate = self.config.control_rate_hz
         n = max(2, math.ceil(span / self.config.move_speed_rad_s * rate) + 1)
@@ -223,18 +419,27 @@ class HardwareBackend(Backend):
         self._wait_arrival({i: t for i, t in targets.items() if i != self.gripper_id})
         return execution
 
-    def _wait_arrival(self, targets: dict[int, int], tol_ticks: int = 3) -> None:
-        """Wait until the arm joints reach their last goals (the servos lag the ramp)."""
-        deadline = time.monotonic() + 2.0
+    def _wait_arrival(
+        self, targets: dict[int, int], timeout_s: float = 2.0, settled: bool = False
+    ) -> None:
+        """Wait until the arm joints are near their last goals (the servos lag the ramp, and
+        a P-controlled joint settles a little below its goal under gravity); `settled`: and
+        have stopped (a park ends at rest before torque goes off)."""
+        tol = round(self.config.arrival_tolerance_rad / ct.RAD_PER_TICK)
+        deadline = time.monotonic() + timeout_s
+        regs = [ct.PRESENT_VELOCITY, ct.PRESENT_POSITION]
         while True:
-            present = self._present()
-            if all(abs(present[i] - t) <= tol_ticks for i, t in targets.items()):
+            rows = self.bus.sync_read(regs, JOINT_IDS.values())
+            present = {i: r[ct.PRESENT_POSITION] for i, r in rows.items()}
+            near = all(abs(present[i] - t) <= tol for i, t in targets.items())
+            still = not settled or all(abs(rows[i][ct.PRESENT_VELOCITY]) <= 1 for i in targets)
+            if near and still:
                 return
             if time.monotonic() > deadline:
                 late = {
                     self.bus.ids[i]: present[i] - t
                     for i, t in targets.items()
-                    if abs(present[i] - t) > tol_ticks
+                    if abs(present[i] - t) > tol
                 }
                 raise BackendError(f"the arm did not reach its goal: {late} ticks off")
             time.sleep(0.005)
@@ -245,15 +450,21 @@ class HardwareBackend(Backend):
             c = cal.joint(name)
             if not c.min_rad - 1e-9 <= q <= c.max_rad + 1e-9:
                 raise LimitError(f"{name} {math.degrees(q):.1f} deg is outside its limits")
-        present = self._present()
+        if width_m is not None:
+            check_gripper(np.array([width_m]), np.zeros(1), cal, self.pwm_limit)
         targets = {JOINT_IDS[n]: cal.joint(n).to_tick(q) for n, q in joints.items()}
         targets[self.gripper_id] = (
-            present[self.gripper_id] if width_m is None else cal.gripper.width_to_tick(width_m)
+            self._goal[self.gripper_id] if width_m is None else cal.gripper.width_to_tick(width_m)
         )
-        return self._ramp(targets, self._gripper_current_now())
+        return self._ramp(targets, self._gripper_effort_now())
 
-    def _gripper_current_now(self) -> int:
-        return ct.to_signed(self.bus.read(self.gripper_id, ct.GOAL_CURRENT), 2)
+    def _gripper_effort_now(self) -> int:
+        reg = ct.GOAL_PWM if self.pwm_gripper else ct.GOAL_CURRENT
+        return abs(ct.to_signed(self.bus.read(self.gripper_id, reg), 2)) or (
+            self.calibration.gripper.force_units(
+                self.calibration.gripper.max_force(self.pwm_limit) / 2, self.pwm_limit
+            )
+        )
 
     def _home_joints(self) -> dict[str, float]:
         traj = Trajectory(1.0, np.zeros(1), np.zeros(1), np.full(1, 0.05), np.zeros(1))
@@ -261,29 +472,22 @@ class HardwareBackend(Backend):
         return {n: float(q[0]) for n, q in p.joints_rad.items()}
 
     def _gripper(self, width_m: float, force_n: float) -> Execution:
-        check_gripper(np.array([width_m]), np.array([force_n]), self.calibration)
+        check_gripper(np.array([width_m]), np.array([force_n]), self.calibration, self.pwm_limit)
         g = self.calibration.gripper
-        present = self._present()
-        targets = dict(present)
+        targets = dict(self._goal)  # the arm holds its last goals, not where it sagged to
         targets[self.gripper_id] = g.width_to_tick(width_m)
-        execution = self._ramp(targets, g.force_to_current_units(force_n))
+        effort = g.force_units(force_n, self.pwm_limit)
+        execution = self._ramp(targets, effort)
         # hold while the pads settle on the object
         hold = round(self.config.settle_s * self.config.control_rate_hz)
         if hold > 0:
             goals = {i: np.full(hold, v, np.int64) for i, v in targets.items()}
-            current = np.full(hold, g.force_to_current_units(force_n), np.int64)
+            current = np.full(hold, effort, np.int64)
             held = self._run(JointPlan(self.config.control_rate_hz, {}, goals, current))
             execution = _concat(execution, held)
         return execution
 
     # -- measurements --
-    def _read_angle_frame(self) -> np.ndarray:
-        assert self._angle_capture is not None
-        ok, frame = self._angle_capture.read()
-        if not ok:
-            raise CameraError(f"no frame from angle camera {self.config.angle_camera}")
-        return frame
-
     def _pitch_now(self) -> float:
         p = self._present()
         q = [
@@ -374,7 +578,7 @@ class HardwareBackend(Backend):
     def release(self) -> TrajectoryResult:
         with self._guarded("release"):
             g = self.calibration.gripper
-            execution = self._gripper(g.open_width_m, g.max_force_n / 2)
+            execution = self._gripper(g.open_width_m, g.max_force(self.pwm_limit) / 2)
             result = self._result(execution)
             self._grasp_width = None
             result.in_hand = False
@@ -389,6 +593,8 @@ class HardwareBackend(Backend):
                 self.geometry,
                 self.config.swing_sign,
                 self.config.max_joint_speed_rad_s,
+                self.config.max_joint_accel_rad_s2,
+                self.pwm_limit,
             )
             if len(trajectory.tactile_at) and self.gelsight is None:
                 raise BackendError("the trajectory asks for tactile fields; no GelSight camera")
@@ -447,7 +653,14 @@ class HardwareBackend(Backend):
             tail = feedback.observe(k, now, readings)
             rest = goals[k + 1 :]
             if tail is not None and len(rest):
-                rest[:] = [g.width_to_tick(float(w)) for w in hold_last(tail, len(rest))]
+                widths = hold_last(tail, len(rest))
+                # the controller's widths meet the same check as a planned grasp: the servo
+                # in mode 5 would take any goal, past the fingers' travel included
+                try:
+                    check_gripper(widths, np.zeros(len(widths)), self.calibration, self.pwm_limit)
+                except LimitError as exc:
+                    raise BackendError(f"the closed loop's re-tightening: {exc}") from None
+                rest[:] = [g.width_to_tick(float(w)) for w in widths]
 
         return closed
 
@@ -476,7 +689,7 @@ class HardwareBackend(Backend):
         """
         with self._guarded("reset"):
             g = self.calibration.gripper
-            self._gripper(g.open_width_m, g.max_force_n / 2)
+            self._gripper(g.open_width_m, g.max_force(self.pwm_limit) / 2)
             self._grasp_width = None
             dropped = True
             if self.angle_sensor is not None and self._angle_frames is not None:
@@ -484,6 +697,23 @@ class HardwareBackend(Backend):
                 dropped = not (m.object_seen and self.angle_sensor.in_hand(m))
             self._move_joints(self._home_joints())
             return dropped
+
+
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Ctrl-C while the arm parks is held back (and logged): a second Ctrl-C must not leave
+    an arm with no brakes half way down. Only the main thread can take signals."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda *_: held.append(1))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old if old is not None else signal.SIG_DFL)
+        if held:
+            log.warning("Ctrl-C held back while the arm parked")
 
 
 def _concat(a: Execution, b: Execution) -> Execution:

@@ -40,6 +40,39 @@ class BusError(BackendError):
     """A servo bus failure, with one line that names the port, the rate or the servo."""
 
 
+class BusLostError(BusError):
+    """The adapter is gone, or a servo no longer answers: nothing can be commanded safely."""
+
+
+class ServoFaultError(BusError):
+    """A servo reports a Hardware Error Status (its firmware has already dropped torque)."""
+
+
+class _SyncRead(dxl.GroupSyncRead):
+    """GroupSyncRead that keeps what the SDK's drops: each status's error byte (bit 7 is the
+    hardware alert) and the first servo that did not answer (the SDK stops listening there,
+    so the servos after it are unread, not silent)."""
+
+    def __init__(self, *args: Any) -> None:
+        super().__init__(*args)
+        self.errors: dict[int, int] = {}
+        self.first_silent: int | None = None
+
+    def rxPacket(self) -> int:  # noqa: N802 (SDK name)
+        self.last_result = False
+        self.first_silent = None
+        result = dxl.COMM_RX_FAIL
+        for dxl_id in self.data_dict:
+            data, result, error = self.ph.readRx(self.port, dxl_id, self.data_length)
+            self.data_dict[dxl_id] = data
+            self.errors[dxl_id] = error
+            if result != dxl.COMM_SUCCESS:
+                self.first_silent = dxl_id
+                return result
+        self.last_result = result == dxl.COMM_SUCCESS
+        return result
+
+
 class _Port(dxl.PortHandler):
     """PortHandler whose packet timeout uses the adapter's real latency timer.
 
@@ -112,14 +145,22 @@ class DynamixelBus:
         baudrate: int = 1_000_000,
         latency_ms: float | None = None,
         retries: int = 3,
-        expected_model: int = ct.XM430_W350,
+        expected_model: int | Mapping[int, int] = ct.XM430_W350,
+        arm: str = "",
     ) -> None:
         self.port_name = port
         self.baudrate = baudrate
         self.names = dict(names)
         self.ids = {v: k for k, v in self.names.items()}
         self.retries = retries
-        self.expected_model = expected_model
+        # the model each ID must be (stock RX150: XL430-W250 on IDs 4-6); `arm` names the
+        # recipe's choice in a refusal
+        self.expected_models = (
+            {i: expected_model for i in self.ids}
+            if isinstance(expected_model, int)
+            else dict(expected_model)
+        )
+        self.arm = arm
         if latency_ms is None:
             latency_ms = usb_latency_timer_ms(port) or float(dxl.port_handler.LATENCY_TIMER)
         self.latency_ms = latency_ms
@@ -127,6 +168,7 @@ class DynamixelBus:
         self._ph = dxl.PacketHandler(2.0)
         self.is_open = False
         self.alerts: set[int] = set()  # IDs whose status packets carried the alert bit
+        self._stale = False  # a transaction was cut short: drain before the next one
 
     # -- connection --
     @property
@@ -183,11 +225,17 @@ class DynamixelBus:
 
     def _retry(self, fn: Callable[[], _Reply], what: str, dxl_id: int | None) -> Any:
         last: BusError | None = None
+        if self._stale:
+            # the last transaction was cut short (Ctrl-C): its replies may still be on their
+            # way, and the SDK would take one of them as this transaction's answer
+            self._stale = False
+            self._drain(0)
         for attempt in range(self.retries + 1):
+            self._stale = True  # until this attempt returns, however it ends
             try:
                 value, result, error = fn()
             except PORT_ERRORS as exc:
-                raise BusError(f"{what}: {self.port_name} failed (unplugged?): {exc}") from None
+                raise BusLostError(f"{what}: {self.port_name} failed (unplugged?): {exc}") from None
             except (IndexError, ValueError):
                 # the SDK indexes past a short packet: a late reply to an earlier request
                 value, result, error = None, dxl.COMM_RX_CORRUPT, 0
@@ -197,10 +245,11 @@ class DynamixelBus:
                 # later one, the torque off that follows included, refused as "port in use".
                 # This bus is the port's only user, one transaction at a time.
                 self._port.is_using = False
+            self._stale = False
             try:
-                self._check(result, error, what, dxl_id)
-                if error & 0x80 and dxl_id is not None:
+                if error & ct.ERROR_ALERT and dxl_id is not None:
                     self.alerts.add(dxl_id)  # a hardware error: the caller reads which
+                self._check(result, error, what, dxl_id)
                 return value
             except BusError as exc:
                 last = exc
@@ -218,7 +267,9 @@ class DynamixelBus:
         The wait doubles with each failed attempt (to 0.25 s at most): a bus that a stalled
         host left unanswered for a moment is ridden out, a missing servo still fails fast.
         """
-        time.sleep(min(0.25, (2 * self.latency_ms + 1.0) / 1000 * 2**attempt))
+        # each servo may wait its Return Delay Time (the factory's 500 us) before it answers
+        wait_ms = 2 * self.latency_ms + 1.0 + 0.5 * len(self.names)
+        time.sleep(min(0.25, wait_ms / 1000 * 2**attempt))
         with contextlib.suppress(*PORT_ERRORS):
             self._port.clearPort()
 
@@ -231,6 +282,14 @@ class DynamixelBus:
             return self.ping(dxl_id)
         except BusError:
             return None
+
+    def silent(self, ids: Iterable[int]) -> list[int]:
+        """The IDs that do not answer one ping each (no retries: this follows a failure)."""
+        retries, self.retries = self.retries, 0
+        try:
+            return [i for i in ids if self.try_ping(i) is None]
+        finally:
+            self.retries = retries
 
     def read(self, dxl_id: int, reg: ct.Register) -> int:
         def once() -> _Reply:
@@ -276,23 +335,39 @@ class DynamixelBus:
         ids = list(ids)
         start = min(r.address for r in regs)
         length = max(r.address + r.size for r in regs) - start
-        group = dxl.GroupSyncRead(self._port, self._ph, start, length)
+        group = _SyncRead(self._port, self._ph, start, length)
         for dxl_id in ids:
             group.addParam(dxl_id)
-        missing: list[int] = []
+        first_silent: list[int] = []
 
         def once() -> _Reply:
             result = group.txRxPacket()
-            missing[:] = [i for i in ids if not group.isAvailable(i, start, length)]
+            first_silent[:] = [group.first_silent] if group.first_silent is not None else []
             if result == dxl.COMM_SUCCESS and any(len(group.data_dict[i]) != length for i in ids):
                 result = dxl.COMM_RX_CORRUPT  # a late reply to another request slipped in
             return None, result, 0
 
         try:
             self._retry(once, f"sync read address {start}", None)
+        except BusLostError:
+            raise
         except BusError as exc:
-            who = ", ".join(f"ID {i} ({self.ids.get(i, '?')})" for i in missing) or "the servos"
-            raise BusError(f"sync read address {start}: {who} on {self.where}: no answer") from exc
+            # the SDK stopped listening at the first silent servo: ask the rest one by one,
+            # so the line names the servos that are gone, not every one after the first
+            after = ids[ids.index(first_silent[0]) :] if first_silent else ids
+            gone = self.silent(after)
+            if not gone:
+                raise BusError(
+                    f"sync read address {start} on {self.where} failed {self.retries + 1} "
+                    f"times, then every servo answered a ping (a noisy bus?)"
+                ) from exc
+            who = ", ".join(f"ID {i} ({self.ids.get(i, '?')})" for i in gone)
+            raise BusLostError(
+                f"sync read address {start}: {who} on {self.where}: no answer"
+            ) from exc
+        for dxl_id, error in group.errors.items():
+            if error & ct.ERROR_ALERT:
+                self.alerts.add(dxl_id)  # bit 7: a Hardware Error Status is set
         signed = {
             ct.PRESENT_CURRENT,
             ct.PRESENT_VELOCITY,
@@ -340,12 +415,19 @@ class DynamixelBus:
         if missing:
             names = ", ".join(f"ID {i} ({self.ids[i]})" for i in missing)
             raise BusError(f"servo {names} did not answer on {self.where}")
+        wrong = [
+            f"ID {s.dxl_id} ({s.name}) is a {s.model} ({s.model_number}), expected "
+            f"{ct.model_name(self.expected_models[s.dxl_id])} ({self.expected_models[s.dxl_id]})"
+            for s in found
+            if s.model_number != self.expected_models.get(s.dxl_id, s.model_number)
+        ]
+        if wrong:
+            which = f' (servos = "{self.arm}")' if self.arm else ""
+            raise BusError(
+                f"on {self.port_name} the servos are not the arm the recipe expects{which}: "
+                + "; ".join(wrong)
+            )
         for info in found:
-            if info.model_number != self.expected_model:
-                raise BusError(
-                    f"servo ID {info.dxl_id} ({info.name}) on {self.port_name} is a {info.model}, "
-                    f"expected {ct.model_name(self.expected_model)} ({self.expected_model})"
-                )
             if info.hardware_error:
                 raise BusError(
                     f"servo ID {info.dxl_id} ({info.name}) on {self.port_name} reports a "
@@ -401,12 +483,30 @@ class DynamixelBus:
             log.error("torque off failed on %s (%s)", failed, self.where)
         return failed
 
-    def write_eeprom(self, dxl_id: int, reg: ct.Register, value: int) -> None:
-        """EEPROM needs torque off; write only what differs (EEPROM wears)."""
+    def write_eeprom(self, dxl_id: int, reg: ct.Register, value: int) -> bool:
+        """EEPROM needs torque off; write only what differs (EEPROM wears). True: written."""
         if self.read(dxl_id, reg) == ct.to_unsigned(value, reg.size):
-            return
+            return False
         self.write(dxl_id, ct.TORQUE_ENABLE, 0)
         self.write(dxl_id, reg, value)
+        log.info("servo ID %d: address %d set to %d", dxl_id, reg.address, value)
+        return True
+
+    def ensure(self, dxl_id: int, reg: ct.Register, value: int) -> bool:
+        """A RAM register set to `value` unless it already is; True: written."""
+        if self.read(dxl_id, reg) == ct.to_unsigned(value, reg.size):
+            return False
+        self.write(dxl_id, reg, value)
+        return True
+
+    def round_trip_s(self, dxl_id: int, n: int = 20) -> list[float]:
+        """`n` one-servo reads of Present Position, each timed (s)."""
+        out = []
+        for _ in range(n):
+            t = time.perf_counter()
+            self.read(dxl_id, ct.PRESENT_POSITION)
+            out.append(time.perf_counter() - t)
+        return out
 
     def configure(
         self,

@@ -1,8 +1,12 @@
 """The ReactorX-150's joints, their limits, and the per-robot calibration saved as JSON.
 
-A joint angle q (rad) maps to a servo tick as `tick = offset + sign * q / RAD_PER_TICK`.
-The default calibration is Interbotix's convention: tick 2048 is 0 rad on every joint, with
-all joints at 0 the arm stands in its "home" L (upper arm up, forearm and gripper level).
+A joint angle q (rad) maps to a servo tick as `tick = offset + q / RAD_PER_TICK`. The zero is
+Interbotix's convention, not a hand-held pose: tick 2048 is 0 rad on every joint, and with all
+joints at 0 the arm stands in its "home" L (upper arm up, forearm and gripper level). The
+direction is the servo's own Drive Mode (`reverse`: bit 0), as in Interbotix's rx150.yaml
+(reverse on shoulder, elbow and wrist_angle), never a software sign: a replaced servo whose
+Drive Mode differs is refused at connect instead of moving mirrored. `offset_tick` may differ
+from 2048 by a few ticks (a horn mounted a spline off), within `MAX_OFFSET_TICKS`.
 Joint limits are the RX150 spec; a calibration may narrow them, never widen them.
 
 The gripper is mapped linearly between two measured points: `closed_tick` at
@@ -44,6 +48,18 @@ SPEC_LIMITS_DEG = {
     "wrist_rotate": (-180.0, 180.0),
 }
 SPEC_GRIPPER_WIDTH_M = (0.030, 0.074)
+# the model of each servo ID: the paper's arm (every servo an XM430-W350) or the RX150 as
+# Interbotix ships it (XL430-W250 on wrist_angle, wrist_rotate and gripper)
+SERVO_MODELS = {
+    "paper": {i: ct.XM430_W350 for i in range(1, 7)},
+    "stock": {i: ct.XM430_W350 if i <= 3 else ct.XL430_W250 for i in range(1, 7)},
+}
+
+# Drive Mode bit 0 per joint, as Interbotix configures the RX150 (rx150.yaml)
+REVERSED_JOINTS = ("shoulder", "elbow", "wrist_angle")
+# how far a joint's zero may sit from tick 2048 (a horn a spline off is ~ 1.5 deg; more is a
+# servo mounted wrongly or a bad calibration)
+MAX_OFFSET_TICKS = 45
 
 
 class CalibrationError(ValueError):
@@ -53,15 +69,20 @@ class CalibrationError(ValueError):
 @dataclass(frozen=True)
 class JointCalibration:
     offset_tick: int = ct.CENTER_TICK
-    sign: int = 1
+    sign: int = 1  # kept for old files: must be +1 (the direction is `reverse`)
     min_rad: float = 0.0
     max_rad: float = 0.0
+    reverse: bool = False  # Drive Mode bit 0 that this joint's servo must have
 
     def to_tick(self, q: float) -> int:
-        return round(self.offset_tick + self.sign * q / ct.RAD_PER_TICK)
+        return round(self.offset_tick + q / ct.RAD_PER_TICK)
 
     def to_rad(self, tick: int | float) -> float:
-        return self.sign * (tick - self.offset_tick) * ct.RAD_PER_TICK
+        return (tick - self.offset_tick) * ct.RAD_PER_TICK
+
+    @property
+    def drive_mode(self) -> int:
+        return ct.DRIVE_REVERSE if self.reverse else 0
 
 
 @dataclass(frozen=True)
@@ -72,6 +93,8 @@ class GripperCalibration:
     open_width_m: float = SPEC_GRIPPER_WIDTH_M[1]
     newton_per_amp: float = 20.0
     current_limit_a: float = 1.0  # the most the gripper may ever draw
+    # the stock arm's XL430 gripper (PWM mode): pad force at full PWM, a placeholder to measure
+    newton_at_full_pwm: float = 30.0
 
     def width_to_tick(self, width_m: float) -> int:
         frac = (width_m - self.closed_width_m) / (self.open_width_m - self.closed_width_m)
@@ -80,6 +103,19 @@ class GripperCalibration:
     def tick_to_width(self, tick: int | float) -> float:
         frac = (tick - self.closed_tick) / (self.open_tick - self.closed_tick)
         return self.closed_width_m + frac * (self.open_width_m - self.closed_width_m)
+
+    def max_force(self, pwm_limit: float | None = None) -> float:
+        """The most the pads may press: the current limit (XM430, mode 5) or, for the stock
+        XL430 in PWM mode, the PWM limit."""
+        if pwm_limit is None:
+            return self.max_force_n
+        return pwm_limit * self.newton_at_full_pwm
+
+    def force_units(self, force_n: float, pwm_limit: float | None = None) -> int:
+        """Goal Current units (XM430) or Goal PWM units (stock XL430) for a pad force."""
+        if pwm_limit is None:
+            return self.force_to_current_units(force_n)
+        return round(force_n / self.newton_at_full_pwm / ct.PWM_PER_UNIT)
 
     def force_to_current_units(self, force_n: float) -> int:
         return round(force_n / self.newton_per_amp / ct.AMP_PER_CURRENT_UNIT)
@@ -98,7 +134,9 @@ class GripperCalibration:
 
 def _default_joints() -> dict[str, JointCalibration]:
     return {
-        name: JointCalibration(min_rad=math.radians(lo), max_rad=math.radians(hi))
+        name: JointCalibration(
+            min_rad=math.radians(lo), max_rad=math.radians(hi), reverse=name in REVERSED_JOINTS
+        )
         for name, (lo, hi) in SPEC_LIMITS_DEG.items()
     }
 
@@ -117,8 +155,17 @@ class Calibration:
             raise CalibrationError(f"calibration joints must be {', '.join(ARM_JOINTS)}")
         for name, cal in self.joints.items():
             lo, hi = (math.radians(d) for d in SPEC_LIMITS_DEG[name])
-            if cal.sign not in (-1, 1):
-                raise CalibrationError(f"calibration: {name} sign must be +1 or -1")
+            if cal.sign != 1:
+                raise CalibrationError(
+                    f"calibration: {name} sign {cal.sign}: the direction is the servo's Drive "
+                    f"Mode now (`reverse`), the sign must be 1"
+                )
+            if abs(cal.offset_tick - ct.CENTER_TICK) > MAX_OFFSET_TICKS:
+                raise CalibrationError(
+                    f"calibration: {name} zero at tick {cal.offset_tick} is more than "
+                    f"{MAX_OFFSET_TICKS} ticks from 2048 (the RX150's zero): re-mount the horn "
+                    f"or run `swingctl hw calibrate` again"
+                )
             if not lo - 1e-9 <= cal.min_rad < cal.max_rad <= hi + 1e-9:
                 raise CalibrationError(
                     f"calibration: {name} limits [{math.degrees(cal.min_rad):.1f}, "
@@ -160,7 +207,10 @@ class Calibration:
         path = Path(path)
         try:
             data = json.loads(path.read_text())
-            joints = {n: JointCalibration(**c) for n, c in data["joints"].items()}
+            joints = {
+                n: JointCalibration(**({"reverse": n in REVERSED_JOINTS} | c))
+                for n, c in data["joints"].items()
+            }
             return cls(
                 robot=str(data.get("robot", "rx150")),
                 joints=joints,

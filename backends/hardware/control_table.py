@@ -1,7 +1,10 @@
-"""The XM430-W350 control table (Protocol 2.0): addresses, sizes and units.
+"""The XM430-W350 and XL430-W250 control tables (Protocol 2.0): addresses, sizes and units.
 
 Only the registers this project touches are named. Addresses below 64 are EEPROM and accept
-writes only while Torque Enable is 0.
+writes only while Torque Enable is 0. The two models share every address named here except
+the current registers: an XL430-W250 has no Current Limit (38) and no Goal Current (102), and
+its address 126 is Present Load (0.1 %), not Present Current; it has no current-based
+position mode (5), only 1, 3, 4 and 16 (PWM). Facts from the ROBOTIS e-Manual.
 """
 
 from __future__ import annotations
@@ -18,17 +21,25 @@ MODEL_NUMBER = Register(0, 2)
 FIRMWARE_VERSION = Register(6, 1)
 ID = Register(7, 1)
 BAUD_RATE = Register(8, 1)
-RETURN_DELAY_TIME = Register(9, 1)
+RETURN_DELAY_TIME = Register(9, 1)  # 2 us units; factory 250 (500 us), Interbotix/LeRobot 0
+DRIVE_MODE = Register(10, 1)  # bit 0 reverse, bit 2 time-based profile
 OPERATING_MODE = Register(11, 1)
+PWM_LIMIT = Register(36, 2)
+VELOCITY_LIMIT = Register(44, 4)  # 0.229 rpm units
 MAX_POSITION_LIMIT = Register(48, 4)
 MIN_POSITION_LIMIT = Register(52, 4)
 CURRENT_LIMIT = Register(38, 2)
 TORQUE_ENABLE = Register(64, 1)
 HARDWARE_ERROR_STATUS = Register(70, 1)
-GOAL_CURRENT = Register(102, 2)
-PROFILE_VELOCITY = Register(112, 4)
+POSITION_I_GAIN = Register(82, 2)  # factory 0: a P(D)-controlled joint sags under load
+GOAL_PWM = Register(100, 2)  # 0.113 % units
+GOAL_CURRENT = Register(102, 2)  # XM430 only
+PROFILE_ACCELERATION = Register(108, 4)  # 214.577 rev/min^2 units (velocity-based profile)
+PROFILE_VELOCITY = Register(112, 4)  # 0.229 rpm units; 0 = as fast as it can
 GOAL_POSITION = Register(116, 4)
-PRESENT_CURRENT = Register(126, 2)
+PRESENT_PWM = Register(124, 2)
+PRESENT_CURRENT = Register(126, 2)  # XM430; on an XL430 this address is Present Load
+PRESENT_LOAD = PRESENT_CURRENT  # XL430-W250: 0.1 % of the maximum torque
 PRESENT_VELOCITY = Register(128, 4)
 PRESENT_POSITION = Register(132, 4)
 PRESENT_INPUT_VOLTAGE = Register(144, 2)
@@ -54,6 +65,7 @@ OPERATING_MODES = (
 )
 
 XM430_W350 = 1020
+XL430_W250 = 1060
 MODEL_NAMES = {
     1020: "XM430-W350",
     1030: "XM430-W210",
@@ -78,6 +90,27 @@ BAUD_RATES = {
     7: 4_500_000,
 }
 
+# Operating modes each model has (e-Manual): the XL430 has no current-based modes
+MODEL_MODES = {
+    XM430_W350: frozenset(OPERATING_MODES),
+    XL430_W250: frozenset({MODE_VELOCITY, MODE_POSITION, MODE_EXTENDED_POSITION, MODE_PWM}),
+}
+# registers that exist only where a model has a current sensor
+CURRENT_REGISTERS = (CURRENT_LIMIT, GOAL_CURRENT)
+
+
+def has_current(model_number: int) -> bool:
+    """Current Limit, Goal Current and Present Current exist (XM430), or not (XL430)."""
+    return model_number != XL430_W250
+
+
+# Drive Mode bits
+DRIVE_REVERSE = 0x01  # CW is positive: the position reads mirrored
+DRIVE_TIME_PROFILE = 0x04  # profiles in ms, not in velocity/acceleration units
+
+# Status packet error byte: bit 7 is the alert (a Hardware Error Status is set)
+ERROR_ALERT = 0x80
+
 # Units of the XM430-W350 (e-Manual)
 TICKS_PER_REV = 4096
 RAD_PER_TICK = 2 * 3.141592653589793 / TICKS_PER_REV
@@ -85,6 +118,27 @@ CENTER_TICK = 2048
 AMP_PER_CURRENT_UNIT = 0.00269
 VOLT_PER_UNIT = 0.1
 RPM_PER_VELOCITY_UNIT = 0.229
+RPM2_PER_ACCEL_UNIT = 214.577  # Profile Acceleration, rev/min^2
+PWM_PER_UNIT = 0.00113  # Goal PWM / PWM Limit, fraction of full voltage
+MAX_PWM_UNITS = 885
+LOAD_PER_UNIT = 0.001  # XL430 Present Load, fraction of the maximum torque
+RETURN_DELAY_US_PER_UNIT = 2.0
+XM430_NO_LOAD_RAD_S = 46 * 2 * 3.141592653589793 / 60  # 46 rpm at 12 V
+
+
+def velocity_units(rad_s: float) -> int:
+    """rad/s -> Profile Velocity / Velocity Limit units (0.229 rpm), at least 1."""
+    return max(1, round(rad_s * 60 / (2 * 3.141592653589793) / RPM_PER_VELOCITY_UNIT))
+
+
+def accel_units(rad_s2: float) -> int:
+    """rad/s^2 -> Profile Acceleration units (214.577 rev/min^2), at least 1."""
+    return max(1, round(rad_s2 * 3600 / (2 * 3.141592653589793) / RPM2_PER_ACCEL_UNIT))
+
+
+def units_to_rad_s(units: int) -> float:
+    return units * RPM_PER_VELOCITY_UNIT * 2 * 3.141592653589793 / 60
+
 
 # Hardware Error Status bits
 HARDWARE_ERROR_BITS = {

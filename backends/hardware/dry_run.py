@@ -51,6 +51,11 @@ class GripperMove:
     force_n: float
 
 
+def pwm_limit(config: HardwareConfig) -> float | None:
+    """The stock arm's gripper is an XL430 in PWM mode: its force is capped by PWM Limit."""
+    return config.gripper_pwm_limit if config.servos == "stock" else None
+
+
 def _home(config: HardwareConfig, cal: Calibration, geometry: ArmGeometry) -> dict[str, float]:
     joints = joint_angles(np.zeros(1), np.zeros(1), config.home, geometry, config.swing_sign)
     return {n: float(q[0]) for n, q in joints.items()}
@@ -116,7 +121,16 @@ def plan_trajectory(
 ) -> StagePlan:
     geometry = geometry or ArmGeometry()
     try:
-        p = plan(traj, cal, config.home, geometry, config.swing_sign, config.max_joint_speed_rad_s)
+        p = plan(
+            traj,
+            cal,
+            config.home,
+            geometry,
+            config.swing_sign,
+            config.max_joint_speed_rad_s,
+            config.max_joint_accel_rad_s2,
+            pwm_limit(config),
+        )
     except LimitError as exc:
         raise LimitError(f"{stage}: {exc}") from None
     joint, speed = _peak(p.joints_rad, traj.rate_hz)
@@ -141,7 +155,7 @@ def plan_gripper(
 ) -> StagePlan:
     """A grasp or release: the gripper ramps at the move speed, then holds `settle_s`."""
     try:
-        check_gripper(np.array([move.width_m]), np.array([move.force_n]), cal)
+        check_gripper(np.array([move.width_m]), np.array([move.force_n]), cal, pwm_limit(config))
     except LimitError as exc:
         raise LimitError(f"{stage}: {exc}") from None
     g = cal.gripper

@@ -19,7 +19,9 @@ answers, as on a real bus.
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import math
 import os
 import pty
 import select
@@ -71,20 +73,50 @@ _READ_ONLY = {
 _READ_ONLY.update(range(120, ct.TABLE_SIZE))  # the present values and ticks
 
 
+# the arm joints whose horn is mounted so that Drive Mode 1 (reverse) makes a positive tick a
+# positive joint angle (Interbotix's rx150.yaml: Drive_Mode 1 on shoulder, elbow, wrist_angle)
+RX150_REVERSED = (2, 3, 4)
+# a P(D)-controlled joint's steady error under the arm's weight, ticks (the shoulder carries
+# the most), toward positive angles: forward and down, for a pose that reaches forward (the
+# real error depends on the pose and the load; this is its order, a few mm at the grasp)
+RX150_SAG_TICKS = {2: 6.0, 3: 4.0, 4: 2.0}
+# addresses an XL430-W250 does not have (e-Manual): Current Limit and Goal Current
+_XL430_ABSENT = frozenset(range(38, 40)) | frozenset(range(102, 104))
+
+
 @dataclass
 class EmulatedServo:
-    """One servo: its control table and a first-order motion toward the goal."""
+    """One servo: its control table and its motion toward the goal, as unkind as the real one.
+
+    - Return Delay Time (9) delays each status packet (factory 250: 500 us).
+    - Drive Mode (10) bit 0 mirrors the positions read and written (4096 - tick), so a servo
+      mounted the other way round moves mirrored until it is set.
+    - Position limits (48/52) refuse a goal only in position mode (3): modes 4, 5 and 16
+      ignore them, as the e-Manual says.
+    - Profile Velocity (112) and Profile Acceleration (108) shape every move.
+    - With Position I Gain 0 (factory) and torque on, a loaded joint settles `sag_ticks`
+      past its goal, downward (gravity): a goal taken from the present position sags on.
+    - An XL430-W250 has no Current Limit, Goal Current or current-based mode; address 126
+      is its Present Load. In PWM mode (16) Goal PWM drives the motor and no goal is held.
+    """
 
     dxl_id: int
     model_number: int = ct.XM430_W350
     firmware: int = 48
-    position: float = float(ct.CENTER_TICK)  # ticks, the true shaft position
+    position: float = float(ct.CENTER_TICK)  # ticks as the servo reads them (its drive mode)
     max_speed_tick_s: float = 3000.0  # ~ 44 rpm, the XM430-W350's no-load speed at 12 V
-    obstacle_tick: float | None = None  # where an object stops closing (current-based mode)
+    obstacle_tick: float | None = None  # where an object stops closing (current-based/PWM)
     voltage_dv: int = 120
     temperature_c: int = 31
+    return_delay: int = 250  # factory: 500 us
+    drive_mode: int = 0
+    mounted_reversed: bool = False  # Drive Mode 1 makes positive ticks positive joint angles
+    sag_ticks: float = 0.0
     table: bytearray = field(default_factory=lambda: bytearray(ct.TABLE_SIZE))
     silent: bool = False
+    min_seen: float = float("inf")  # the extremes the shaft reached (a limit never crossed)
+    max_seen: float = float("-inf")
+    _velocity: float = 0.0  # ticks/s, for the acceleration profile
     _last_update: float = field(default_factory=time.monotonic)
 
     def __post_init__(self) -> None:
@@ -92,14 +124,36 @@ class EmulatedServo:
         self.poke(ct.FIRMWARE_VERSION, self.firmware)
         self.poke(ct.ID, self.dxl_id)
         self.poke(ct.BAUD_RATE, 3)  # 1 Mbps, as the RX150 ships
+        self.poke(ct.RETURN_DELAY_TIME, self.return_delay)
+        self.poke(ct.DRIVE_MODE, self.drive_mode)
         self.poke(ct.OPERATING_MODE, ct.MODE_POSITION)
-        self.poke(ct.CURRENT_LIMIT, 1193)
+        self.poke(ct.PWM_LIMIT, ct.MAX_PWM_UNITS)
+        if self.has_current:
+            self.poke(ct.CURRENT_LIMIT, 1193)
+        self.poke(ct.VELOCITY_LIMIT, 200 if self.has_current else 265)
         self.poke(ct.MAX_POSITION_LIMIT, 4095)
         self.poke(ct.MIN_POSITION_LIMIT, 0)
         self.table[13] = 2  # protocol type
         self.table[68] = 2  # status return level: answer everything
         self.poke(ct.GOAL_POSITION, int(self.position))
         self._refresh_present(0.0)
+
+    @property
+    def has_current(self) -> bool:
+        return ct.has_current(self.model_number)
+
+    @property
+    def reply_delay_s(self) -> float:
+        return self.table[ct.RETURN_DELAY_TIME.address] * ct.RETURN_DELAY_US_PER_UNIT * 1e-6
+
+    @property
+    def reversed(self) -> bool:
+        return bool(self.table[ct.DRIVE_MODE.address] & ct.DRIVE_REVERSE)
+
+    @property
+    def joint_sign(self) -> int:
+        """+1 where a rising tick turns the joint its positive way (Drive Mode as mounted)."""
+        return 1 if self.reversed == self.mounted_reversed else -1
 
     # -- raw table access (little endian) --
     def peek(self, reg: ct.Register) -> int:
@@ -118,19 +172,53 @@ class EmulatedServo:
         now = time.monotonic() if now is None else now
         dt = max(0.0, now - self._last_update)
         self._last_update = now
-        velocity = 0.0
-        if self.torque:
-            goal: float = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
-            speed = self.max_speed_tick_s
-            profile = self.peek(ct.PROFILE_VELOCITY)
-            if profile:  # 0.229 rpm per unit
-                speed = min(speed, profile * ct.RPM_PER_VELOCITY_UNIT / 60 * ct.TICKS_PER_REV)
-            if self.obstacle_tick is not None and self._blocked(goal):
-                goal = self.obstacle_tick  # the handle stops the closing fingers
-            step = max(-speed * dt, min(speed * dt, goal - self.position))
-            velocity = step / dt if dt > 0 else 0.0
-            self.position += step
-        self._refresh_present(velocity)
+        if not self.torque or dt == 0.0:
+            self._velocity = 0.0 if not self.torque else self._velocity
+            self._refresh_present(self._velocity)
+            return
+        if self.mode == ct.MODE_PWM:
+            self._pwm_step(dt)
+        else:
+            self._position_step(dt)
+        self.min_seen = min(self.min_seen, self.position)
+        self.max_seen = max(self.max_seen, self.position)
+        self._refresh_present(self._velocity)
+
+    def _position_step(self, dt: float) -> None:
+        goal: float = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
+        if self.sag_ticks and self.peek(ct.POSITION_I_GAIN) == 0:
+            goal += self.joint_sign * self.sag_ticks  # gravity wins the last few ticks
+        speed = self.max_speed_tick_s
+        profile = self.peek(ct.PROFILE_VELOCITY)
+        if profile:
+            speed = min(speed, profile * ct.RPM_PER_VELOCITY_UNIT / 60 * ct.TICKS_PER_REV)
+        if self.obstacle_tick is not None and self._blocked(goal):
+            goal = self.obstacle_tick  # the handle stops the closing fingers
+        error = goal - self.position
+        accel_units = self.peek(ct.PROFILE_ACCELERATION)
+        if accel_units:  # a trapezoid: brake in time, and change speed at most a*dt
+            accel = accel_units * ct.RPM2_PER_ACCEL_UNIT / 3600 * ct.TICKS_PER_REV
+            want = math.copysign(min(speed, math.sqrt(2 * accel * abs(error))), error)
+            v = self._velocity + max(-accel * dt, min(accel * dt, want - self._velocity))
+            step = v * dt
+            if error == 0 or (step * error > 0 and abs(step) >= abs(error)):
+                step, v = error, 0.0  # arrived (or would pass it): stop on the goal
+        else:
+            step = max(-speed * dt, min(speed * dt, error))
+            v = step / dt
+        self._velocity = v
+        self.position += step
+
+    def _pwm_step(self, dt: float) -> None:
+        """PWM mode: the motor turns at a speed proportional to Goal PWM, no goal held (and no
+        position limit), until an object stops it."""
+        pwm = ct.to_signed(self.peek(ct.GOAL_PWM), 2)
+        pwm = max(-self.peek(ct.PWM_LIMIT), min(self.peek(ct.PWM_LIMIT), pwm))
+        step = pwm / ct.MAX_PWM_UNITS * self.max_speed_tick_s * dt
+        if self.obstacle_tick is not None and step < 0 and self.position >= self.obstacle_tick:
+            step = max(step, self.obstacle_tick - self.position)
+        self._velocity = step / dt
+        self.position += step
 
     @property
     def mode(self) -> int:
@@ -147,11 +235,15 @@ class EmulatedServo:
 
     @property
     def pressing(self) -> bool:
-        """Stopped on the obstacle with the goal beyond it."""
+        """Stopped on the obstacle with the goal (or the PWM) beyond it."""
         if not self.torque or self.obstacle_tick is None:
             return False
+        if abs(self.position - self.obstacle_tick) >= 0.5:
+            return False
+        if self.mode == ct.MODE_PWM:
+            return ct.to_signed(self.peek(ct.GOAL_PWM), 2) < 0
         goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
-        return self._blocked(goal) and abs(self.position - self.obstacle_tick) < 0.5
+        return self._blocked(goal)
 
     def _refresh_present(self, velocity_tick_s: float) -> None:
         self.poke(ct.PRESENT_POSITION, round(self.position))
@@ -160,7 +252,10 @@ class EmulatedServo:
         current = 0
         if self.torque:
             current = round(velocity_tick_s / 100.0)  # a little current to move
-            if self.pressing:
+            if self.pressing and self.mode == ct.MODE_PWM:
+                pwm = abs(ct.to_signed(self.peek(ct.GOAL_PWM), 2))
+                current = -round(1000 * pwm / ct.MAX_PWM_UNITS)  # Present Load, 0.1 %
+            elif self.pressing:
                 limit = min(self.peek(ct.GOAL_CURRENT), self.peek(ct.CURRENT_LIMIT))
                 current = -limit  # pressing in the closing direction
         self.poke(ct.PRESENT_CURRENT, current)
@@ -168,9 +263,14 @@ class EmulatedServo:
         self.poke(ct.PRESENT_TEMPERATURE, self.temperature_c)
 
     # -- instructions --
+    def _absent(self, address: int, end: int) -> bool:
+        return not self.has_current and any(a in _XL430_ABSENT for a in range(address, end))
+
     def read(self, address: int, length: int) -> tuple[int, bytes]:
         if address + length > ct.TABLE_SIZE or length == 0:
             return p.ERR_ACCESS, b""
+        if self._absent(address, address + length):
+            return p.ERR_ACCESS, b""  # an address this model does not define
         self.update()
         return 0, bytes(self.table[address : address + length])
 
@@ -178,16 +278,21 @@ class EmulatedServo:
         end = address + len(data)
         if end > ct.TABLE_SIZE or not data:
             return p.ERR_ACCESS
-        if any(a in _READ_ONLY for a in range(address, end)):
+        if any(a in _READ_ONLY for a in range(address, end)) or self._absent(address, end):
             return p.ERR_ACCESS
         if address < ct.EEPROM_END and self.torque:
             return p.ERR_ACCESS  # EEPROM is locked while torque is on
         self.update()
         before = bytes(self.table)
+        was_reversed = self.reversed
         self.table[address:end] = data
-        if self.mode not in ct.OPERATING_MODES:
+        if self.mode not in ct.MODEL_MODES.get(self.model_number, ct.OPERATING_MODES):
             self.table[:] = before
             return p.ERR_DATA_RANGE
+        if self.reversed != was_reversed:
+            # the same shaft, read the other way round
+            self.position = float(ct.TICKS_PER_REV) - self.position
+            self.poke(ct.GOAL_POSITION, round(self.position))
         if address <= ct.TORQUE_ENABLE.address < end:
             if self.table[ct.TORQUE_ENABLE.address] > 1:
                 self.table[:] = before
@@ -198,10 +303,12 @@ class EmulatedServo:
             if self.torque and not before[ct.TORQUE_ENABLE.address]:
                 # torque on: the goal becomes the present position, as on the real servo
                 self.poke(ct.GOAL_POSITION, round(self.position))
+                self._velocity = 0.0
         if address < ct.GOAL_POSITION.address + 4 and end > ct.GOAL_POSITION.address:
             goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
             lo, hi = self.peek(ct.MIN_POSITION_LIMIT), self.peek(ct.MAX_POSITION_LIMIT)
-            if not lo <= goal <= hi:
+            # only position mode refuses a goal past the limits (e-Manual): 4, 5 and 16 do not
+            if self.mode == ct.MODE_POSITION and not lo <= goal <= hi:
                 self.table[:] = before
                 return p.ERR_DATA_LIMIT
         return 0
@@ -226,7 +333,11 @@ class ServoBusEmulator:
         self.port = os.ttyname(self._slave_fd)
         self.packets_seen = 0
         self.last_packet_at = 0.0  # time.monotonic() of the latest instruction packet
-        self.log: list[p.Packet] = []
+        self.log: list[p.Packet] = []  # the latest packets (the log keeps 1000-2000)
+        self.sync_writes: collections.Counter[int] = collections.Counter()  # by address
+        # (time.monotonic(), ID, "torque on" | "torque off", present tick): the order in which
+        # the arm was parked and let go
+        self.events: list[tuple[float, int, str, int]] = []
         self._corrupt = 0
         self._triggers: list[tuple[int, Callable[[], None]]] = []
         self._lock = threading.RLock()
@@ -314,14 +425,16 @@ class ServoBusEmulator:
                 continue  # framing errors on the servos' side: nothing is understood
             for packet in parser.feed(data):
                 with self._lock:
-                    reply = self._handle(packet)
-                if reply:
+                    replies = self._handle(packet)
+                for delay, reply in replies:
+                    if delay > 0:
+                        time.sleep(delay)  # Return Delay Time: the servo waits, then answers
                     try:
                         os.write(self.master_fd, reply)
                     except OSError:
                         return
 
-    def _handle(self, packet: p.Packet) -> bytes:
+    def _handle(self, packet: p.Packet) -> list[tuple[float, bytes]]:
         self.packets_seen += 1
         self.last_packet_at = time.monotonic()
         self.log.append(packet)
@@ -332,15 +445,27 @@ class ServoBusEmulator:
         for _, action in due:
             action()
         if self._unplugged:
-            return b""
+            return []
+        torque = {i: s.torque for i, s in self.servos.items()}
         replies = self._answer(packet)
-        out = bytearray()
+        now = time.monotonic()
+        for i, servo in self.servos.items():
+            if servo.torque != torque[i]:
+                on = "torque on" if servo.torque else "torque off"
+                self.events.append((now, i, on, round(servo.position)))
+        out = []
         for reply in replies:
             if self._corrupt > 0:
                 self._corrupt -= 1
                 reply = reply[:-1] + bytes([reply[-1] ^ 0x5A])
-            out.extend(reply)
-        return bytes(out)
+            out.append((self.servos[reply[4]].reply_delay_s if reply[4] in self.servos else 0.0,
+                        reply))  # fmt: skip
+        return out
+
+    def torque_off_positions(self) -> dict[int, int]:
+        """Where each servo was when its torque last went off (from `events`)."""
+        with self._lock:
+            return {i: tick for _, i, what, tick in self.events if what == "torque off"}
 
     def _answer(self, packet: p.Packet) -> list[bytes]:
         inst, params = packet.instruction, packet.params
@@ -401,6 +526,7 @@ class ServoBusEmulator:
             int.from_bytes(params[:2], "little"),
             int.from_bytes(params[2:4], "little"),
         )
+        self.sync_writes[address] += 1
         body = params[4:]
         for k in range(0, len(body) - length, length + 1):
             servo = self.servos.get(body[k])
@@ -408,9 +534,35 @@ class ServoBusEmulator:
                 servo.write(address, body[k + 1 : k + 1 + length])
 
 
-def rx150_servos(model_number: int = ct.XM430_W350) -> list[EmulatedServo]:
-    """The six servos of the ReactorX-150, IDs 1-6, all at their centre tick."""
-    return [EmulatedServo(dxl_id=i, model_number=model_number) for i in range(1, 7)]
+def rx150_servos(
+    model_number: int = ct.XM430_W350,
+    servos: str = "paper",
+    drive_modes_set: bool = True,
+    sag: bool = True,
+) -> list[EmulatedServo]:
+    """The six servos of the ReactorX-150, IDs 1-6, all at their centre tick.
+
+    `servos`: "paper" (six XM430-W350, as the paper's arm) or "stock" (XL430-W250 on IDs 4-6,
+    as Interbotix ships it). `drive_modes_set`: Drive Mode 1 on the reversed joints (as
+    Interbotix configures them); False: factory 0 everywhere (a fresh replacement servo).
+    Return Delay Time is the factory 500 us either way; `sag`: gravity on the arm joints.
+    """
+    out = []
+    for i in range(1, 7):
+        model = ct.XL430_W250 if servos == "stock" and i >= 4 else model_number
+        rev = i in RX150_REVERSED
+        out.append(
+            EmulatedServo(
+                dxl_id=i,
+                model_number=model,
+                drive_mode=ct.DRIVE_REVERSE if rev and drive_modes_set else 0,
+                mounted_reversed=rev,
+                sag_ticks=RX150_SAG_TICKS.get(i, 0.0) if sag else 0.0,
+                # an XL430 (no-load 61 rpm at 12 V) turns faster than an XM430-W350
+                max_speed_tick_s=4100.0 if model == ct.XL430_W250 else 3000.0,
+            )
+        )
+    return out
 
 
 def main() -> None:
@@ -420,10 +572,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("--baud", type=int, default=1_000_000, help="the servos' rate")
     parser.add_argument("--missing", type=int, nargs="*", default=[], help="IDs that stay silent")
-    parser.add_argument("--model", type=int, default=ct.XM430_W350, help="model number of ID 4")
+    parser.add_argument("--model", type=int, default=None, help="model number of ID 4")
+    parser.add_argument("--servos", choices=("paper", "stock"), default="paper")
     args = parser.parse_args()
-    servos = rx150_servos()
-    servos[3] = EmulatedServo(dxl_id=4, model_number=args.model)
+    servos = rx150_servos(servos=args.servos)
+    if args.model is not None:
+        servos[3] = EmulatedServo(dxl_id=4, model_number=args.model, mounted_reversed=True)
     with ServoBusEmulator(servos, baudrate=args.baud) as emu:
         emu.silence(args.missing)
         print(

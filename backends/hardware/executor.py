@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from backends.hardware import control_table as ct
-from backends.hardware.bus import BusError, DynamixelBus
+from backends.hardware.bus import BusError, DynamixelBus, ServoFaultError
 from backends.hardware.motion import JointPlan
 
 SPIN_S = 0.0015  # spin the last stretch before a deadline instead of sleeping
@@ -84,55 +84,144 @@ def wait_until(deadline: float) -> float:
             time.sleep(left - SPIN_S)
 
 
+@dataclass(frozen=True)
+class Guards:
+    """What stops a running trajectory, beyond the plan's own limits (checked before it ran).
+
+    `arm_effort_limits`: servo ID -> the most |Present Current| (XM430, units of 2.69 mA) or
+    |Present Load| (XL430, 0.1 %) a joint may draw for `following_samples` samples: a blocked
+    arm draws current long before it lags far. `gripper_range`: the gripper's calibrated
+    ticks, which no goal may leave (its servo ignores position limits in modes 5 and 16).
+    `gripper_pwm`: the stock XL430 gripper in PWM mode: its goals are Goal PWM, worked out
+    each sample from where it is (close at the force's PWM, open, or rest at its goal).
+    """
+
+    max_following_error_ticks: int = 230
+    following_samples: int = 3
+    arm_effort_limits: dict[int, int] | None = None
+    gripper_range: tuple[int, int] | None = None
+    gripper_pwm: bool = False
+    pwm_deadband_ticks: int = 15
+
+
+class GripperRangeError(BusError):
+    """A gripper goal outside its calibrated range reached the executor (not sent)."""
+
+
+def gripper_pwm_goal(goal: int, present: int, force_units: int, guards: Guards) -> int:
+    """Goal PWM for the stock gripper: close pressing with the force's PWM while the goal is
+    below it, open while above, nothing once there; never past the calibrated range."""
+    lo, hi = guards.gripper_range or (-(1 << 30), 1 << 30)
+    if goal < present - guards.pwm_deadband_ticks and present > lo:
+        return -abs(force_units)
+    if goal > present + guards.pwm_deadband_ticks and present < hi:
+        return abs(force_units)
+    return 0
+
+
 def run_plan(
     bus: DynamixelBus,
     plan: JointPlan,
     gripper_id: int,
     on_sample: Callable[[int], None] | None = None,
-    max_following_error_ticks: int = 330,
-    following_samples: int = 5,
+    guards: Guards | None = None,
+    sent: dict[int, int] | None = None,
     error_check_every: int = 10,
 ) -> Execution:
-    """Execute every sample of `plan`; BusError on a communication or hardware failure."""
+    """Execute every sample of `plan`; BusError on a communication or hardware failure.
+
+    `sent` is updated with each goal as it goes out: whatever ends the run, the caller knows
+    the last goal each servo was given (the next move continues from it, not from where a
+    sagging joint happens to be).
+    """
+    guards = guards or Guards()
     ids = list(plan.goal_ticks)
     n = plan.n_samples
     times = np.zeros(n)
     ticks = {i: np.zeros(n, np.int64) for i in ids}
     currents = {i: np.zeros(n, np.int64) for i in ids}
     arm_ids = [i for i in ids if i != gripper_id]
-    last_current: int | None = None
+    position_ids = arm_ids if guards.gripper_pwm else ids
+    last_effort: int | None = None
     behind = 0
+    pushing: dict[int, int] = {}
+    limits = guards.arm_effort_limits or {}
+    grip = plan.goal_ticks.get(gripper_id)
+    if grip is not None and guards.gripper_range is not None and len(grip):
+        lo, hi = guards.gripper_range
+        if grip.min() < lo or grip.max() > hi:  # the plan was checked; a late edit may not be
+            k = int(np.flatnonzero((grip < lo) | (grip > hi))[0])
+            raise GripperRangeError(
+                f"gripper goal tick {int(grip[k])} at sample {k} is outside its calibrated "
+                f"{lo}-{hi}; not sent"
+            )
+    gripper_present = None
     period = 1.0 / plan.rate_hz
     t0 = time.perf_counter()
     for k in range(n):
         now = wait_until(t0 + k * period)
         times[k] = now - t0
-        current = int(plan.gripper_current[k])
-        if current != last_current:
-            bus.sync_write(ct.GOAL_CURRENT, {gripper_id: current})
-            last_current = current
-        bus.sync_write(ct.GOAL_POSITION, {i: int(plan.goal_ticks[i][k]) for i in ids})
+        effort = int(plan.gripper_current[k])
+        if grip is not None and guards.gripper_range is not None:
+            lo, hi = guards.gripper_range
+            if not lo <= int(grip[k]) <= hi:  # the closed loop rewrites the gripper's goals
+                raise GripperRangeError(
+                    f"gripper goal tick {int(grip[k])} at sample {k} is outside its "
+                    f"calibrated {lo}-{hi}; not sent"
+                )
+        if guards.gripper_pwm and grip is not None:
+            present = int(grip[k]) if gripper_present is None else gripper_present
+            effort = gripper_pwm_goal(int(grip[k]), present, effort, guards)
+        if effort != last_effort:
+            reg = ct.GOAL_PWM if guards.gripper_pwm else ct.GOAL_CURRENT
+            bus.sync_write(reg, {gripper_id: effort})
+            last_effort = effort
+        goals = {i: int(plan.goal_ticks[i][k]) for i in position_ids}
+        bus.sync_write(ct.GOAL_POSITION, goals)
+        if sent is not None:
+            sent.update(goals)
+            if guards.gripper_pwm and grip is not None:
+                sent[gripper_id] = int(grip[k])
         rows = bus.sync_read([ct.PRESENT_CURRENT, ct.PRESENT_POSITION], ids)
         for i in ids:
             ticks[i][k] = rows[i][ct.PRESENT_POSITION]
             currents[i][k] = rows[i][ct.PRESENT_CURRENT]
+        if gripper_id in rows:
+            gripper_present = int(rows[gripper_id][ct.PRESENT_POSITION])
+        if bus.alerts:  # a status packet's alert bit: some servo reports a hardware error
+            raise ServoFaultError(_stalled_message(bus, arm_ids, 0, k))
         # following error against the previous goal (the new one was sent microseconds ago)
         ref = max(k - 1, 0)
         error = max(abs(int(ticks[i][k]) - int(plan.goal_ticks[i][ref])) for i in arm_ids)
-        behind = behind + 1 if error > max_following_error_ticks else 0
-        if behind >= following_samples:
-            raise BusError(_stalled_message(bus, arm_ids, error, k))
+        behind = behind + 1 if error > guards.max_following_error_ticks else 0
+        if behind >= guards.following_samples:
+            message = _stalled_message(bus, arm_ids, error, k)
+            raise (ServoFaultError if "hardware error" in message else BusError)(message)
+        # a joint that pushes against something draws current before it lags
+        for i, limit in limits.items():
+            pushing[i] = pushing.get(i, 0) + 1 if abs(int(currents[i][k])) > limit else 0
+            if pushing[i] >= guards.following_samples:
+                raise CollisionError(
+                    f"servo ID {i} ({bus.ids.get(i, '?')}) draws {abs(int(currents[i][k]))} "
+                    f"units, over its limit {limit}, for {pushing[i]} samples at sample {k}: "
+                    "the arm is pushing against something"
+                )
         # a servo in a hardware error drops its torque; a 1-byte sync read now and then finds
         # it even where the trajectory would not move that joint far enough to notice
         due = error_check_every and k % error_check_every == error_check_every - 1
         if due and bus.hardware_errors(ids):
-            raise BusError(_stalled_message(bus, arm_ids, error, k))
+            raise ServoFaultError(_stalled_message(bus, arm_ids, error, k))
         if on_sample is not None:
             on_sample(k)
     return Execution(times, ticks, currents, TimingStats.from_times(times, plan.rate_hz))
 
 
+class CollisionError(BusError):
+    """An arm joint drew more than its current (or load) limit: blocked by something."""
+
+
 def _stalled_message(bus: DynamixelBus, ids: list[int], error: int, k: int) -> str:
+    bus.alerts.clear()
     errors = bus.hardware_errors()
     if errors:
         return "; ".join(

@@ -24,7 +24,16 @@ from backends.hardware.calibration import ARM_JOINTS, JOINT_IDS, Calibration
 from backends.hardware.config import HomePose
 from backends.hardware.kinematics import ArmGeometry, ReachError
 
-__all__ = ["HomePose", "JointPlan", "LimitError", "check_gripper", "check_joint_limits", "plan"]
+__all__ = [
+    "HomePose",
+    "JointPlan",
+    "LimitError",
+    "check_gripper",
+    "check_joint_limits",
+    "check_speed_and_accel",
+    "gripper_range_ticks",
+    "plan",
+]
 
 
 class LimitError(BackendError):
@@ -83,8 +92,20 @@ def check_joint_limits(joints: dict[str, np.ndarray], cal: Calibration) -> None:
             )
 
 
-def check_gripper(width_m: np.ndarray, force_n: np.ndarray, cal: Calibration) -> None:
+def check_gripper(
+    width_m: np.ndarray,
+    force_n: np.ndarray,
+    cal: Calibration,
+    pwm_limit: float | None = None,
+) -> None:
+    """Every gripper goal inside the calibrated range, every force inside the limit.
+
+    This is the gripper's only position limit: in current-based position mode (5) and in
+    PWM mode (16) the servo ignores Min/Max Position Limit (e-Manual), so nothing in the
+    firmware stops a goal past the fingers' travel. `pwm_limit`: the stock XL430 gripper.
+    """
     g = cal.gripper
+    max_force = g.max_force(pwm_limit)
     width_m, force_n = np.asarray(width_m, float), np.asarray(force_n, float)
     bad = np.flatnonzero((width_m < g.closed_width_m - 1e-9) | (width_m > g.open_width_m + 1e-9))
     if len(bad):
@@ -92,12 +113,48 @@ def check_gripper(width_m: np.ndarray, force_n: np.ndarray, cal: Calibration) ->
             f"gripper width {width_m[bad[0]] * 1e3:.1f} mm at sample {bad[0]} is outside "
             f"{g.closed_width_m * 1e3:.0f}-{g.open_width_m * 1e3:.0f} mm; nothing was sent"
         )
-    bad = np.flatnonzero((force_n < 0) | (force_n > g.max_force_n + 1e-9))
+    bad = np.flatnonzero((force_n < 0) | (force_n > max_force + 1e-9))
     if len(bad):
+        cap = (
+            f"current limit {g.current_limit_a:.2f} A"
+            if pwm_limit is None
+            else f"PWM limit {pwm_limit:.0%}"
+        )
         raise LimitError(
             f"gripper force {force_n[bad[0]]:.1f} N at sample {bad[0]} is outside 0-"
-            f"{g.max_force_n:.1f} N (current limit {g.current_limit_a:.2f} A); nothing was sent"
+            f"{max_force:.1f} N ({cap}); nothing was sent"
         )
+
+
+def gripper_range_ticks(cal: Calibration) -> tuple[int, int]:
+    g = cal.gripper
+    lo, hi = sorted((g.closed_tick, g.open_tick))
+    return lo, hi
+
+
+def check_speed_and_accel(
+    joints: dict[str, np.ndarray], rate_hz: float, max_speed: float, max_accel: float
+) -> None:
+    """Refuse a joint turned faster than `max_speed` or accelerated harder than `max_accel`
+    between samples (a step from rest counts: the first sample starts at rest)."""
+    for name, q in joints.items():
+        if len(q) < 2:
+            continue
+        speed = np.abs(np.diff(q)) * rate_hz
+        if speed.max() > max_speed:
+            k = int(np.argmax(speed))
+            raise LimitError(
+                f"{name} would turn at {speed[k]:.1f} rad/s at sample {k}, over the "
+                f"{max_speed:.1f} rad/s allowed; nothing was sent"
+            )
+        v = np.concatenate([[0.0], np.diff(q) * rate_hz, [0.0]])
+        accel = np.abs(np.diff(v)) * rate_hz
+        if accel.max() > max_accel:
+            k = int(np.argmax(accel))
+            raise LimitError(
+                f"{name} would accelerate at {accel[k]:.0f} rad/s^2 at sample {k}, over the "
+                f"{max_accel:.0f} rad/s^2 allowed; nothing was sent"
+            )
 
 
 def plan(
@@ -106,7 +163,9 @@ def plan(
     home: HomePose,
     geometry: ArmGeometry | None = None,
     swing_sign: int = 1,
-    max_joint_speed_rad_s: float = 4.5,
+    max_joint_speed_rad_s: float = 4.0,
+    max_joint_accel_rad_s2: float = 450.0,
+    gripper_pwm_limit: float | None = None,
 ) -> JointPlan:
     """Servo goals for a whole trajectory, or LimitError before anything moves."""
     if traj.rate_hz <= 0 or not math.isfinite(traj.rate_hz):
@@ -117,16 +176,8 @@ def plan(
     geometry = geometry or ArmGeometry()
     joints = joint_angles(traj.wrist_z, traj.wrist_angle, home, geometry, swing_sign)
     check_joint_limits(joints, cal)
-    check_gripper(traj.gripper_width, traj.gripper_force, cal)
-    for name, q in joints.items():
-        if len(q) > 1:
-            speed = np.abs(np.diff(q)) * traj.rate_hz
-            if speed.max() > max_joint_speed_rad_s:
-                k = int(np.argmax(speed))
-                raise LimitError(
-                    f"{name} would turn at {speed[k]:.1f} rad/s at sample {k}, over the "
-                    f"{max_joint_speed_rad_s:.1f} rad/s allowed; nothing was sent"
-                )
+    check_gripper(traj.gripper_width, traj.gripper_force, cal, gripper_pwm_limit)
+    check_speed_and_accel(joints, traj.rate_hz, max_joint_speed_rad_s, max_joint_accel_rad_s2)
     goals = {
         JOINT_IDS[name]: np.array([cal.joint(name).to_tick(v) for v in q], dtype=np.int64)
         for name, q in joints.items()
@@ -135,5 +186,6 @@ def plan(
     goals[JOINT_IDS["gripper"]] = np.array(
         [g.width_to_tick(w) for w in traj.gripper_width], dtype=np.int64
     )
-    current = np.array([g.force_to_current_units(f) for f in traj.gripper_force], np.int64)
+    # Goal Current units (XM430, mode 5) or Goal PWM units (the stock XL430, mode 16)
+    current = np.array([g.force_units(f, gripper_pwm_limit) for f in traj.gripper_force], np.int64)
     return JointPlan(traj.rate_hz, joints, goals, current, np.asarray(traj.tactile_at))

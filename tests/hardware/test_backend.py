@@ -22,7 +22,14 @@ OBSTACLE_M = 0.040  # the handle stops the fingers here
 
 
 def config(emu: ServoBusEmulator, **kw) -> HardwareConfig:
-    base = dict(port=emu.port, latency_ms=LATENCY_MS, move_speed_rad_s=3.0, settle_s=0.05)
+    # the test swing's wrist turns at 4.3 rad/s, over the recipe default's 4.0
+    base = dict(
+        port=emu.port,
+        latency_ms=LATENCY_MS,
+        move_speed_rad_s=3.0,
+        settle_s=0.05,
+        max_joint_speed_rad_s=4.4,
+    )
     base.update(kw)
     return HardwareConfig(**base)
 
@@ -84,7 +91,7 @@ def rig(emulator, gelsight_data):
 
 
 def goal_writes(emu: ServoBusEmulator) -> int:
-    return sum(1 for p in emu.log if p.instruction == 0x83 and p.params[:2] == b"\x74\x00")
+    return emu.sync_writes[116]  # Goal Position
 
 
 def test_configuration_modes_limits_and_torque(rig):
@@ -103,6 +110,8 @@ def test_configuration_modes_limits_and_torque(rig):
 
 def test_grasp_tilt_shake_swing_follow_the_commands(rig):
     backend, emu = rig
+    for servo in emu.servos.values():
+        servo.sag_ticks = 0.0  # tracked to a tick here; the sag has its own test
     backend.prepare(OBJ, seed=0)
     held = backend.grasp(WIDTH, FORCE)
     assert held.in_hand and held.gripper_width[-1] == pytest.approx(OBSTACLE_M, abs=3e-4)
@@ -223,9 +232,8 @@ def test_close_goes_to_the_sleep_pose_then_torque_off(emulator):
     backend.close()
     cal = Calibration()
     for name, q in SLEEP_POSE.items():
-        assert emulator.servos[JOINT_IDS[name]].position == pytest.approx(
-            cal.joint(name).to_tick(q), abs=2
-        )
+        servo = emulator.servos[JOINT_IDS[name]]  # at rest, but for the gravity's sag
+        assert servo.position == pytest.approx(cal.joint(name).to_tick(q), abs=servo.sag_ticks + 2)
     assert all(v == 0 for v in emulator.torque_enabled().values())
 
 

@@ -77,7 +77,11 @@ def test_sync_write_moves_servos_and_sync_read_sees_them_arrive(emulator):
     assert all(2048 <= first[i] < goals[i] for i in goals)  # moving, at a finite speed
     time.sleep(0.3)  # 600 ticks at 3000 ticks/s take 0.2 s
     rows = bus.sync_read([ct.PRESENT_POSITION], goals)
-    assert {i: r[ct.PRESENT_POSITION] for i, r in rows.items()} == goals
+    # arrived, but for gravity: a P-controlled arm joint settles a few ticks past its goal
+    s = emulator.servos
+    sagged = {i: g + round(s[i].joint_sign * s[i].sag_ticks) for i, g in goals.items()}
+    assert {i: r[ct.PRESENT_POSITION] for i, r in rows.items()} == sagged
+    assert sagged != goals
 
 
 def test_corrupted_status_packets_are_retried_then_reported(emulator):
@@ -141,7 +145,8 @@ def test_retries_wait_longer_each_time_then_the_servo_is_named(emulator, monkeyp
     monkeypatch.setattr(time, "sleep", lambda s: (waits.append(s), sleep(s)))
     with pytest.raises(BusError, match=r"servo ID 2 \(shoulder\).*no answer"):
         bus.read(2, ct.PRESENT_POSITION)
-    base = (2 * LATENCY_MS + 1) / 1000  # a late reply has had time to arrive
+    # a late reply has had time to arrive, each servo's factory return delay (0.5 ms) included
+    base = (2 * LATENCY_MS + 1 + 0.5 * 6) / 1000
     assert waits == pytest.approx([base, 2 * base, 4 * base])
 
 
@@ -161,10 +166,22 @@ def test_servo_of_another_model_is_named():
         bus = open_bus(emu)
         with pytest.raises(
             BusError,
-            match=r"servo ID 4 \(wrist_angle\) .* is a XL430-W250, "
+            match=r"ID 4 \(wrist_angle\) is a XL430-W250 \(1060\), "
             r"expected XM430-W350 \(1020\)",
         ):
             bus.require_all()
+
+
+def test_a_stock_arm_where_the_paper_arm_is_expected_names_each_servo():
+    with ServoBusEmulator(rx150_servos(servos="stock")) as emu:
+        bus = open_bus(emu, arm="paper")
+        with pytest.raises(BusError) as info:
+            bus.require_all()
+    line = str(info.value)
+    assert 'servos = "paper"' in line
+    for i, name in ((4, "wrist_angle"), (5, "wrist_rotate"), (6, "gripper")):
+        assert f"ID {i} ({name}) is a XL430-W250 (1060), expected XM430-W350 (1020)" in line
+    assert "ID 3" not in line
 
 
 def test_wrong_baud_rate_says_which_rate_answers(emulator):

@@ -18,18 +18,35 @@ def traj(z, a, width=0.04, force=5.0, rate=100.0):
 
 
 def test_calibration_round_trips_and_maps_ticks(tmp_path):
-    cal = Calibration(robot="lab-rx150").with_offsets({"shoulder": 2100, "elbow": 1990})
+    cal = Calibration(robot="lab-rx150").with_offsets({"shoulder": 2060, "elbow": 2040})
     path = tmp_path / "cal" / "lab-rx150.json"
     cal.save(path)
     back = Calibration.load(path)
     assert back == cal
-    assert back.joint("shoulder").to_tick(0.0) == 2100
-    j = JointCalibration(offset_tick=2000, sign=-1, min_rad=-1, max_rad=1)
+    assert back.joint("shoulder").to_tick(0.0) == 2060
+    # the direction is the servo's Drive Mode, as Interbotix's rx150.yaml sets it
+    assert [back.joint(n).reverse for n in ("waist", "shoulder", "elbow", "wrist_angle")] == [
+        False,
+        True,
+        True,
+        True,
+    ]
+    j = JointCalibration(offset_tick=2000, min_rad=-1, max_rad=1)
     assert j.to_rad(j.to_tick(0.5)) == pytest.approx(0.5, abs=1e-3)
     g = cal.gripper
     assert g.tick_to_width(g.width_to_tick(0.052)) == pytest.approx(0.052, abs=5e-5)
     assert g.width_to_tick(g.closed_width_m) == g.closed_tick
     assert g.current_units_to_force(g.force_to_current_units(8.0)) == pytest.approx(8.0, rel=0.02)
+
+
+def test_a_zero_far_from_tick_2048_or_a_software_sign_is_refused():
+    """Zero by convention (Interbotix: tick 2048), never a hand-held pose's few degrees."""
+    with pytest.raises(CalibrationError, match=r"shoulder zero at tick 2100 .* from 2048"):
+        Calibration().with_offsets({"shoulder": 2100})
+    joints = dict(Calibration().joints)
+    joints["elbow"] = JointCalibration(sign=-1, min_rad=-1, max_rad=1)
+    with pytest.raises(CalibrationError, match=r"elbow sign -1: the direction is the servo's"):
+        Calibration(joints=joints)
 
 
 def test_calibration_wider_than_the_spec_or_malformed_is_refused(tmp_path):

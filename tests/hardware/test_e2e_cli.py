@@ -26,7 +26,7 @@ import pytest
 
 from backends.hardware.angle import draw_tags
 from backends.hardware.calibration import Calibration
-from backends.hardware.emulator import ServoBusEmulator
+from backends.hardware.emulator import ServoBusEmulator, rx150_servos
 from tests.conftest import as_in_a_terminal
 from tests.hardware.support import LATENCY_MS, ROOT
 
@@ -151,7 +151,7 @@ def bus_state(emu: ServoBusEmulator) -> str:
 
 
 def goal_writes(emu: ServoBusEmulator) -> int:
-    return sum(1 for p in emu.log if p.instruction == 0x83 and p.params[:2] == b"\x74\x00")
+    return emu.sync_writes[116]  # Goal Position
 
 
 def test_stage_tilt_and_swing_run_on_the_servos_from_the_recipe(rig):
@@ -357,61 +357,94 @@ def _prompt(proc: subprocess.Popen, starts: str) -> str:
             return line
 
 
-def test_hw_calibrate_answers_from_stdin(tmp_path, emulator):
-    home = {1: 2040, 2: 2100, 3: 1990, 4: 2070, 5: 2011}
-    for i, tick in home.items():
-        emulator.servos[i].position = float(tick)
-    out = tmp_path / "cal" / "rx150.json"
-    env = os.environ | {"PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "swingctl", "hw", "calibrate", "--port", emulator.port]
-    cmd += ["--out", str(out), "--latency-ms", str(LATENCY_MS)]
-    proc = subprocess.Popen(
-        cmd,
-        env=env,
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    _prompt(proc, "1/3")
-    assert all(v == 0 for v in emulator.torque_enabled().values())  # the operator moves it
-    proc.stdin.write("\n")
-    proc.stdin.flush()
-    _prompt(proc, "2/3")
-    emulator.servos[6].position = 1450.0  # closed on the 31 mm block
-    proc.stdin.write("31\n")
-    proc.stdin.flush()
-    _prompt(proc, "3/3")
-    emulator.servos[6].position = 2650.0  # opened on the 70 mm block
-    proc.stdin.write("70\n")
-    proc.stdin.flush()
-    _, stderr = proc.communicate(timeout=30)
-    assert proc.returncode == 0, stderr
-    cal = Calibration.load(out)
-    names = ("waist", "shoulder", "elbow", "wrist_angle", "wrist_rotate")
-    assert {n: cal.joint(n).offset_tick for n in names} == dict(
-        zip(names, home.values(), strict=True)
-    )
-    g = cal.gripper
-    assert (g.closed_tick, g.open_tick, g.closed_width_m, g.open_width_m) == (
-        1450,
-        2650,
-        0.031,
-        0.070,
-    )
-    assert cal.joint("shoulder").max_rad == pytest.approx(math.radians(100))
-    # the waist's -180 deg no longer fits in ticks 0-4095 around its offset: narrowed
-    assert cal.joint("waist").min_rad > math.radians(-180)
-    assert not list(out.parent.glob("*.tmp"))  # written atomically
-    assert all(v == 0 for v in emulator.torque_enabled().values())
+def _settle(emu: ServoBusEmulator, reads: int = 3) -> None:
+    """Wait until the calibration has read the servos `reads` more times (it samples them)."""
+    seen = emu.packets_seen
+    deadline = time.monotonic() + 20
+    while emu.packets_seen < seen + reads and time.monotonic() < deadline:
+        time.sleep(0.01)
 
-    # a piped script: existing file refused; a width outside the RX150's; no answer at all
-    cmd_all = cmd[3:]
-    line = one_error_line(swingctl(*cmd_all, cwd=tmp_path, stdin="\n31\n70\n"))
-    assert "exists" in line and "--force" in line
-    before = out.read_text()
-    line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin="\n20\n70\n"))
-    assert "20 mm is outside the RX150's 30-74 mm" in line
-    line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin=""))
-    assert "no answer on stdin" in line
-    assert out.read_text() == before  # a refused calibration never costs the old one
+
+def test_hw_calibrate_answers_from_stdin(tmp_path):
+    """Drive Mode set as Interbotix's; the home pose checked against tick 2048, never taken as
+    the zero; the limits from the stops the joints reached, inside them by the margin."""
+    servos = rx150_servos(drive_modes_set=False)  # fresh servos: factory Drive Mode 0
+    home = {1: 2040, 2: 2060, 3: 2030, 4: 2055, 5: 2011}  # a hand-held home, a little off
+    with ServoBusEmulator(servos) as emulator:
+        out = tmp_path / "cal" / "rx150.json"
+        env = os.environ | {"PYTHONPATH": str(ROOT)}
+        cmd = [sys.executable, "-m", "swingctl", "hw", "calibrate", "--port", emulator.port]
+        cmd += ["--out", str(out), "--latency-ms", str(LATENCY_MS)]
+        proc = subprocess.Popen(
+            cmd,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        _prompt(proc, "1/4")
+        assert all(v == 0 for v in emulator.torque_enabled().values())  # the operator moves it
+        # Drive Mode 1 on shoulder, elbow, wrist_angle (rx150.yaml), before any tick is read
+        assert [emulator.servos[i].reversed for i in range(1, 7)] == [0, 1, 1, 1, 0, 0]
+        for i, tick in home.items():
+            emulator.servos[i].position = float(tick)
+        proc.stdin.write("\n")
+        proc.stdin.flush()
+        _prompt(proc, "2/4")
+        stops = {  # (low, high) tick each joint is taken to; elbow's high stop at +80 deg
+            1: (100, 4000),
+            2: (800, 3300),
+            3: (850, 2048 + round(math.radians(80) / (2 * math.pi / 4096))),
+            4: (880, 3500),
+            5: (5, 4090),
+        }
+        for end in (0, 1):
+            for i, ticks in stops.items():
+                emulator.servos[i].position = float(ticks[end])
+            _settle(emulator)
+        for i, tick in home.items():
+            emulator.servos[i].position = float(tick)
+        _settle(emulator)
+        proc.stdin.write("\n")
+        proc.stdin.flush()
+        _prompt(proc, "3/4")
+        emulator.servos[6].position = 1450.0  # closed on the 31 mm block
+        proc.stdin.write("31\n")
+        proc.stdin.flush()
+        _prompt(proc, "4/4")
+        emulator.servos[6].position = 2650.0  # opened on the 70 mm block
+        proc.stdin.write("70\n")
+        proc.stdin.flush()
+        _, stderr = proc.communicate(timeout=30)
+        assert proc.returncode == 0, stderr
+        cal = Calibration.load(out)
+        names = ("waist", "shoulder", "elbow", "wrist_angle", "wrist_rotate")
+        assert {n: cal.joint(n).offset_tick for n in names} == dict.fromkeys(names, 2048)
+        g = cal.gripper
+        assert (g.closed_tick, g.open_tick, g.closed_width_m, g.open_width_m) == (
+            1450,
+            2650,
+            0.031,
+            0.070,
+        )
+        # the spec where the stops lie beyond it; 5 deg inside a stop that is nearer
+        assert cal.joint("shoulder").max_rad == pytest.approx(math.radians(100))
+        assert math.degrees(cal.joint("elbow").max_rad) == pytest.approx(75.0, abs=0.2)
+        assert not list(out.parent.glob("*.tmp"))  # written atomically
+        assert all(v == 0 for v in emulator.torque_enabled().values())
+
+        # a piped script: existing file refused; a width outside the RX150's; no answer at all
+        cmd_all = cmd[3:]
+        line = one_error_line(swingctl(*cmd_all, cwd=tmp_path, stdin="\n\n31\n70\n"))
+        assert "exists" in line and "--force" in line
+        before = out.read_text()
+        emulator.servos[2].position = 2140.0  # 8 deg off the zero: not home, or a horn off
+        line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin="\n\n31\n70\n"))
+        assert "shoulder reads tick 2140, +92 ticks" in line and "from 2048" in line
+        emulator.servos[2].position = 2048.0
+        line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin="\n\n31\n70\n"))
+        assert "not taken to both of their stops" in line and "waist" in line
+        line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin=""))
+        assert "no answer on stdin" in line
+        assert out.read_text() == before  # a refused calibration never costs the old one
