@@ -16,9 +16,9 @@ left out in turn:
     drawing (the dataset's actual_* columns), the same way: how much of it is the specimen.
 Given a second dataset, collected from the same recipe with `[sim] specimens = false` (the same
 trials, widths and noise draws on the ideal objects), it also prints (a)-(b) for it and the
-specimens' effect trial by trial: each training object's mean shift of the final angle, beside
-what its thickness alone predicts (a thicker handle squeezes like a narrower width: minus the
-curve's slope times the extra thickness). No learning: it measures the signal, not a model.
+specimens' effect trial by trial: each training object's mean shift of the final angle, and
+how it goes with the specimen's extra thickness and friction. No learning: it measures the
+signal, not a model.
 """
 
 from __future__ import annotations
@@ -165,21 +165,22 @@ def paired(path: str, ideal_path: str) -> None:
         raise SystemExit("the two datasets do not hold the same trials")
     both = (real["outcome"] == "ok") & (ideal["outcome"] == "ok")
     real, ideal = real.subset(both), ideal.subset(both)
-    _, slope = nominal_fit(ideal, ideal["final_angle_deg"])
     shift = real["final_angle_deg"] - ideal["final_angle_deg"]
     objects = real["object_id"]
-    means, predicted = [], []
+    rows = []
     for obj in np.unique(objects):
-        m = objects == obj
-        extra_mm = (real["actual_handle_thickness_m"][m][0] - 0.010) * 1000
-        means.append(shift[m].mean())
-        predicted.append(-slope[m].mean() * extra_mm)
-    means_a, predicted_a = np.array(means), np.array(predicted)
+        m = np.flatnonzero(objects == obj)
+        extra_mm = (real["actual_handle_thickness_m"][m[0]] - 0.010) * 1000
+        rows.append((shift[m].mean(), extra_mm, real["actual_mu"][m[0]] / real["mu"][m[0]] - 1))
+    means, extra, dmu = np.array(rows).T
     print(f"specimens against the ideal objects, {both.sum()} trials in hand on both:")
     print(f"  per trial |shift| {np.abs(shift).mean():.2f} deg; per object mean shift ", end="")
-    print(f"sd {means_a.std():.2f} deg (range {means_a.min():+.1f} to {means_a.max():+.1f})")
-    corr = np.corrcoef(means_a, predicted_a)[0, 1]
-    print(f"  its correlation with the thickness's predicted shift: {corr:.2f}")
+    print(f"sd {means.std():.2f} deg (range {means.min():+.1f} to {means.max():+.1f})")
+    print(
+        f"  correlation of the object's shift with its extra thickness {np.corrcoef(means, extra)[0, 1]:+.2f}",
+        end="",
+    )
+    print(f", with its friction's deviation {np.corrcoef(means, dmu)[0, 1]:+.2f}")
 
 
 def main() -> None:

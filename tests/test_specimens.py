@@ -90,3 +90,42 @@ def test_the_sim_holds_the_specimen_and_reports_it() -> None:
     assert on.gel.young_modulus_pa == pytest.approx(
         off.gel.young_modulus_pa * specimens.gel_modulus_factor(0)
     )
+
+
+def _swing_angle(backend: SimBackend, width_mm: float) -> float:
+    from stages import grasp, swing
+    from swingctl.recipe import load
+    from tests.conftest import RECIPES
+
+    paper = load(RECIPES / "paper.toml")
+    g = paper.grasp
+    backend.prepare(TAPE, 0)
+    grasp.run(backend, g)
+    result = swing.run(backend, paper.swing, width_mm, g.width_mm / 1000.0, g.force_n)
+    assert result.outcome == "ok"
+    return result.final_angle_deg
+
+
+def test_the_handles_thickness_moves_the_final_angle_as_much_as_the_width_does() -> None:
+    """What the thickness tolerance does on the rig, measured (docs/physics.md, physics 7): on
+    the same tape object with the noise off, a handle 0.4-0.5 mm thicker than drawn ends higher
+    at every width, and one as much thinner ends lower, by more than the robot's repeat spread:
+    a tolerance of that size hides as much of the outcome from pp as a few tenths of a mm of
+    width. (It acts against the naive squeeze: see docs/physics.md.)"""
+    only_core = Tolerances(0.8e-3, 0.0, 0.0, 0.0, 0.0, 0.0)  # a wide band, nothing else varies
+    thickness = {
+        s: specimens.specimen(TAPE, s, only_core).actual.handle_thickness_m for s in range(300)
+    }
+    thick = next(s for s, t in thickness.items() if t > 10.4e-3)
+    thin = next(s for s, t in thickness.items() if t < 9.6e-3)
+    quiet = SimNoise().scaled(0.0)
+    drawn = SimBackend(SimConfig(noise=quiet))
+    for width in (6.5, 8.0):
+        base = _swing_angle(drawn, width)
+        up = _swing_angle(
+            SimBackend(SimConfig(quiet, specimen_seed=thick, tolerances=only_core)), width
+        )
+        down = _swing_angle(
+            SimBackend(SimConfig(quiet, specimen_seed=thin, tolerances=only_core)), width
+        )
+        assert up - base > 3.0 and base - down > 3.0, (width, down, base, up)
