@@ -176,11 +176,9 @@ def paired(path: str, ideal_path: str) -> None:
     print(f"specimens against the ideal objects, {both.sum()} trials in hand on both:")
     print(f"  per trial |shift| {np.abs(shift).mean():.2f} deg; per object mean shift ", end="")
     print(f"sd {means.std():.2f} deg (range {means.min():+.1f} to {means.max():+.1f})")
-    print(
-        f"  correlation of the object's shift with its extra thickness {np.corrcoef(means, extra)[0, 1]:+.2f}",
-        end="",
-    )
-    print(f", with its friction's deviation {np.corrcoef(means, dmu)[0, 1]:+.2f}")
+    r_thick, r_mu = np.corrcoef(means, extra)[0, 1], np.corrcoef(means, dmu)[0, 1]
+    print(f"  the object's shift correlates {r_thick:+.2f} with its extra thickness", end="")
+    print(f", {r_mu:+.2f} with its friction's deviation")
 
 
 def main() -> None:
