@@ -4,6 +4,7 @@ missing, and each problem that keeps the rig from being ready (one line each).""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from backends.hardware import control_table as ct
@@ -83,3 +84,28 @@ def scan(port: str, baud: int, latency_ms: float | None) -> BusScan:
     if silence:
         raise UserError(silence)
     return BusScan(port, baud, found, missing, bus.ids)
+
+
+def park_arm(
+    port: str, baud: int, latency_ms: float | None, servos: str, calibration: Path | None
+) -> str:
+    """`hw park`: the arm to its sleep pose at the slow park profile, then torque off."""
+    from backends.hardware.backend import HardwareBackend
+    from backends.hardware.calibration import CalibrationError
+    from backends.hardware.config import HardwareConfig
+
+    if servos not in ("paper", "stock"):
+        raise UserError(f'--servos must be "paper" or "stock", not {servos!r}')
+    try:
+        config = HardwareConfig(
+            port=port,
+            baudrate=baud,
+            latency_ms=latency_ms,
+            servos=servos,  # type: ignore[arg-type]  # checked above
+            calibration=str(calibration) if calibration else None,
+        )
+        backend = HardwareBackend(config)
+    except CalibrationError as exc:
+        raise UserError(str(exc)) from None
+    backend.park_now()
+    return f"parked at the sleep pose on {port}; torque off"

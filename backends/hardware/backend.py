@@ -299,6 +299,21 @@ class HardwareBackend(Backend):
                 self.bus.close(torque_off=True)
                 self._healthy = False
 
+    def park_now(self) -> None:
+        """`swingctl hw park`: open the bus, check the servos and their directions (a mirrored
+        servo would park the wrong way), park from wherever the arm is, torque off. EEPROM is
+        left as it is: a held arm must not lose torque for a register."""
+        self._closed = True  # one use: nothing else runs on this backend
+        self.bus.open()
+        try:
+            self.bus.require_all()
+            self._check_drive_modes()
+            rows = self.bus.sync_read([ct.GOAL_POSITION], JOINT_IDS.values())
+            self._goal = {i: r[ct.GOAL_POSITION] for i, r in rows.items()}
+            self.park()
+        finally:
+            self.bus.close(torque_off=True)
+
     def _park(self) -> None:
         config, bus = self.config, self.bus
         torque = {i: bus.read(i, ct.TORQUE_ENABLE) for i in self.arm_ids}

@@ -83,10 +83,16 @@ class _Port(dxl.PortHandler):
     def __init__(self, port_name: str, latency_ms: float) -> None:
         super().__init__(port_name)
         self.latency_ms = latency_ms
+        self.reply_delay_ms = 0.0  # the servos' Return Delay Times this transaction waits for
 
     def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 (SDK name)
         self.packet_start_time = self.getCurrentTime()
-        self.packet_timeout = self.tx_time_per_byte * packet_length + self.latency_ms * 2.0 + 2.0
+        self.packet_timeout = (
+            self.tx_time_per_byte * packet_length
+            + self.latency_ms * 2.0
+            + 2.0
+            + 2.0 * self.reply_delay_ms  # twice: a servo's own delay is not exact either
+        )
 
     def getCurrentTime(self) -> float:  # noqa: N802 (SDK name)
         # the SDK times a packet by the wall clock, which NTP may step in the middle of one
@@ -125,6 +131,8 @@ class ServoInfo:
     temperature_c: int
     voltage_v: float
     hardware_error: int
+    return_delay_us: float = 0.0
+    drive_mode: int = 0
 
     @property
     def model(self) -> str:
@@ -169,6 +177,8 @@ class DynamixelBus:
         self.is_open = False
         self.alerts: set[int] = set()  # IDs whose status packets carried the alert bit
         self._stale = False  # a transaction was cut short: drain before the next one
+        # each servo's Return Delay Time as read (factory 500 us): a sync read waits for all
+        self.return_delay_us: dict[int, float] = {}
 
     # -- connection --
     @property
@@ -301,6 +311,11 @@ class DynamixelBus:
         data = self._retry(once, f"read address {reg.address}", dxl_id)
         return int.from_bytes(bytes(data), "little")
 
+    def _read_return_delay(self, dxl_id: int) -> float:
+        us = self.read(dxl_id, ct.RETURN_DELAY_TIME) * ct.RETURN_DELAY_US_PER_UNIT
+        self.return_delay_us[dxl_id] = us
+        return us
+
     def write(self, dxl_id: int, reg: ct.Register, value: int) -> None:
         fn = {1: self._ph.write1ByteTxRx, 2: self._ph.write2ByteTxRx, 4: self._ph.write4ByteTxRx}
         value = ct.to_unsigned(int(value), reg.size)
@@ -310,6 +325,8 @@ class DynamixelBus:
             return None, result, error
 
         self._retry(once, f"write address {reg.address}", dxl_id)
+        if reg == ct.RETURN_DELAY_TIME:
+            self.return_delay_us[dxl_id] = value * ct.RETURN_DELAY_US_PER_UNIT
 
     def sync_write(self, reg: ct.Register, values: Mapping[int, int]) -> None:
         """One packet for all servos; sync write has no status, so it cannot be confirmed."""
@@ -347,6 +364,8 @@ class DynamixelBus:
                 result = dxl.COMM_RX_CORRUPT  # a late reply to another request slipped in
             return None, result, 0
 
+        # every servo answers in turn, each after its Return Delay Time
+        self._port.reply_delay_ms = sum(self.return_delay_us.get(i, 0.0) for i in ids) / 1000
         try:
             self._retry(once, f"sync read address {start}", None)
         except BusLostError:
@@ -365,6 +384,8 @@ class DynamixelBus:
             raise BusLostError(
                 f"sync read address {start}: {who} on {self.where}: no answer"
             ) from exc
+        finally:
+            self._port.reply_delay_ms = 0.0
         for dxl_id, error in group.errors.items():
             if error & ct.ERROR_ALERT:
                 self.alerts.add(dxl_id)  # bit 7: a Hardware Error Status is set
@@ -403,6 +424,8 @@ class DynamixelBus:
                     temperature_c=self.read(dxl_id, ct.PRESENT_TEMPERATURE),
                     voltage_v=self.read(dxl_id, ct.PRESENT_INPUT_VOLTAGE) * ct.VOLT_PER_UNIT,
                     hardware_error=self.read(dxl_id, ct.HARDWARE_ERROR_STATUS),
+                    return_delay_us=self._read_return_delay(dxl_id),
+                    drive_mode=self.read(dxl_id, ct.DRIVE_MODE),
                 )
             )
         return found, missing

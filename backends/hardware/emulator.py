@@ -112,6 +112,7 @@ class EmulatedServo:
     drive_mode: int = 0
     mounted_reversed: bool = False  # Drive Mode 1 makes positive ticks positive joint angles
     sag_ticks: float = 0.0
+    extra_current: int = 0  # drawn while powered: an arm pushing against something
     table: bytearray = field(default_factory=lambda: bytearray(ct.TABLE_SIZE))
     silent: bool = False
     min_seen: float = float("inf")  # the extremes the shaft reached (a limit never crossed)
@@ -251,7 +252,7 @@ class EmulatedServo:
         self.poke(ct.PRESENT_VELOCITY, round(rpm / ct.RPM_PER_VELOCITY_UNIT))
         current = 0
         if self.torque:
-            current = round(velocity_tick_s / 100.0)  # a little current to move
+            current = round(velocity_tick_s / 100.0) + self.extra_current  # to move, to push
             if self.pressing and self.mode == ct.MODE_PWM:
                 pwm = abs(ct.to_signed(self.peek(ct.GOAL_PWM), 2))
                 current = -round(1000 * pwm / ct.MAX_PWM_UNITS)  # Present Load, 0.1 %

@@ -1,7 +1,9 @@
 """`swingctl hw`: look at the real rig without running an experiment.
 
 `hw check` pings every servo of the ReactorX-150 and shows what it found (and what is
-missing); `hw calibrate` records the robot's calibration (home offsets, gripper points);
+missing), and times the bus and a control loop; `hw park` folds the arm to its sleep pose
+and turns torque off; `hw calibrate` records the robot's calibration (its zero checked at
+tick 2048, the joints' range of motion, the gripper's points);
 `hw track` runs the GelSight marker tracker over a video and saves the field.
 Bad input ends in one line on stderr and exit code 2 (a rig fault found by check: 1).
 The whole procedure, from unpacking to Table III: docs/hardware.md.
@@ -200,6 +202,33 @@ def _calibration_table(summary: dict[str, Any]) -> Table:
         f"{g['open_mm']:g} mm",
     )
     return table
+
+
+ServosOpt = Annotated[
+    str, typer.Option(help='the arm: "paper" (six XM430-W350) or "stock" (XL430 on IDs 4-6)')
+]
+CalibrationOpt = Annotated[
+    Path | None, typer.Option(help="the robot's calibration JSON (default: Interbotix's)")
+]
+
+
+@app.command()
+def park(
+    port: PortOpt,
+    baud: BaudOpt = 1_000_000,
+    latency_ms: LatencyOpt = None,
+    servos: ServosOpt = "paper",
+    calibration: CalibrationOpt = None,
+) -> None:
+    """Hold torque, fold the arm slowly to its sleep pose, then turn torque off.
+
+    What every fault does before torque off; run it whenever the arm is left up (a killed
+    process leaves the servos holding). Ctrl-C while it moves is held back until it is down.
+    """
+    from swingctl.hw_check import park_arm
+
+    with _failing():
+        print(park_arm(port, baud, latency_ms, servos, calibration))
 
 
 def print_plan(plans: list, recipe_name: str, as_json: bool) -> None:

@@ -24,8 +24,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from backends.hardware import control_table as ct
 from backends.hardware.angle import draw_tags
-from backends.hardware.calibration import Calibration
+from backends.hardware.backend import SLEEP_POSE
+from backends.hardware.calibration import JOINT_IDS, Calibration
 from backends.hardware.emulator import ServoBusEmulator, rx150_servos
 from tests.conftest import as_in_a_terminal
 from tests.hardware.support import LATENCY_MS, ROOT
@@ -154,6 +156,110 @@ def goal_writes(emu: ServoBusEmulator) -> int:
     return emu.sync_writes[116]  # Goal Position
 
 
+def sleep_ticks() -> dict[int, int]:
+    cal = Calibration()
+    return {JOINT_IDS[n]: cal.joint(n).to_tick(q) for n, q in SLEEP_POSE.items()}
+
+
+def assert_parked(emu: ServoBusEmulator) -> None:
+    """Every arm joint's torque went off at the sleep pose (give or take its gravity sag),
+    and only after it had got there: the emulator's events are in the order they happened."""
+    sleep = sleep_ticks()
+    last_on = max(t for t, _, what, _ in emu.events if what == "torque on")
+    offs = [(t, i, tick) for t, i, what, tick in emu.events if what == "torque off" and t > last_on]
+    assert {i for _, i, _ in offs} >= set(sleep), emu.events[-12:]
+    for _, i, tick in offs:
+        if i in sleep:
+            slack = emu.servos[i].sag_ticks + 3
+            assert abs(tick - sleep[i]) <= slack, (i, tick, sleep[i], emu.events[-12:])
+
+
+def interrupt_when(proc: subprocess.Popen, ready, timeout: float = 90.0) -> tuple[int, str]:
+    """SIGINT once `ready()` holds; the exit code and stderr."""
+    deadline = time.monotonic() + timeout
+    while not ready() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.communicate(timeout=30)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    return proc.returncode, stderr
+
+
+def popen_swingctl(*args: str, cwd: Path) -> subprocess.Popen:
+    env = os.environ | {"COLUMNS": "200", "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen(
+        [sys.executable, "-m", "swingctl", *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=as_in_a_terminal,
+    )
+
+
+def test_sigint_during_stage_swing_parks_the_arm_then_torque_off(rig):
+    """Ctrl-C mid-swing: the arm is held, folded at the slow profile to its sleep pose, and
+    only then let go (an RX150 has no brakes: torque off at once drops it on the GelSight)."""
+    recipe, emu, cwd = rig
+    args = ["stage", "swing", "--recipe", str(recipe), "--object", OBJECT, "--width", "37"]
+    proc = popen_swingctl(*args, "--no-record", "--json", cwd=cwd)
+    start = goal_writes(emu)
+    # grasp and the move to the swing's start are ~100 goal writes; the swing ~120 more
+    code, stderr = interrupt_when(proc, lambda: goal_writes(emu) > start + 150)
+    assert code == 130, stderr + bus_state(emu)
+    assert "Traceback" not in stderr
+    assert all(v == 0 for v in emu.torque_enabled().values())
+    assert_parked(emu)
+    # the park used the servos' own slow profile (Profile Velocity of 0.5 rad/s)
+    assert emu.servos[2].peek(ct.PROFILE_VELOCITY) == ct.velocity_units(0.5)
+    # and the rig runs again at once
+    r = swingctl(*args, "--no-record", "--json", cwd=cwd)
+    assert r.returncode == 0, r.stderr + bus_state(emu)
+
+
+def test_hw_park_folds_a_held_arm_then_turns_torque_off(emulator, tmp_path):
+    """A process killed with the arm up leaves the servos holding: `hw park` brings it down."""
+    for i, tick in {2: 2400, 3: 1700, 4: 2300}.items():
+        servo = emulator.servos[i]
+        servo.position = float(tick)
+        servo.poke(ct.GOAL_POSITION, tick)
+        servo.table[ct.TORQUE_ENABLE.address] = 1
+    lat = ["--latency-ms", str(LATENCY_MS)]
+    r = swingctl("hw", "park", "--port", emulator.port, *lat, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr + bus_state(emulator)
+    assert "parked at the sleep pose" in r.stdout
+    assert all(v == 0 for v in emulator.torque_enabled().values())
+    assert_parked(emulator)
+    line = one_error_line(swingctl("hw", "park", "--port", "/dev/ttyNOPE4", cwd=tmp_path))
+    assert "/dev/ttyNOPE4" in line
+
+
+def test_factory_servos_are_configured_at_connect_and_a_mirrored_one_is_refused(rig, tmp_path):
+    """Return Delay Time 0 written where it is the factory's 500 us (every reply waited that
+    long); the velocity limit and current limits written; a servo whose Drive Mode reads the
+    other way round is refused, named, with what to do, before anything moves."""
+    recipe, emu, cwd = rig
+    assert {s.peek(ct.RETURN_DELAY_TIME) for s in emu.servos.values()} == {250}
+    common = ["--recipe", str(recipe), "--object", OBJECT, "--no-record"]
+    r = swingctl("stage", "grasp", *common, cwd=cwd)
+    assert r.returncode == 0, r.stderr + bus_state(emu)
+    s = emu.servos
+    assert {x.peek(ct.RETURN_DELAY_TIME) for x in s.values()} == {0}
+    assert {x.peek(ct.VELOCITY_LIMIT) for x in s.values()} == {ct.velocity_units(4.0)}
+    assert s[2].peek(ct.CURRENT_LIMIT) == round(1.5 / ct.AMP_PER_CURRENT_UNIT)
+    assert [x.peek(ct.DRIVE_MODE) for x in s.values()] == [0, 1, 1, 1, 0, 0]
+    assert s[4].peek(ct.PROFILE_ACCELERATION) > 0  # no move without a profile
+
+    # a replaced elbow, fresh from the factory (Drive Mode 0): it would move mirrored
+    s[3].poke(ct.DRIVE_MODE, 0)
+    before = goal_writes(emu)
+    line = one_error_line(swingctl("stage", "grasp", *common, cwd=cwd))
+    assert "ID 3 (elbow) has Drive Mode 0 (normal), the calibration expects reverse" in line
+    assert "swingctl hw calibrate" in line and "ID 2" not in line
+    assert goal_writes(emu) == before and s[3].peek(ct.DRIVE_MODE) == 0
+
+
 def test_stage_tilt_and_swing_run_on_the_servos_from_the_recipe(rig):
     recipe, emu, cwd = rig
     common = ["--recipe", str(recipe), "--object", OBJECT, "--seed", "1", "--no-record", "--json"]
@@ -276,6 +382,7 @@ def test_collect_interrupted_then_resumed(rig, tmp_path):
     assert len([ln for ln in stderr.splitlines() if ln.strip()]) <= 1, stderr
     assert "Traceback" not in stderr
     assert all(v == 0 for v in emu.torque_enabled().values())  # Ctrl-C left torque off
+    assert_parked(emu)  # ...after the arm was folded to its sleep pose, not where it stood
     assert sorted(p.name for p in (out / "shards").glob("*.parquet")) == ["shard-00000.parquet"]
 
     r = swingctl(*args, "--resume", cwd=cwd)
