@@ -445,6 +445,9 @@ class HardwareBackend(Backend):
         regs = [ct.PRESENT_VELOCITY, ct.PRESENT_POSITION]
         while True:
             rows = self.bus.sync_read(regs, JOINT_IDS.values())
+            if self.bus.alerts:  # a servo faulted on the way: its torque is already off
+                ids = sorted(self.bus.alerts)
+                raise ServoFaultError(f"servo IDs {ids} report a hardware error while moving")
             present = {i: r[ct.PRESENT_POSITION] for i, r in rows.items()}
             near = all(abs(present[i] - t) <= tol for i, t in targets.items())
             still = not settled or all(abs(rows[i][ct.PRESENT_VELOCITY]) <= 1 for i in targets)

@@ -156,6 +156,7 @@ def run_plan(
                 f"{lo}-{hi}; not sent"
             )
     gripper_present = None
+    ref = 0
     period = 1.0 / plan.rate_hz
     t0 = time.perf_counter()
     for k in range(n):
@@ -190,8 +191,11 @@ def run_plan(
             gripper_present = int(rows[gripper_id][ct.PRESENT_POSITION])
         if bus.alerts:  # a status packet's alert bit: some servo reports a hardware error
             raise ServoFaultError(_stalled_message(bus, arm_ids, 0, k))
-        # following error against the previous goal (the new one was sent microseconds ago)
-        ref = max(k - 1, 0)
+        # following error against the latest goal sent at least a period ago: after a host
+        # stall the late samples fire back to back, and the servo cannot be at goals that
+        # went out microseconds before (a CI host stalled for 100 ms read as a blocked arm)
+        while ref + 1 < k and times[ref + 1] <= times[k] - period:
+            ref += 1
         error = max(abs(int(ticks[i][k]) - int(plan.goal_ticks[i][ref])) for i in arm_ids)
         behind = behind + 1 if error > guards.max_following_error_ticks else 0
         if behind >= guards.following_samples:
