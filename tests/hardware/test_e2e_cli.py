@@ -24,9 +24,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from backends.hardware import control_table as ct
 from backends.hardware.angle import draw_tags
-from backends.hardware.calibration import Calibration
-from backends.hardware.emulator import ServoBusEmulator
+from backends.hardware.backend import SLEEP_POSE
+from backends.hardware.calibration import JOINT_IDS, Calibration
+from backends.hardware.emulator import ServoBusEmulator, rx150_servos
 from tests.conftest import as_in_a_terminal
 from tests.hardware.support import LATENCY_MS, ROOT
 
@@ -151,7 +153,111 @@ def bus_state(emu: ServoBusEmulator) -> str:
 
 
 def goal_writes(emu: ServoBusEmulator) -> int:
-    return sum(1 for p in emu.log if p.instruction == 0x83 and p.params[:2] == b"\x74\x00")
+    return emu.sync_writes[116]  # Goal Position
+
+
+def sleep_ticks() -> dict[int, int]:
+    cal = Calibration()
+    return {JOINT_IDS[n]: cal.joint(n).to_tick(q) for n, q in SLEEP_POSE.items()}
+
+
+def assert_parked(emu: ServoBusEmulator) -> None:
+    """Every arm joint's torque went off at the sleep pose (give or take its gravity sag),
+    and only after it had got there: the emulator's events are in the order they happened."""
+    sleep = sleep_ticks()
+    last_on = max(t for t, _, what, _ in emu.events if what == "torque on")
+    offs = [(t, i, tick) for t, i, what, tick in emu.events if what == "torque off" and t > last_on]
+    assert {i for _, i, _ in offs} >= set(sleep), emu.events[-12:]
+    for _, i, tick in offs:
+        if i in sleep:
+            slack = emu.servos[i].sag_ticks + 3
+            assert abs(tick - sleep[i]) <= slack, (i, tick, sleep[i], emu.events[-12:])
+
+
+def interrupt_when(proc: subprocess.Popen, ready, timeout: float = 90.0) -> tuple[int, str]:
+    """SIGINT once `ready()` holds; the exit code and stderr."""
+    deadline = time.monotonic() + timeout
+    while not ready() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.communicate(timeout=30)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    return proc.returncode, stderr
+
+
+def popen_swingctl(*args: str, cwd: Path) -> subprocess.Popen:
+    env = os.environ | {"COLUMNS": "200", "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen(
+        [sys.executable, "-m", "swingctl", *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=as_in_a_terminal,
+    )
+
+
+def test_sigint_during_stage_swing_parks_the_arm_then_torque_off(rig):
+    """Ctrl-C mid-swing: the arm is held, folded at the slow profile to its sleep pose, and
+    only then let go (an RX150 has no brakes: torque off at once drops it on the GelSight)."""
+    recipe, emu, cwd = rig
+    args = ["stage", "swing", "--recipe", str(recipe), "--object", OBJECT, "--width", "37"]
+    proc = popen_swingctl(*args, "--no-record", "--json", cwd=cwd)
+    start = goal_writes(emu)
+    # grasp and the move to the swing's start are ~100 goal writes; the swing ~120 more
+    code, stderr = interrupt_when(proc, lambda: goal_writes(emu) > start + 150)
+    assert code == 130, stderr + bus_state(emu)
+    assert "Traceback" not in stderr
+    assert all(v == 0 for v in emu.torque_enabled().values())
+    assert_parked(emu)
+    # the park used the servos' own slow profile (Profile Velocity of 0.5 rad/s)
+    assert emu.servos[2].peek(ct.PROFILE_VELOCITY) == ct.velocity_units(0.5)
+    # and the rig runs again at once
+    r = swingctl(*args, "--no-record", "--json", cwd=cwd)
+    assert r.returncode == 0, r.stderr + bus_state(emu)
+
+
+def test_hw_park_folds_a_held_arm_then_turns_torque_off(emulator, tmp_path):
+    """A process killed with the arm up leaves the servos holding: `hw park` brings it down."""
+    for i, tick in {2: 2400, 3: 1700, 4: 2300}.items():
+        servo = emulator.servos[i]
+        servo.position = float(tick)
+        servo.poke(ct.GOAL_POSITION, tick)
+        servo.table[ct.TORQUE_ENABLE.address] = 1
+    lat = ["--latency-ms", str(LATENCY_MS)]
+    r = swingctl("hw", "park", "--port", emulator.port, *lat, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr + bus_state(emulator)
+    assert "parked at the sleep pose" in r.stdout
+    assert all(v == 0 for v in emulator.torque_enabled().values())
+    assert_parked(emulator)
+    line = one_error_line(swingctl("hw", "park", "--port", "/dev/ttyNOPE4", cwd=tmp_path))
+    assert "/dev/ttyNOPE4" in line
+
+
+def test_factory_servos_are_configured_at_connect_and_a_mirrored_one_is_refused(rig, tmp_path):
+    """Return Delay Time 0 written where it is the factory's 500 us (every reply waited that
+    long); the velocity limit and current limits written; a servo whose Drive Mode reads the
+    other way round is refused, named, with what to do, before anything moves."""
+    recipe, emu, cwd = rig
+    assert {s.peek(ct.RETURN_DELAY_TIME) for s in emu.servos.values()} == {250}
+    common = ["--recipe", str(recipe), "--object", OBJECT, "--no-record"]
+    r = swingctl("stage", "grasp", *common, cwd=cwd)
+    assert r.returncode == 0, r.stderr + bus_state(emu)
+    s = emu.servos
+    assert {x.peek(ct.RETURN_DELAY_TIME) for x in s.values()} == {0}
+    assert {x.peek(ct.VELOCITY_LIMIT) for x in s.values()} == {ct.velocity_units(4.0)}
+    assert s[2].peek(ct.CURRENT_LIMIT) == round(1.5 / ct.AMP_PER_CURRENT_UNIT)
+    assert [x.peek(ct.DRIVE_MODE) for x in s.values()] == [0, 1, 1, 1, 0, 0]
+    assert s[4].peek(ct.PROFILE_ACCELERATION) > 0  # no move without a profile
+
+    # a replaced elbow, fresh from the factory (Drive Mode 0): it would move mirrored
+    s[3].poke(ct.DRIVE_MODE, 0)
+    before = goal_writes(emu)
+    line = one_error_line(swingctl("stage", "grasp", *common, cwd=cwd))
+    assert "ID 3 (elbow) has Drive Mode 0 (normal), the calibration expects reverse" in line
+    assert "swingctl hw calibrate" in line and "ID 2" not in line
+    assert goal_writes(emu) == before and s[3].peek(ct.DRIVE_MODE) == 0
 
 
 def test_stage_tilt_and_swing_run_on_the_servos_from_the_recipe(rig):
@@ -276,6 +382,7 @@ def test_collect_interrupted_then_resumed(rig, tmp_path):
     assert len([ln for ln in stderr.splitlines() if ln.strip()]) <= 1, stderr
     assert "Traceback" not in stderr
     assert all(v == 0 for v in emu.torque_enabled().values())  # Ctrl-C left torque off
+    assert_parked(emu)  # ...after the arm was folded to its sleep pose, not where it stood
     assert sorted(p.name for p in (out / "shards").glob("*.parquet")) == ["shard-00000.parquet"]
 
     r = swingctl(*args, "--resume", cwd=cwd)
@@ -357,61 +464,94 @@ def _prompt(proc: subprocess.Popen, starts: str) -> str:
             return line
 
 
-def test_hw_calibrate_answers_from_stdin(tmp_path, emulator):
-    home = {1: 2040, 2: 2100, 3: 1990, 4: 2070, 5: 2011}
-    for i, tick in home.items():
-        emulator.servos[i].position = float(tick)
-    out = tmp_path / "cal" / "rx150.json"
-    env = os.environ | {"PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "swingctl", "hw", "calibrate", "--port", emulator.port]
-    cmd += ["--out", str(out), "--latency-ms", str(LATENCY_MS)]
-    proc = subprocess.Popen(
-        cmd,
-        env=env,
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    _prompt(proc, "1/3")
-    assert all(v == 0 for v in emulator.torque_enabled().values())  # the operator moves it
-    proc.stdin.write("\n")
-    proc.stdin.flush()
-    _prompt(proc, "2/3")
-    emulator.servos[6].position = 1450.0  # closed on the 31 mm block
-    proc.stdin.write("31\n")
-    proc.stdin.flush()
-    _prompt(proc, "3/3")
-    emulator.servos[6].position = 2650.0  # opened on the 70 mm block
-    proc.stdin.write("70\n")
-    proc.stdin.flush()
-    _, stderr = proc.communicate(timeout=30)
-    assert proc.returncode == 0, stderr
-    cal = Calibration.load(out)
-    names = ("waist", "shoulder", "elbow", "wrist_angle", "wrist_rotate")
-    assert {n: cal.joint(n).offset_tick for n in names} == dict(
-        zip(names, home.values(), strict=True)
-    )
-    g = cal.gripper
-    assert (g.closed_tick, g.open_tick, g.closed_width_m, g.open_width_m) == (
-        1450,
-        2650,
-        0.031,
-        0.070,
-    )
-    assert cal.joint("shoulder").max_rad == pytest.approx(math.radians(100))
-    # the waist's -180 deg no longer fits in ticks 0-4095 around its offset: narrowed
-    assert cal.joint("waist").min_rad > math.radians(-180)
-    assert not list(out.parent.glob("*.tmp"))  # written atomically
-    assert all(v == 0 for v in emulator.torque_enabled().values())
+def _settle(emu: ServoBusEmulator, reads: int = 3) -> None:
+    """Wait until the calibration has read the servos `reads` more times (it samples them)."""
+    seen = emu.packets_seen
+    deadline = time.monotonic() + 20
+    while emu.packets_seen < seen + reads and time.monotonic() < deadline:
+        time.sleep(0.01)
 
-    # a piped script: existing file refused; a width outside the RX150's; no answer at all
-    cmd_all = cmd[3:]
-    line = one_error_line(swingctl(*cmd_all, cwd=tmp_path, stdin="\n31\n70\n"))
-    assert "exists" in line and "--force" in line
-    before = out.read_text()
-    line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin="\n20\n70\n"))
-    assert "20 mm is outside the RX150's 30-74 mm" in line
-    line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin=""))
-    assert "no answer on stdin" in line
-    assert out.read_text() == before  # a refused calibration never costs the old one
+
+def test_hw_calibrate_answers_from_stdin(tmp_path):
+    """Drive Mode set as Interbotix's; the home pose checked against tick 2048, never taken as
+    the zero; the limits from the stops the joints reached, inside them by the margin."""
+    servos = rx150_servos(drive_modes_set=False)  # fresh servos: factory Drive Mode 0
+    home = {1: 2040, 2: 2060, 3: 2030, 4: 2055, 5: 2011}  # a hand-held home, a little off
+    with ServoBusEmulator(servos) as emulator:
+        out = tmp_path / "cal" / "rx150.json"
+        env = os.environ | {"PYTHONPATH": str(ROOT)}
+        cmd = [sys.executable, "-m", "swingctl", "hw", "calibrate", "--port", emulator.port]
+        cmd += ["--out", str(out), "--latency-ms", str(LATENCY_MS)]
+        proc = subprocess.Popen(
+            cmd,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        _prompt(proc, "1/4")
+        assert all(v == 0 for v in emulator.torque_enabled().values())  # the operator moves it
+        # Drive Mode 1 on shoulder, elbow, wrist_angle (rx150.yaml), before any tick is read
+        assert [emulator.servos[i].reversed for i in range(1, 7)] == [0, 1, 1, 1, 0, 0]
+        for i, tick in home.items():
+            emulator.servos[i].position = float(tick)
+        proc.stdin.write("\n")
+        proc.stdin.flush()
+        _prompt(proc, "2/4")
+        stops = {  # (low, high) tick each joint is taken to; elbow's high stop at +80 deg
+            1: (100, 4000),
+            2: (800, 3300),
+            3: (850, 2048 + round(math.radians(80) / (2 * math.pi / 4096))),
+            4: (880, 3500),
+            5: (5, 4090),
+        }
+        for end in (0, 1):
+            for i, ticks in stops.items():
+                emulator.servos[i].position = float(ticks[end])
+            _settle(emulator)
+        for i, tick in home.items():
+            emulator.servos[i].position = float(tick)
+        _settle(emulator)
+        proc.stdin.write("\n")
+        proc.stdin.flush()
+        _prompt(proc, "3/4")
+        emulator.servos[6].position = 1450.0  # closed on the 31 mm block
+        proc.stdin.write("31\n")
+        proc.stdin.flush()
+        _prompt(proc, "4/4")
+        emulator.servos[6].position = 2650.0  # opened on the 70 mm block
+        proc.stdin.write("70\n")
+        proc.stdin.flush()
+        _, stderr = proc.communicate(timeout=30)
+        assert proc.returncode == 0, stderr
+        cal = Calibration.load(out)
+        names = ("waist", "shoulder", "elbow", "wrist_angle", "wrist_rotate")
+        assert {n: cal.joint(n).offset_tick for n in names} == dict.fromkeys(names, 2048)
+        g = cal.gripper
+        assert (g.closed_tick, g.open_tick, g.closed_width_m, g.open_width_m) == (
+            1450,
+            2650,
+            0.031,
+            0.070,
+        )
+        # the spec where the stops lie beyond it; 5 deg inside a stop that is nearer
+        assert cal.joint("shoulder").max_rad == pytest.approx(math.radians(100))
+        assert math.degrees(cal.joint("elbow").max_rad) == pytest.approx(75.0, abs=0.2)
+        assert not list(out.parent.glob("*.tmp"))  # written atomically
+        assert all(v == 0 for v in emulator.torque_enabled().values())
+
+        # a piped script: existing file refused; a width outside the RX150's; no answer at all
+        cmd_all = cmd[3:]
+        line = one_error_line(swingctl(*cmd_all, cwd=tmp_path, stdin="\n\n31\n70\n"))
+        assert "exists" in line and "--force" in line
+        before = out.read_text()
+        emulator.servos[2].position = 2140.0  # 8 deg off the zero: not home, or a horn off
+        line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin="\n\n31\n70\n"))
+        assert "shoulder reads tick 2140, +92 ticks" in line and "from 2048" in line
+        emulator.servos[2].position = 2048.0
+        line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin="\n\n31\n70\n"))
+        assert "not taken to both of their stops" in line and "waist" in line
+        line = one_error_line(swingctl(*cmd_all, "--force", cwd=tmp_path, stdin=""))
+        assert "no answer on stdin" in line
+        assert out.read_text() == before  # a refused calibration never costs the old one
