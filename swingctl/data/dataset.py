@@ -29,6 +29,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from swingctl.common.errors import UserError
+from swingctl.data import card
 from swingctl.data.schema import (
     MANIFEST,
     READABLE_VERSIONS,
@@ -168,12 +169,10 @@ def write_manifest(root: Path, manifest: dict[str, Any], *, current_engine: bool
     """The manifest, then the dataset card beside it (README.md) from it and the shards;
     `current_engine`: the installed MuJoCo collected it (the card names its version where the
     manifest does not)."""
-    from swingctl.data import card as dataset_card
-
     if manifest.get("schema_version") == SCHEMA_VERSION:  # never a manifest of 3 over shards of 2
         migrate(root)
     write_json(Path(root) / MANIFEST, manifest)
-    dataset_card.write(Path(root), manifest, current_engine=current_engine)
+    card.write(Path(root), manifest, current_engine=current_engine)
 
 
 @dataclass

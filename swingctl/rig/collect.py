@@ -167,11 +167,9 @@ def _results(
         req.render_frames,
     )
     if req.ray is not None:
-        from swingctl.rig import cluster as ray_collect
+        from swingctl.rig import cluster
 
-        yield from ray_collect.results(
-            req.ray, args, req.out, req.recipe.shake.frames, jobs, on_trial
-        )
+        yield from cluster.results(req.ray, args, req.out, req.recipe.shake.frames, jobs, on_trial)
         return
     if req.workers <= 1:
         worker.init(*args, on_trial)
@@ -223,9 +221,9 @@ def collect(
     jobs = [(c, ts) for c, ts in _chunks(req, trials) if c not in done]
     skipped = len(trials) - sum(len(ts) for _, ts in jobs)
     if req.ray is not None:
-        from swingctl.rig import cluster as ray_collect
+        from swingctl.rig import cluster
 
-        ray_collect.connect(req.ray)  # an unreachable cluster: refused before any file
+        cluster.connect(req.ray)  # an unreachable cluster: refused before any file
     req.out.mkdir(parents=True, exist_ok=True)
     dataset.write_manifest(req.out, _manifest(req, trials, "incomplete"))
     t0 = time.perf_counter()
@@ -278,6 +276,6 @@ def connect_ray(req: CollectRequest) -> None:
     """Join the request's Ray cluster, if it names one: Ray missing or the cluster
     unreachable is refused here, before any file is written."""
     if req.ray is not None:
-        from swingctl.rig import cluster as ray_collect
+        from swingctl.rig import cluster
 
-        ray_collect.connect(req.ray)
+        cluster.connect(req.ray)
