@@ -53,7 +53,9 @@ def package_versions() -> dict[str, str | None]:
 @cache
 def git_commit() -> str:
     """The commit of the source tree swingctl runs from, `+dirty` when it has local changes."""
-    root = Path(__file__).resolve().parents[1]
+    import swingctl
+
+    root = Path(swingctl.__file__).resolve().parents[1]  # the folder that holds swingctl/
     if not (root / ".git").exists():
         return NOT_A_CHECKOUT
     try:
