@@ -29,6 +29,8 @@ def config(emu: ServoBusEmulator, **kw) -> HardwareConfig:
         move_speed_rad_s=3.0,
         settle_s=0.05,
         max_joint_speed_rad_s=4.4,
+        park_speed_rad_s=2.0,  # the default 0.5 rad/s takes 4 s to fold the arm
+        park_accel_rad_s2=20.0,
     )
     base.update(kw)
     return HardwareConfig(**base)
@@ -213,7 +215,7 @@ def test_unplugged_adapter_mid_trajectory_is_a_backend_error(rig):
         backend.execute(tilt())
 
 
-def test_ctrl_c_mid_trajectory_turns_torque_off(rig):
+def test_ctrl_c_mid_trajectory_parks_the_arm_then_turns_torque_off(rig):
     backend, emu = rig
     backend.prepare(OBJ, 0)
 
@@ -224,6 +226,7 @@ def test_ctrl_c_mid_trajectory_turns_torque_off(rig):
     with pytest.raises(KeyboardInterrupt):
         backend.execute(tilt())
     assert all(v == 0 for v in emu.torque_enabled().values())
+    assert backend.last_stop == "parked at the sleep pose, then torque off"
 
 
 def test_close_goes_to_the_sleep_pose_then_torque_off(emulator):

@@ -95,6 +95,8 @@ def rig_recipe(folder: Path, port: str, video: Path, **hardware) -> dict:
         "camera": str(video),
         "angle_camera": "angle.avi",
         "move_speed_rad_s": 3.0,
+        "park_speed_rad_s": 2.0,  # the recipe's 0.5 rad/s folds the arm in 4 s: too slow here
+        "park_accel_rad_s2": 20.0,
         "settle_s": 0.05,
         "prepare_timeout_s": 2.0,
         # the emulator thread shares two cores with a client that spins on the port: CI runs'
@@ -106,8 +108,7 @@ def rig_recipe(folder: Path, port: str, video: Path, **hardware) -> dict:
     return data
 
 
-@pytest.fixture
-def rig(tmp_path: Path, emulator: ServoBusEmulator, gelsight_data: Path):
+def lab(tmp_path: Path, emulator: ServoBusEmulator, gelsight_data: Path, **hardware):
     """(recipe path, emulator, folder to run from): a recipe folder with its calibration and
     angle video, and an empty working folder elsewhere."""
     emulator.servos[6].obstacle_tick = Calibration().gripper.width_to_tick(OBSTACLE_M)
@@ -117,11 +118,16 @@ def rig(tmp_path: Path, emulator: ServoBusEmulator, gelsight_data: Path):
     angle_video(folder / "angle.avi")
     recipe = write_recipe(
         folder / "rig.toml",
-        rig_recipe(folder, emulator.port, gelsight_data / "mini_example.avi"),
+        rig_recipe(folder, emulator.port, gelsight_data / "mini_example.avi", **hardware),
     )
     cwd = tmp_path / "elsewhere"
     cwd.mkdir()
     return recipe, emulator, cwd
+
+
+@pytest.fixture
+def rig(tmp_path: Path, emulator: ServoBusEmulator, gelsight_data: Path):
+    return lab(tmp_path, emulator, gelsight_data)
 
 
 def swingctl(*args: str, cwd: Path, timeout: float = 120, stdin: str | None = None):
@@ -211,8 +217,8 @@ def test_sigint_during_stage_swing_parks_the_arm_then_torque_off(rig):
     assert "Traceback" not in stderr
     assert all(v == 0 for v in emu.torque_enabled().values())
     assert_parked(emu)
-    # the park used the servos' own slow profile (Profile Velocity of 0.5 rad/s)
-    assert emu.servos[2].peek(ct.PROFILE_VELOCITY) == ct.velocity_units(0.5)
+    # the park used the servos' own profile (the rig recipe's park_speed_rad_s 2.0)
+    assert emu.servos[2].peek(ct.PROFILE_VELOCITY) == ct.velocity_units(2.0)
     # and the rig runs again at once
     r = swingctl(*args, "--no-record", "--json", cwd=cwd)
     assert r.returncode == 0, r.stderr + bus_state(emu)
@@ -258,6 +264,37 @@ def test_factory_servos_are_configured_at_connect_and_a_mirrored_one_is_refused(
     assert "ID 3 (elbow) has Drive Mode 0 (normal), the calibration expects reverse" in line
     assert "swingctl hw calibrate" in line and "ID 2" not in line
     assert goal_writes(emu) == before and s[3].peek(ct.DRIVE_MODE) == 0
+
+
+def test_the_stock_arm_runs_with_its_xl430_gripper_in_pwm_mode(tmp_path, gelsight_data):
+    """`servos = "stock"`: XL430-W250 on IDs 4-6 (no current registers, no mode 5); the
+    gripper driven in PWM mode under a PWM limit, its range kept in software (mode 16 has no
+    position limits). The paper's recipe on this arm is refused, naming each servo."""
+    with ServoBusEmulator(rx150_servos(servos="stock")) as emu:
+        recipe, emu, cwd = lab(tmp_path, emu, gelsight_data, servos="stock")
+        common = ["--recipe", str(recipe), "--object", OBJECT, "--seed", "1", "--no-record"]
+        r = swingctl("stage", "swing", "--width", "37", *common, "--json", cwd=cwd)
+        assert r.returncode == 0, r.stderr + bus_state(emu)
+        swing = json.loads(r.stdout)
+        assert swing["outcome"] == "ok"
+        assert swing["final_angle_deg"] == pytest.approx(THETA_DEG, abs=1.0)
+        s = emu.servos
+        assert s[6].mode == ct.MODE_PWM and s[6].peek(ct.PWM_LIMIT) == round(0.5 * 885)
+        assert [s[i].mode for i in range(1, 6)] == [3, 3, 3, 3, 3]
+        assert s[2].peek(ct.CURRENT_LIMIT) == round(1.5 / ct.AMP_PER_CURRENT_UNIT)
+        assert emu.sync_writes[ct.GOAL_PWM.address] > 0  # the grip is a PWM, not a current
+        # the software keeps the gripper inside its calibrated ticks (a sample's travel over)
+        g = Calibration().gripper
+        assert g.closed_tick - 30 <= s[6].min_seen and s[6].max_seen <= g.open_tick + 30
+        assert all(v == 0 for v in emu.torque_enabled().values())
+
+        paper = _with(recipe, "paper.toml", lambda d: d["hardware"].update(servos="paper"))
+        before = goal_writes(emu)
+        line = one_error_line(swingctl("stage", "grasp", "--recipe", str(paper), cwd=cwd))
+        assert 'servos = "paper"' in line
+        for i, name in ((4, "wrist_angle"), (5, "wrist_rotate"), (6, "gripper")):
+            assert f"ID {i} ({name}) is a XL430-W250 (1060), expected XM430-W350" in line
+        assert goal_writes(emu) == before
 
 
 def test_stage_tilt_and_swing_run_on_the_servos_from_the_recipe(rig):
