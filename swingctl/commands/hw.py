@@ -75,30 +75,58 @@ def check(
     port: PortOpt,
     baud: BaudOpt = 1_000_000,
     latency_ms: LatencyOpt = None,
+    servos: Annotated[
+        str, typer.Option(help='the arm expected: "paper" (six XM430-W350) or "stock"')
+    ] = "paper",
+    loop_samples: Annotated[
+        int, typer.Option(help="samples of the timed 100 Hz control loop (0: none)")
+    ] = 100,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of a table")] = False,
 ) -> None:
-    """Ping servos 1-6 and show ID, name, model, firmware, position, temperature, voltage."""
+    """Ping servos 1-6 and show ID, name, model, firmware, position, temperature, voltage,
+    return delay and drive mode; time the bus and a 100 Hz control loop (nothing moves)."""
     with _failing():
-        bus = scan(port, baud, latency_ms)
+        bus = scan(port, baud, latency_ms, servos, loop_samples)
     if as_json:
         print(json.dumps(bus.as_dict(), indent=2))
     else:
-        Console().print(_servo_table(bus))
+        console = Console()
+        console.print(_servo_table(bus))
+        if bus.timing:
+            console.print(_timing_table(bus))
     # one line per problem, then a non-zero exit: a script sees the rig is not ready
     problems = bus.problems()
     for line in problems:
         print(line, file=sys.stderr)
-    if problems:
+    if any(line.startswith("error:") for line in problems):
         raise typer.Exit(1)
+
+
+def _timing_table(bus: BusScan) -> Table:
+    t = bus.timing
+    table = Table(
+        title=f"timing on {bus.port} (latency timer {bus.latency_ms:g} ms), nothing moved"
+    )
+    for col in ("", "median ms", "p99 ms"):
+        table.add_column(col, justify="left" if not col else "right")
+    rows = (
+        ("round trip (one read)", t["round_trip"]),
+        (f"control loop period at {t['rate_hz']:g} Hz", t["loop_period"]),
+        ("loop's write + sync read", t["loop_transactions"]),
+    )
+    for name, st in rows:
+        table.add_row(name, f"{st['median_ms']:.2f}", f"{st['p99_ms']:.2f}")
+    return table
 
 
 def _servo_table(bus: BusScan) -> Table:
     table = Table(title=f"servos on {bus.port} at {bus.baud} bps")
     for col in ("ID", "name", "model", "firmware", "position", "temp °C", "voltage V",
-                "error status"):  # fmt: skip
+                "return delay µs", "drive mode", "error status"):  # fmt: skip
         table.add_column(col, justify="right" if col in ("ID", "position") else "left")
     for s in bus.found:
-        model = s.model if s.model_number == ct.XM430_W350 else f"[red]{s.model}[/red]"
+        ok = s.model_number == bus.expected[s.dxl_id]
+        model = s.model if ok else f"[red]{s.model}[/red]"
         err = s.error_text if not s.hardware_error else f"[red]{s.error_text}[/red]"
         table.add_row(
             str(s.dxl_id),
@@ -108,10 +136,12 @@ def _servo_table(bus: BusScan) -> Table:
             str(s.position),
             str(s.temperature_c),
             f"{s.voltage_v:.1f}",
+            f"{s.return_delay_us:g}",
+            f"{s.drive_mode}{' (reverse)' if s.drive_mode & ct.DRIVE_REVERSE else ''}",
             err,
         )
     for i in bus.missing:
-        table.add_row(str(i), bus.ids[i], "[red]missing[/red]", "", "", "", "", "")
+        table.add_row(str(i), bus.ids[i], "[red]missing[/red]", "", "", "", "", "", "", "")
     return table
 
 

@@ -12,7 +12,7 @@ from backends.hardware.emulator import EmulatedServo, ServoBusEmulator, rx150_se
 from swingctl.commands.hw import app
 from tests.hardware.support import LATENCY_MS
 
-LAT = ["--latency-ms", str(LATENCY_MS)]
+LAT = ["--latency-ms", str(LATENCY_MS), "--loop-samples", "20"]
 
 
 @pytest.fixture
@@ -44,6 +44,41 @@ def test_check_json(runner, emulator):
     assert [s["id"] for s in data["servos"]] == [1, 2, 3, 4, 5, 6]
     assert data["missing"] == [] and data["servos"][0]["model_number"] == 1020
     assert data["servos"][3]["position"] == 2048 and data["servos"][3]["voltage_v"] == 12.0
+
+
+def test_check_times_the_bus_and_the_control_loop(runner, emulator):
+    result = runner.invoke(app, ["check", "--port", emulator.port, "--json", *LAT])
+    assert result.exit_code == 0, result.stderr
+    timing = json.loads(result.stdout)["timing"]
+    assert timing["samples"] == 20 and timing["rate_hz"] == 100
+    for key in ("round_trip", "loop_period", "loop_transactions"):
+        assert 0 < timing[key]["median_ms"] <= timing[key]["p99_ms"]
+    # 100 Hz on time, give or take a loaded host (no tight timing: the median only)
+    assert 5 < timing["loop_period"]["median_ms"] < 40
+    print(f"hw check on the emulator: {timing}")
+    # the factory's Return Delay Time is named, as a warning (connect writes 0)
+    assert "Return Delay Time" in result.stderr and "500 us" in result.stderr
+    result = runner.invoke(app, ["check", "--port", emulator.port, *LAT])
+    assert "control loop period at 100 Hz" in result.stdout
+
+
+def test_check_says_when_the_latency_timer_makes_100_hz_impossible(runner, emulator):
+    args = ["check", "--port", emulator.port, "--latency-ms", "16", "--loop-samples", "5"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 1
+    line = [x for x in result.stderr.splitlines() if x.startswith("error:")]
+    assert len(line) == 1 and "100 Hz is impossible" in line[0]
+    assert "latency timer 16 ms; set it to 1 ms" in line[0]
+
+
+def test_check_knows_the_stock_arm(runner):
+    with ServoBusEmulator(rx150_servos(servos="stock")) as emu:
+        result = runner.invoke(app, ["check", "--port", emu.port, "--servos", "stock", *LAT])
+        assert result.exit_code == 0, result.stderr
+        assert result.stdout.count("XL430-W250") == 3
+        result = runner.invoke(app, ["check", "--port", emu.port, *LAT])
+    assert result.exit_code == 1
+    assert "ID 6 (gripper) on" in result.stderr and 'servos = "paper" arm' in result.stderr
 
 
 def test_check_reports_the_missing_servo_and_fails(runner, emulator):
