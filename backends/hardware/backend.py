@@ -333,6 +333,10 @@ class HardwareBackend(Backend):
     def _safe_stop(self, exc: BaseException) -> str:
         """After a fault: park, unless a servo is faulty or gone (then torque off at once).
         Returns what was done, for the error's line."""
+        with _sigint_held():  # a second Ctrl-C must not turn a park into a drop
+            return self._stop(exc)
+
+    def _stop(self, exc: BaseException) -> str:
         bus = self.bus
         if not bus.is_open:
             return "torque off"

@@ -180,13 +180,20 @@ def assert_parked(emu: ServoBusEmulator) -> None:
             assert abs(tick - sleep[i]) <= slack, (i, tick, sleep[i], emu.events[-12:])
 
 
-def interrupt_when(proc: subprocess.Popen, ready, timeout: float = 90.0) -> tuple[int, str]:
-    """SIGINT once `ready()` holds; the exit code and stderr."""
+def interrupt_when(
+    proc: subprocess.Popen, ready, timeout: float = 90.0, again_after_s: float | None = None
+) -> tuple[int, str]:
+    """SIGINT once `ready()` holds (and a second one `again_after_s` later, as an operator
+    pressing Ctrl-C twice); the exit code and stderr."""
     deadline = time.monotonic() + timeout
     while not ready() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
     assert proc.poll() is None, proc.communicate(timeout=30)
     proc.send_signal(signal.SIGINT)
+    if again_after_s is not None:
+        time.sleep(again_after_s)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     return proc.returncode, stderr
 
@@ -211,8 +218,9 @@ def test_sigint_during_stage_swing_parks_the_arm_then_torque_off(rig):
     args = ["stage", "swing", "--recipe", str(recipe), "--object", OBJECT, "--width", "37"]
     proc = popen_swingctl(*args, "--no-record", "--json", cwd=cwd)
     start = goal_writes(emu)
-    # grasp and the move to the swing's start are ~100 goal writes; the swing ~120 more
-    code, stderr = interrupt_when(proc, lambda: goal_writes(emu) > start + 150)
+    # grasp and the move to the swing's start are ~100 goal writes; the swing ~120 more; a
+    # second Ctrl-C while the arm folds is held back until it is down
+    code, stderr = interrupt_when(proc, lambda: goal_writes(emu) > start + 150, again_after_s=0.3)
     assert code == 130, stderr + bus_state(emu)
     assert "Traceback" not in stderr
     assert all(v == 0 for v in emu.torque_enabled().values())
