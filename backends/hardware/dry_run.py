@@ -32,7 +32,7 @@ class StagePlan:
     rate_hz: float
     peak_joint: str
     peak_joint_speed_rad_s: float
-    peak_current_a: float  # the gripper's goal current
+    peak_current_a: float  # the gripper's goal current (0 for the stock arm's PWM gripper)
     closest_limit: str  # what the stage comes closest to, in words
     limit_use: float  # of that limit, 0 (home) to 1 (at it)
 
@@ -92,15 +92,25 @@ def _closest(
                     f"{name} speed {speed:.2f} of {config.max_joint_speed_rad_s:.2f} rad/s",
                 )
             )
-    amps = float(np.abs(current_units).max()) * ct.AMP_PER_CURRENT_UNIT
-    found.append(
-        (
-            amps / cal.gripper.current_limit_a,
-            f"gripper current {amps:.2f} of {cal.gripper.current_limit_a:.2f} A",
-        )
-    )
+    found.append(_gripper_use(int(np.abs(current_units).max()), config, cal)[1:])
     use, what = max(found)
     return what, use
+
+
+def _gripper_use(units: int, config: HardwareConfig, cal: Calibration) -> tuple[float, float, str]:
+    """(amps, share of the limit, in words) of a gripper effort: Goal Current units, or the
+    stock XL430's Goal PWM units (no current sensor: amps 0, the share of the PWM limit)."""
+    limit = pwm_limit(config)
+    if limit is None:
+        amps = units * ct.AMP_PER_CURRENT_UNIT
+        g = cal.gripper
+        return (
+            amps,
+            amps / g.current_limit_a,
+            f"gripper current {amps:.2f} of {g.current_limit_a:.2f} A",
+        )
+    pwm = units * ct.PWM_PER_UNIT
+    return 0.0, pwm / limit, f"gripper PWM {pwm:.0%} of {limit:.0%}"
 
 
 def _peak(joints: dict[str, np.ndarray], rate_hz: float) -> tuple[str, float]:
@@ -144,7 +154,7 @@ def plan_trajectory(
         traj.rate_hz,
         joint,
         speed,
-        float(np.abs(p.gripper_current).max()) * ct.AMP_PER_CURRENT_UNIT,
+        _gripper_use(int(np.abs(p.gripper_current).max()), config, cal)[0],
         what,
         use,
     )
@@ -163,19 +173,8 @@ def plan_gripper(
     rate = config.control_rate_hz
     n = max(2, math.ceil(span / config.move_speed_rad_s * rate) + 1)
     n += round(config.settle_s * rate)
-    amps = g.force_to_current_units(move.force_n) * ct.AMP_PER_CURRENT_UNIT
-    use = amps / g.current_limit_a
-    return StagePlan(
-        stage,
-        n / rate,
-        n,
-        rate,
-        "gripper",
-        config.move_speed_rad_s,
-        amps,
-        f"gripper current {amps:.2f} of {g.current_limit_a:.2f} A",
-        use,
-    )
+    amps, use, what = _gripper_use(g.force_units(move.force_n, pwm_limit(config)), config, cal)
+    return StagePlan(stage, n / rate, n, rate, "gripper", config.move_speed_rad_s, amps, what, use)
 
 
 def plan_stages(

@@ -3,10 +3,14 @@
 `ServoBusEmulator` owns the master side of `pty.openpty()` and answers, in a thread, the
 packets that the real dynamixel-sdk sends to the slave device path (`emulator.port`):
 ping, read, write, reboot, sync read and sync write, with CRC-16 and byte stuffing. Each
-servo has its own XM430-W350 control table (EEPROM write-protected while torque is on) and
-moves toward its goal at a velocity limit, so the positions that come back are realistic.
-In current-based position mode a servo can be given an obstacle (the object between the
-gripper's fingers): it stops there and its present current rises to the goal current.
+servo has its own XM430-W350 or XL430-W250 control table (EEPROM write-protected while
+torque is on) and is as unkind as the real one (`EmulatedServo`): it waits its Return Delay
+Time before each reply, reads mirrored under the other Drive Mode, ignores position limits
+outside position mode, follows its Profile Velocity and Acceleration, sags under gravity
+while only P-controlled, and an XL430 has no current registers. In current-based position
+mode (and PWM mode) a servo can be given an obstacle (the object between the gripper's
+fingers): it stops there and its present current (or load) rises to the goal's.
+`events` records each torque change with where the servo was: the order of a park.
 
 Faults to inject: `silence(ids)` (a servo that does not answer, or a daisy chain cut
 mid-trajectory), `corrupt_next(n)` (status packets with a broken CRC), `set_hardware_error`

@@ -296,6 +296,13 @@ def test_the_stock_arm_runs_with_its_xl430_gripper_in_pwm_mode(tmp_path, gelsigh
         assert g.closed_tick - 30 <= s[6].min_seen and s[6].max_seen <= g.open_tick + 30
         assert all(v == 0 for v in emu.torque_enabled().values())
 
+        # the dry run plans the PWM gripper's force against its PWM limit
+        r = swingctl("collect", str(recipe), "--dry-run", "--json", cwd=cwd)
+        assert r.returncode == 0, r.stderr
+        reset = json.loads(r.stdout)["stages"][-1]
+        assert reset["closest_limit"].startswith("gripper PWM ")
+        assert reset["closest_limit"].endswith(" of 50%")
+
         paper = _with(recipe, "paper.toml", lambda d: d["hardware"].update(servos="paper"))
         before = goal_writes(emu)
         line = one_error_line(swingctl("stage", "grasp", "--recipe", str(paper), cwd=cwd))

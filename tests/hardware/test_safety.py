@@ -228,3 +228,67 @@ def test_a_camera_is_refused_if_it_does_not_give_the_recipe_settings(tmp_path):
     assert camera.read().shape == (240, 320, 3)
     camera.close()
     assert math.isfinite(camera.frames_read)
+
+
+# -- the emulator is as unkind as the servo (each of these was kinder before issue 26) --
+
+
+def test_the_emulated_servo_honours_its_profile(emulator):
+    """Profile Velocity caps a goal jump's speed: a late sample's catch-up is not at full
+    speed. An upper bound on the distance covered in the time that really passed."""
+    bus = DynamixelBus(emulator.port, JOINT_IDS, latency_ms=4.0, retries=8)
+    bus.open()
+    units = ct.velocity_units(0.5)
+    bus.write(1, ct.PROFILE_VELOCITY, units)
+    bus.write(1, ct.PROFILE_ACCELERATION, ct.accel_units(50.0))
+    bus.write(1, ct.TORQUE_ENABLE, 1)
+    t = time.monotonic()
+    bus.write(1, ct.GOAL_POSITION, 3000)
+    time.sleep(0.2)
+    moved = ct.to_signed(bus.read(1, ct.PRESENT_POSITION), 4) - 2048
+    elapsed = time.monotonic() - t
+    top = ct.units_to_rad_s(units) / ct.RAD_PER_TICK
+    assert 0 < moved <= top * elapsed + 2  # no profile: 3000 ticks/s, 600 ticks in 0.2 s
+    bus.close()
+
+
+def test_the_emulated_servo_reads_mirrored_under_the_other_drive_mode(emulator):
+    bus = DynamixelBus(emulator.port, JOINT_IDS, latency_ms=4.0)
+    bus.open()
+    emulator.servos[1].position = 2248.0
+    bus.write(1, ct.DRIVE_MODE, ct.DRIVE_REVERSE)
+    assert ct.to_signed(bus.read(1, ct.PRESENT_POSITION), 4) == 4096 - 2248
+    bus.close(torque_off=False)
+
+
+def test_position_limits_hold_in_mode_3_only(emulator):
+    bus = DynamixelBus(emulator.port, JOINT_IDS, latency_ms=4.0)
+    bus.open()
+    for dxl_id, mode in ((1, ct.MODE_POSITION), (6, ct.MODE_CURRENT_BASED_POSITION)):
+        bus.write(dxl_id, ct.OPERATING_MODE, mode)
+        bus.write(dxl_id, ct.MAX_POSITION_LIMIT, 2600)
+        bus.write(dxl_id, ct.TORQUE_ENABLE, 1)
+    with pytest.raises(BusError, match="limit"):
+        bus.write(1, ct.GOAL_POSITION, 3500)
+    bus.write(6, ct.GOAL_POSITION, 3500)  # mode 5: taken, past the limit (e-Manual)
+    time.sleep(0.5)
+    assert ct.to_signed(bus.read(6, ct.PRESENT_POSITION), 4) > 2600
+    bus.close()
+
+
+def test_an_xl430_has_no_current_registers_and_no_mode_5():
+    from backends.hardware.emulator import rx150_servos
+
+    with ServoBusEmulator(rx150_servos(servos="stock")) as emu:
+        bus = DynamixelBus(emu.port, JOINT_IDS, latency_ms=4.0)
+        bus.open()
+        assert bus.ping(6) == ct.XL430_W250
+        with pytest.raises(BusError, match="refused"):
+            bus.read(6, ct.CURRENT_LIMIT)
+        with pytest.raises(BusError, match="refused"):
+            bus.write(6, ct.GOAL_CURRENT, 100)
+        with pytest.raises(BusError, match="refused"):
+            bus.write(6, ct.OPERATING_MODE, ct.MODE_CURRENT_BASED_POSITION)
+        bus.write(6, ct.OPERATING_MODE, ct.MODE_PWM)
+        assert bus.read(3, ct.CURRENT_LIMIT) == 1193  # the XM430 elbow has one
+        bus.close(torque_off=False)
