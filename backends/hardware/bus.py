@@ -303,13 +303,35 @@ class DynamixelBus:
 
     def read(self, dxl_id: int, reg: ct.Register) -> int:
         def once() -> _Reply:
-            data, result, error = self._ph.readTxRx(self._port, dxl_id, reg.address, reg.size)
-            if result == dxl.COMM_SUCCESS and len(data) != reg.size:
-                result = dxl.COMM_RX_CORRUPT  # a reply to another request
-            return data, result, error
+            return self._read_tx_rx(dxl_id, reg.address, reg.size)
 
         data = self._retry(once, f"read address {reg.address}", dxl_id)
         return int.from_bytes(bytes(data), "little")
+
+    def _read_tx_rx(self, dxl_id: int, address: int, length: int) -> _Reply:
+        """The SDK's readTxRx, but a status of another length is no answer: the SDK slices
+        `length` bytes from whatever packet of that ID comes, so a late reply to an earlier,
+        longer read (the factory return delay and a loaded host make them late) would be
+        taken as this one's."""
+        tx = [0] * 14
+        tx[dxl.PKT_ID] = dxl_id
+        tx[dxl.PKT_LENGTH_L], tx[dxl.PKT_LENGTH_H] = 7, 0
+        tx[dxl.PKT_INSTRUCTION] = dxl.INST_READ
+        tx[dxl.PKT_PARAMETER0 : dxl.PKT_PARAMETER0 + 4] = [
+            dxl.DXL_LOBYTE(address),
+            dxl.DXL_HIBYTE(address),
+            dxl.DXL_LOBYTE(length),
+            dxl.DXL_HIBYTE(length),
+        ]
+        rx, result, error = self._ph.txRxPacket(self._port, tx)
+        if result != dxl.COMM_SUCCESS:
+            return None, result, error
+        error = rx[dxl.PKT_ERROR]
+        if error & 0x7F:
+            return None, result, error  # refused: the servo's own answer, without data
+        if dxl.DXL_MAKEWORD(rx[dxl.PKT_LENGTH_L], rx[dxl.PKT_LENGTH_H]) != length + 4:
+            return None, dxl.COMM_RX_CORRUPT, 0  # a reply to another request
+        return rx[dxl.PKT_PARAMETER0 + 1 : dxl.PKT_PARAMETER0 + 1 + length], result, error
 
     def _read_return_delay(self, dxl_id: int) -> float:
         us = self.read(dxl_id, ct.RETURN_DELAY_TIME) * ct.RETURN_DELAY_US_PER_UNIT
@@ -317,11 +339,27 @@ class DynamixelBus:
         return us
 
     def write(self, dxl_id: int, reg: ct.Register, value: int) -> None:
-        fn = {1: self._ph.write1ByteTxRx, 2: self._ph.write2ByteTxRx, 4: self._ph.write4ByteTxRx}
         value = ct.to_unsigned(int(value), reg.size)
+        data = list(value.to_bytes(reg.size, "little"))
 
         def once() -> _Reply:
-            result, error = fn[reg.size](self._port, dxl_id, reg.address, value)
+            # the SDK's writeTxRx, but only a status without data is its answer (a late reply
+            # to a read of this servo would otherwise confirm a write that did not happen yet)
+            tx = [0] * (12 + reg.size)
+            tx[dxl.PKT_ID] = dxl_id
+            tx[dxl.PKT_LENGTH_L], tx[dxl.PKT_LENGTH_H] = reg.size + 5, 0
+            tx[dxl.PKT_INSTRUCTION] = dxl.INST_WRITE
+            tx[dxl.PKT_PARAMETER0 : dxl.PKT_PARAMETER0 + 2 + reg.size] = [
+                dxl.DXL_LOBYTE(reg.address),
+                dxl.DXL_HIBYTE(reg.address),
+                *data,
+            ]
+            rx, result, error = self._ph.txRxPacket(self._port, tx)
+            if result == dxl.COMM_SUCCESS:
+                error = rx[dxl.PKT_ERROR]
+                length = dxl.DXL_MAKEWORD(rx[dxl.PKT_LENGTH_L], rx[dxl.PKT_LENGTH_H])
+                if length != 4 and not error & 0x7F:
+                    return None, dxl.COMM_RX_CORRUPT, 0
             return None, result, error
 
         self._retry(once, f"write address {reg.address}", dxl_id)

@@ -191,12 +191,17 @@ def run_plan(
             gripper_present = int(rows[gripper_id][ct.PRESENT_POSITION])
         if bus.alerts:  # a status packet's alert bit: some servo reports a hardware error
             raise ServoFaultError(_stalled_message(bus, arm_ids, 0, k))
-        # following error against the latest goal sent at least a period ago: after a host
-        # stall the late samples fire back to back, and the servo cannot be at goals that
-        # went out microseconds before (a CI host stalled for 100 ms read as a blocked arm)
+        # following error: how far each joint is from the goals it was sent since the last
+        # one that went out at least a period ago. After a host stall the late samples fire
+        # back to back, and a joint may be anywhere on that stretch (a late read finds it
+        # ahead, a burst of goals leaves it behind); off the stretch, it is not following
         while ref + 1 < k and times[ref + 1] <= times[k] - period:
             ref += 1
-        error = max(abs(int(ticks[i][k]) - int(plan.goal_ticks[i][ref])) for i in arm_ids)
+        error = 0
+        for i in arm_ids:
+            recent = plan.goal_ticks[i][ref : k + 1]
+            p = int(ticks[i][k])
+            error = max(error, int(recent.min()) - p, p - int(recent.max()))
         behind = behind + 1 if error > guards.max_following_error_ticks else 0
         if behind >= guards.following_samples:
             message = _stalled_message(bus, arm_ids, error, k)

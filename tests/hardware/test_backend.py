@@ -75,11 +75,17 @@ def swing(width_open: float = 0.045) -> Trajectory:
     return Trajectory(100.0, z, np.radians(a), w, np.full(n, FORCE), tactile_at=np.array([119]))
 
 
-def assert_follows(measured: np.ndarray, goal: np.ndarray, tol: float) -> None:
-    padded = np.concatenate([np.full(3, goal[0]), goal])
-    window = np.lib.stride_tricks.sliding_window_view(padded, 4)
-    lo, hi = window.min(axis=1) - tol, window.max(axis=1) + tol
-    worst = np.maximum(lo - measured, measured - hi).max()
+def assert_follows(
+    measured: np.ndarray, goal: np.ndarray, tol: float, time_s: np.ndarray, rate_hz: float
+) -> None:
+    """Measured at sample k lies between the goals sent in the 3 periods before it (in the
+    time the loop really took: after a stall on a loaded host the late samples go out back
+    to back, and the servo is still on its way from an earlier one)."""
+    worst = -np.inf
+    for k in range(len(goal)):
+        first = int(np.searchsorted(time_s, time_s[k] - 3.0 / rate_hz, side="right")) - 1
+        window = goal[max(0, min(first, k - 3)) : k + 1]
+        worst = max(worst, window.min() - tol - measured[k], measured[k] - window.max() - tol)
     assert worst <= 0, f"measured leaves the goals by {worst:.5f}"
 
 
@@ -132,8 +138,8 @@ def test_grasp_tilt_shake_swing_follow_the_commands(rig):
         # k-3..k (k-2..k on an idle host; a busy one reads a period late), give or take a
         # tick per joint and what a late read catches of joints in transit; a wrong sign,
         # offset or IK would be off by centimetres and tens of degrees
-        assert_follows(r.wrist_z, traj.wrist_z, tol=0.006)
-        assert_follows(r.wrist_angle, traj.wrist_angle, tol=math.radians(4.0))
+        assert_follows(r.wrist_z, traj.wrist_z, 0.006, r.time_s, traj.rate_hz)
+        assert_follows(r.wrist_angle, traj.wrist_angle, math.radians(4.0), r.time_s, traj.rate_hz)
         # at rest the arm is where it was told to be, to about a tick of each joint
         rest = [
             k

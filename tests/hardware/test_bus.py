@@ -74,7 +74,9 @@ def test_sync_write_moves_servos_and_sync_read_sees_them_arrive(emulator):
     bus.sync_write(ct.GOAL_POSITION, goals)
     rows = bus.sync_read([ct.PRESENT_POSITION, ct.PRESENT_CURRENT], goals)
     first = {i: r[ct.PRESENT_POSITION] for i, r in rows.items()}
-    assert all(2048 <= first[i] < goals[i] for i in goals)  # moving, at a finite speed
+    # moving, at a finite speed: the farthest (600 ticks, 0.2 s) has not arrived (a host that
+    # stalls between the write and the read may find the nearer ones there already)
+    assert all(first[i] >= 2048 for i in goals) and first[6] < goals[6]
     time.sleep(0.3)  # 600 ticks at 3000 ticks/s take 0.2 s
     rows = bus.sync_read([ct.PRESENT_POSITION], goals)
     # arrived, but for gravity: a P-controlled arm joint settles a few ticks past its goal
