@@ -154,6 +154,7 @@ class HardwareBackend(Backend):
         try:
             self.bus.open()
             self.bus.require_all()
+            self._check_rate()
             self._configure()
             if self.angle_sensor is None and self._angle_frames is not None:
                 self.angle_sensor = ArucoAngleSensor(
@@ -215,6 +216,21 @@ class HardwareBackend(Backend):
     @property
     def _gripper_hi(self) -> int:
         return gripper_range_ticks(self.calibration)[1]
+
+    def _check_rate(self) -> None:
+        """Refuse an adapter whose latency timer leaves no room for a sync read in one period
+        of the control loop (a 16 ms FTDI default against 100 Hz): every sample would be late,
+        and the timing noise is what the paper found hurts the real rig most."""
+        period_ms = 1000.0 / self.config.control_rate_hz
+        wire_ms = (14 + 25 * len(JOINT_IDS)) * 10 / self.config.baudrate * 1000
+        need = self.bus.latency_ms + wire_ms  # the return delays are set to 0 at connect
+        if need >= period_ms:
+            raise BackendError(
+                f"{self.config.control_rate_hz:g} Hz is impossible on {self.bus.port_name}: its "
+                f"USB latency timer is {self.bus.latency_ms:g} ms, and a sync read takes at least "
+                f"{need:.1f} ms of the {period_ms:.0f} ms period; set the latency timer to 1 ms "
+                "(docs/hardware.md: a udev rule), or `latency_ms` if it already is"
+            )
 
     def _check_drive_modes(self) -> None:
         """Drive Mode bit 0 (direction) as the calibration says, or refuse: a servo reading

@@ -168,6 +168,14 @@ def test_return_delay_time_delays_every_reply(emulator):
     bus.close(torque_off=False)
 
 
+def test_a_16_ms_latency_timer_is_refused_at_connect_not_only_warned_about(emulator):
+    rig = HardwareBackend(config(emulator, latency_ms=16.0))
+    with pytest.raises(BackendError, match=r"100 Hz is impossible .* latency timer is 16 ms"):
+        rig.connect()
+    assert emulator.sync_writes[116] == 0
+    assert all(v == 0 for v in emulator.torque_enabled().values())
+
+
 def test_the_alert_bit_and_the_silent_servo_are_named(emulator):
     bus = DynamixelBus(emulator.port, JOINT_IDS, latency_ms=4.0, retries=1)
     bus.open()
