@@ -232,6 +232,33 @@ def test_sigint_during_stage_swing_parks_the_arm_then_torque_off(rig):
     assert r.returncode == 0, r.stderr + bus_state(emu)
 
 
+def test_a_collision_mid_swing_is_one_line_and_parks(rig):
+    """The elbow pushes against something: it draws 1.9 A (the limit is 1.5 A) before it lags
+    far. The swing stops, the arm parks, the line names the servo."""
+    recipe, emu, cwd = rig
+
+    def blocked() -> None:
+        emu.servos[3].extra_current = 700
+
+    def freed() -> None:
+        emu.servos[3].extra_current = 0  # the obstacle is gone by the time the arm folds
+
+    start = goal_writes(emu)
+    args = ["stage", "swing", "--recipe", str(recipe), "--object", OBJECT, "--width", "37"]
+    proc = popen_swingctl(*args, "--no-record", cwd=cwd)
+    deadline = time.monotonic() + 90
+    while goal_writes(emu) < start + 120 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    blocked()
+    emu.after_packets(40, freed)
+    _, stderr = proc.communicate(timeout=90)
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2 and len(lines) == 1, stderr + bus_state(emu)
+    assert "servo ID 3 (elbow) draws" in lines[0] and "pushing against something" in lines[0]
+    assert "parked at the sleep pose, then torque off" in lines[0]
+    assert_parked(emu)
+
+
 def test_hw_park_folds_a_held_arm_then_turns_torque_off(emulator, tmp_path):
     """A process killed with the arm up leaves the servos holding: `hw park` brings it down."""
     for i, tick in {2: 2400, 3: 1700, 4: 2300}.items():
