@@ -200,10 +200,14 @@ def calibrate(
     newton_per_amp: NewtonPerAmpOpt = 20.0,
     current_limit_a: CurrentLimitOpt = 1.0,
     force: ForceOpt = False,
+    servos: Annotated[
+        str, typer.Option(help='the arm: "paper" (six XM430-W350) or "stock" (XL430 on IDs 4-6)')
+    ] = "paper",
     as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
 ) -> None:
-    """Torque off, then: the arm held in its home pose (Enter), the gripper closed and opened
-    on two gauge blocks (their widths); writes the offsets, limits and gripper map to OUT.
+    """Torque off and Drive Modes set, then: the arm held in its home pose (checked against
+    tick 2048, Enter), each joint moved to its stops (Enter), the gripper closed and opened on
+    two gauge blocks (their widths); writes the limits and gripper map to OUT.
 
     Prompts go to stdout and answers come from stdin, so a script can answer them.
     """
@@ -212,7 +216,7 @@ def calibrate(
     with _failing():
         summary = hw_calibrate.calibrate(
             port, out, baud=baud, latency_ms=latency_ms, newton_per_amp=newton_per_amp,
-            current_limit_a=current_limit_a, force=force,
+            current_limit_a=current_limit_a, force=force, servos=servos,
         )  # fmt: skip
     _show(summary, as_json, _calibration_table)
 

@@ -330,6 +330,14 @@ def test_the_stock_arm_runs_with_its_xl430_gripper_in_pwm_mode(tmp_path, gelsigh
         assert reset["closest_limit"].startswith("gripper PWM ")
         assert reset["closest_limit"].endswith(" of 50%")
 
+        # calibrated as the stock arm it is; as the paper's, refused naming the servos
+        cal_args = ["hw", "calibrate", "--port", emu.port, "--latency-ms", str(LATENCY_MS)]
+        cal_args += ["--out", str(tmp_path / "stock.json")]
+        line = one_error_line(swingctl(*cal_args, cwd=cwd, stdin=""))
+        assert "ID 4 (wrist_angle) is a XL430-W250" in line
+        r = swingctl(*cal_args, "--servos", "stock", cwd=cwd, stdin="")
+        assert r.stdout.startswith("1/4") and "no answer on stdin" in r.stderr
+
         paper = _with(recipe, "paper.toml", lambda d: d["hardware"].update(servos="paper"))
         before = goal_writes(emu)
         line = one_error_line(swingctl("stage", "grasp", "--recipe", str(paper), cwd=cwd))
