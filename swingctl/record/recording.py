@@ -80,7 +80,7 @@ def frame_grid_px(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
 
 def disk_position_m(object_id: str) -> float | None:
     """The disk's distance below the grasp point, from an id like `foam-7.3g@115mm`
-    (backends/sim/objects.object_id); None if the id does not say."""
+    (backends/objects.object_id); None if the id does not say."""
     m = re.search(r"@([0-9.]+)mm$", object_id)
     return float(m.group(1)) / 1000.0 if m else None
 

@@ -29,6 +29,8 @@ def config(emu: ServoBusEmulator, **kw) -> HardwareConfig:
         move_speed_rad_s=3.0,
         settle_s=0.05,
         max_joint_speed_rad_s=4.4,
+        park_speed_rad_s=2.0,  # the default 0.5 rad/s takes 4 s to fold the arm
+        park_accel_rad_s2=20.0,
     )
     base.update(kw)
     return HardwareConfig(**base)
@@ -73,11 +75,17 @@ def swing(width_open: float = 0.045) -> Trajectory:
     return Trajectory(100.0, z, np.radians(a), w, np.full(n, FORCE), tactile_at=np.array([119]))
 
 
-def assert_follows(measured: np.ndarray, goal: np.ndarray, tol: float) -> None:
-    padded = np.concatenate([np.full(3, goal[0]), goal])
-    window = np.lib.stride_tricks.sliding_window_view(padded, 4)
-    lo, hi = window.min(axis=1) - tol, window.max(axis=1) + tol
-    worst = np.maximum(lo - measured, measured - hi).max()
+def assert_follows(
+    measured: np.ndarray, goal: np.ndarray, tol: float, time_s: np.ndarray, rate_hz: float
+) -> None:
+    """Measured at sample k lies between the goals sent in the 3 periods before it (in the
+    time the loop really took: after a stall on a loaded host the late samples go out back
+    to back, and the servo is still on its way from an earlier one)."""
+    worst = -np.inf
+    for k in range(len(goal)):
+        first = int(np.searchsorted(time_s, time_s[k] - 3.0 / rate_hz, side="right")) - 1
+        window = goal[max(0, min(first, k - 3)) : k + 1]
+        worst = max(worst, window.min() - tol - measured[k], measured[k] - window.max() - tol)
     assert worst <= 0, f"measured leaves the goals by {worst:.5f}"
 
 
@@ -130,8 +138,8 @@ def test_grasp_tilt_shake_swing_follow_the_commands(rig):
         # k-3..k (k-2..k on an idle host; a busy one reads a period late), give or take a
         # tick per joint and what a late read catches of joints in transit; a wrong sign,
         # offset or IK would be off by centimetres and tens of degrees
-        assert_follows(r.wrist_z, traj.wrist_z, tol=0.006)
-        assert_follows(r.wrist_angle, traj.wrist_angle, tol=math.radians(4.0))
+        assert_follows(r.wrist_z, traj.wrist_z, 0.006, r.time_s, traj.rate_hz)
+        assert_follows(r.wrist_angle, traj.wrist_angle, math.radians(4.0), r.time_s, traj.rate_hz)
         # at rest the arm is where it was told to be, to about a tick of each joint
         rest = [
             k
@@ -213,7 +221,7 @@ def test_unplugged_adapter_mid_trajectory_is_a_backend_error(rig):
         backend.execute(tilt())
 
 
-def test_ctrl_c_mid_trajectory_turns_torque_off(rig):
+def test_ctrl_c_mid_trajectory_parks_the_arm_then_turns_torque_off(rig):
     backend, emu = rig
     backend.prepare(OBJ, 0)
 
@@ -224,6 +232,7 @@ def test_ctrl_c_mid_trajectory_turns_torque_off(rig):
     with pytest.raises(KeyboardInterrupt):
         backend.execute(tilt())
     assert all(v == 0 for v in emu.torque_enabled().values())
+    assert backend.last_stop == "parked at the sleep pose, then torque off"
 
 
 def test_close_goes_to_the_sleep_pose_then_torque_off(emulator):

@@ -95,6 +95,8 @@ def rig_recipe(folder: Path, port: str, video: Path, **hardware) -> dict:
         "camera": str(video),
         "angle_camera": "angle.avi",
         "move_speed_rad_s": 3.0,
+        "park_speed_rad_s": 2.0,  # the recipe's 0.5 rad/s folds the arm in 4 s: too slow here
+        "park_accel_rad_s2": 20.0,
         "settle_s": 0.05,
         "prepare_timeout_s": 2.0,
         # the emulator thread shares two cores with a client that spins on the port: CI runs'
@@ -106,8 +108,7 @@ def rig_recipe(folder: Path, port: str, video: Path, **hardware) -> dict:
     return data
 
 
-@pytest.fixture
-def rig(tmp_path: Path, emulator: ServoBusEmulator, gelsight_data: Path):
+def lab(tmp_path: Path, emulator: ServoBusEmulator, gelsight_data: Path, **hardware):
     """(recipe path, emulator, folder to run from): a recipe folder with its calibration and
     angle video, and an empty working folder elsewhere."""
     emulator.servos[6].obstacle_tick = Calibration().gripper.width_to_tick(OBSTACLE_M)
@@ -117,11 +118,16 @@ def rig(tmp_path: Path, emulator: ServoBusEmulator, gelsight_data: Path):
     angle_video(folder / "angle.avi")
     recipe = write_recipe(
         folder / "rig.toml",
-        rig_recipe(folder, emulator.port, gelsight_data / "mini_example.avi"),
+        rig_recipe(folder, emulator.port, gelsight_data / "mini_example.avi", **hardware),
     )
     cwd = tmp_path / "elsewhere"
     cwd.mkdir()
     return recipe, emulator, cwd
+
+
+@pytest.fixture
+def rig(tmp_path: Path, emulator: ServoBusEmulator, gelsight_data: Path):
+    return lab(tmp_path, emulator, gelsight_data)
 
 
 def swingctl(*args: str, cwd: Path, timeout: float = 120, stdin: str | None = None):
@@ -174,13 +180,20 @@ def assert_parked(emu: ServoBusEmulator) -> None:
             assert abs(tick - sleep[i]) <= slack, (i, tick, sleep[i], emu.events[-12:])
 
 
-def interrupt_when(proc: subprocess.Popen, ready, timeout: float = 90.0) -> tuple[int, str]:
-    """SIGINT once `ready()` holds; the exit code and stderr."""
+def interrupt_when(
+    proc: subprocess.Popen, ready, timeout: float = 90.0, again_after_s: float | None = None
+) -> tuple[int, str]:
+    """SIGINT once `ready()` holds (and a second one `again_after_s` later, as an operator
+    pressing Ctrl-C twice); the exit code and stderr."""
     deadline = time.monotonic() + timeout
     while not ready() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
     assert proc.poll() is None, proc.communicate(timeout=30)
     proc.send_signal(signal.SIGINT)
+    if again_after_s is not None:
+        time.sleep(again_after_s)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     return proc.returncode, stderr
 
@@ -205,17 +218,45 @@ def test_sigint_during_stage_swing_parks_the_arm_then_torque_off(rig):
     args = ["stage", "swing", "--recipe", str(recipe), "--object", OBJECT, "--width", "37"]
     proc = popen_swingctl(*args, "--no-record", "--json", cwd=cwd)
     start = goal_writes(emu)
-    # grasp and the move to the swing's start are ~100 goal writes; the swing ~120 more
-    code, stderr = interrupt_when(proc, lambda: goal_writes(emu) > start + 150)
+    # grasp and the move to the swing's start are ~100 goal writes; the swing ~120 more; a
+    # second Ctrl-C while the arm folds is held back until it is down
+    code, stderr = interrupt_when(proc, lambda: goal_writes(emu) > start + 150, again_after_s=0.3)
     assert code == 130, stderr + bus_state(emu)
     assert "Traceback" not in stderr
     assert all(v == 0 for v in emu.torque_enabled().values())
     assert_parked(emu)
-    # the park used the servos' own slow profile (Profile Velocity of 0.5 rad/s)
-    assert emu.servos[2].peek(ct.PROFILE_VELOCITY) == ct.velocity_units(0.5)
+    # the park used the servos' own profile (the rig recipe's park_speed_rad_s 2.0)
+    assert emu.servos[2].peek(ct.PROFILE_VELOCITY) == ct.velocity_units(2.0)
     # and the rig runs again at once
     r = swingctl(*args, "--no-record", "--json", cwd=cwd)
     assert r.returncode == 0, r.stderr + bus_state(emu)
+
+
+def test_a_collision_mid_swing_is_one_line_and_parks(rig):
+    """The elbow pushes against something: it draws 1.9 A (the limit is 1.5 A) before it lags
+    far. The swing stops, the arm parks, the line names the servo."""
+    recipe, emu, cwd = rig
+
+    def blocked() -> None:
+        emu.servos[3].extra_current = 700
+
+    def freed() -> None:
+        emu.servos[3].extra_current = 0  # the obstacle is gone by the time the arm folds
+
+    start = goal_writes(emu)
+    args = ["stage", "swing", "--recipe", str(recipe), "--object", OBJECT, "--width", "37"]
+    proc = popen_swingctl(*args, "--no-record", cwd=cwd)
+    deadline = time.monotonic() + 90
+    while goal_writes(emu) < start + 120 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    blocked()
+    emu.after_packets(40, freed)
+    _, stderr = proc.communicate(timeout=90)
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2 and len(lines) == 1, stderr + bus_state(emu)
+    assert "servo ID 3 (elbow) draws" in lines[0] and "pushing against something" in lines[0]
+    assert "parked at the sleep pose, then torque off" in lines[0]
+    assert_parked(emu)
 
 
 def test_hw_park_folds_a_held_arm_then_turns_torque_off(emulator, tmp_path):
@@ -258,6 +299,52 @@ def test_factory_servos_are_configured_at_connect_and_a_mirrored_one_is_refused(
     assert "ID 3 (elbow) has Drive Mode 0 (normal), the calibration expects reverse" in line
     assert "swingctl hw calibrate" in line and "ID 2" not in line
     assert goal_writes(emu) == before and s[3].peek(ct.DRIVE_MODE) == 0
+
+
+def test_the_stock_arm_runs_with_its_xl430_gripper_in_pwm_mode(tmp_path, gelsight_data):
+    """`servos = "stock"`: XL430-W250 on IDs 4-6 (no current registers, no mode 5); the
+    gripper driven in PWM mode under a PWM limit, its range kept in software (mode 16 has no
+    position limits). The paper's recipe on this arm is refused, naming each servo."""
+    with ServoBusEmulator(rx150_servos(servos="stock")) as emu:
+        recipe, emu, cwd = lab(tmp_path, emu, gelsight_data, servos="stock")
+        common = ["--recipe", str(recipe), "--object", OBJECT, "--seed", "1", "--no-record"]
+        r = swingctl("stage", "swing", "--width", "37", *common, "--json", cwd=cwd)
+        assert r.returncode == 0, r.stderr + bus_state(emu)
+        swing = json.loads(r.stdout)
+        assert swing["outcome"] == "ok"
+        assert swing["final_angle_deg"] == pytest.approx(THETA_DEG, abs=1.0)
+        s = emu.servos
+        assert s[6].mode == ct.MODE_PWM and s[6].peek(ct.PWM_LIMIT) == round(0.5 * 885)
+        assert [s[i].mode for i in range(1, 6)] == [3, 3, 3, 3, 3]
+        assert s[2].peek(ct.CURRENT_LIMIT) == round(1.5 / ct.AMP_PER_CURRENT_UNIT)
+        assert emu.sync_writes[ct.GOAL_PWM.address] > 0  # the grip is a PWM, not a current
+        # the software keeps the gripper inside its calibrated ticks (a sample's travel over)
+        g = Calibration().gripper
+        assert g.closed_tick - 30 <= s[6].min_seen and s[6].max_seen <= g.open_tick + 30
+        assert all(v == 0 for v in emu.torque_enabled().values())
+
+        # the dry run plans the PWM gripper's force against its PWM limit
+        r = swingctl("collect", str(recipe), "--dry-run", "--json", cwd=cwd)
+        assert r.returncode == 0, r.stderr
+        reset = json.loads(r.stdout)["stages"][-1]
+        assert reset["closest_limit"].startswith("gripper PWM ")
+        assert reset["closest_limit"].endswith(" of 50%")
+
+        # calibrated as the stock arm it is; as the paper's, refused naming the servos
+        cal_args = ["hw", "calibrate", "--port", emu.port, "--latency-ms", str(LATENCY_MS)]
+        cal_args += ["--out", str(tmp_path / "stock.json")]
+        line = one_error_line(swingctl(*cal_args, cwd=cwd, stdin=""))
+        assert "ID 4 (wrist_angle) is a XL430-W250" in line
+        r = swingctl(*cal_args, "--servos", "stock", cwd=cwd, stdin="")
+        assert r.stdout.startswith("1/4") and "no answer on stdin" in r.stderr
+
+        paper = _with(recipe, "paper.toml", lambda d: d["hardware"].update(servos="paper"))
+        before = goal_writes(emu)
+        line = one_error_line(swingctl("stage", "grasp", "--recipe", str(paper), cwd=cwd))
+        assert 'servos = "paper"' in line
+        for i, name in ((4, "wrist_angle"), (5, "wrist_rotate"), (6, "gripper")):
+            assert f"ID {i} ({name}) is a XL430-W250 (1060), expected XM430-W350" in line
+        assert goal_writes(emu) == before
 
 
 def test_stage_tilt_and_swing_run_on_the_servos_from_the_recipe(rig):
