@@ -13,6 +13,8 @@ import sys
 from functools import cache
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 ROOTS = ("swingctl", "stages", "backends")
 
@@ -223,13 +225,22 @@ def test_reading_a_recipe_loads_no_optuna_mujoco_or_torch() -> None:
     assert "swingctl" in loaded and not loaded & HEAVY, loaded & HEAVY
 
 
-def test_a_hardware_dry_run_loads_no_mujoco(tmp_path: Path) -> None:
-    """`swingctl collect --backend hardware --dry-run`: the factory imports the sim lazily."""
-    recipe = ROOT / "recipes" / "hardware.toml"
+HARDWARE_RECIPE = str(ROOT / "recipes" / "hardware.toml")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["collect", HARDWARE_RECIPE, "--backend", "hardware", "--out", "ds"],
+        ["stage", "tilt", "--recipe", HARDWARE_RECIPE, "--backend", "hardware"],
+    ],
+    ids=["collect", "stage"],
+)
+def test_a_hardware_dry_run_loads_no_mujoco(tmp_path: Path, args: list[str]) -> None:
+    """`--backend hardware --dry-run`: the factory imports the sim backend only for the sim."""
+    argv = ["swingctl", *args, "--dry-run", "--json"]
     loaded = _loaded_after(
-        "import sys\nfrom swingctl.cli import main\n"
-        f"sys.argv = ['swingctl', 'collect', {str(recipe)!r}, '--backend', 'hardware', "
-        f"'--dry-run', '--json', '--out', {str(tmp_path / 'ds')!r}]\n"
+        f"import sys\nfrom swingctl.cli import main\nsys.argv = {argv!r}\n"
         "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code",
         cwd=tmp_path,
     )
