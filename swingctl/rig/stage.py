@@ -4,9 +4,15 @@ and what it prints of the trial that ran it; or the rig's scene written as MJCF.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swingctl.common.errors import UserError
+
+if TYPE_CHECKING:
+    from backends.base import ObjectSpec
+    from stages.trial import TrialRecord
+    from swingctl.config.recipe import Recipe
+    from swingctl.record.recording import Recorder
 
 STAGES = ("grasp", "tilt", "shake", "swing", "reset", "scene")
 
@@ -16,7 +22,7 @@ def check_stage(name: str) -> None:
         raise UserError(f"unknown stage {name!r} (one of: {', '.join(STAGES)})")
 
 
-def stage_width(r, name: str, width: float | None) -> float:
+def stage_width(r: Recipe, name: str, width: float | None) -> float:
     """The swing width of the trial, mm: the given one (swing needs it, within the recipe's
     range), else the middle of the range."""
     lo, hi = r.swing.width_range_mm
@@ -28,7 +34,9 @@ def stage_width(r, name: str, width: float | None) -> float:
     return w
 
 
-def run_stage(r, backend_name: str, spec, seed: int, w: float, name: str, rec) -> dict[str, Any]:
+def run_stage(
+    r: Recipe, backend_name: str, spec: ObjectSpec, seed: int, w: float, name: str, rec: Recorder
+) -> dict[str, Any]:
     """The trial with only the grasp and stage `name`, logged to `rec`; what it measured."""
     from stages import trial
     from swingctl.data.dataset import trial_row
@@ -45,7 +53,7 @@ def run_stage(r, backend_name: str, spec, seed: int, w: float, name: str, rec) -
     return result
 
 
-def stage_result(name: str, record) -> dict:
+def stage_result(name: str, record: TrialRecord) -> dict[str, Any]:
     """What `stage NAME` prints of the trial that ran it."""
     grasp = record.stages["grasp"]
     if name == "grasp":
@@ -70,7 +78,7 @@ def stage_result(name: str, record) -> dict:
     return {"reached_box": record.reached_box}
 
 
-def write_scene(r, spec, out: Path | None) -> None:
+def write_scene(r: Recipe, spec: ObjectSpec, out: Path | None) -> None:
     """The rig with the object `spec`, as the recipe `r`'s sim holds it (its specimen, its
     gel), as an MJCF file `out` (never overwritten)."""
     import mujoco
