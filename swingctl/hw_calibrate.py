@@ -148,12 +148,19 @@ def record_poses(
     ask: Callable[[str], str],
     sample_until: Callable[[str, Callable[[], None]], None] = sample_until_enter,
     servos: str = "paper",
+    retries: int = 3,
 ) -> tuple[dict[str, int], dict[str, int], dict[str, int], float, int, float, int, list[str]]:
     """The operator's four steps, torque off (and off again at the end, whatever happens):
     the home ticks, the lowest and highest tick each joint reached, then the closed width
     (mm) and gripper tick, the open width and tick; and the joints whose Drive Mode was set."""
     bus = DynamixelBus(
-        port, JOINT_IDS, baud, latency_ms, expected_model=SERVO_MODELS[servos], arm=servos
+        port,
+        JOINT_IDS,
+        baud,
+        latency_ms,
+        retries,
+        expected_model=SERVO_MODELS[servos],
+        arm=servos,
     )
     try:
         bus.open()
@@ -210,6 +217,7 @@ def calibrate(
     force: bool,
     ask: Callable[[str], str] = answer,
     servos: str = "paper",
+    retries: int = 3,
 ) -> dict[str, Any]:
     """Record the calibration with the operator and write it to `out`; its summary. Bad
     input or a gripper that did not move is a UserError (nothing written); a bus fault a
@@ -218,7 +226,7 @@ def calibrate(
     if servos not in SERVO_MODELS:
         raise UserError(f'--servos must be "paper" or "stock", not {servos!r}')
     home, lows, highs, closed_mm, closed_tick, open_mm, open_tick, drive_set = record_poses(
-        port, baud, latency_ms, ask, servos=servos
+        port, baud, latency_ms, ask, servos=servos, retries=retries
     )
     joints = range_limits(Calibration(), lows, highs).joints
     if abs(open_tick - closed_tick) < 20:

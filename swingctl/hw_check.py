@@ -171,12 +171,13 @@ def scan(
     latency_ms: float | None,
     servos: str = "paper",
     loop_samples: int = 100,
+    retries: int = 3,
 ) -> BusScan:
     """Ping servos 1-6 and time the bus; a bus that cannot open is a BackendError, one where
     nothing answers a UserError that says what is likely wrong. Torque is left as it was."""
     if servos not in SERVO_MODELS:
         raise UserError(f'--servos must be "paper" or "stock", not {servos!r}')
-    bus = DynamixelBus(port, JOINT_IDS, baud, latency_ms)
+    bus = DynamixelBus(port, JOINT_IDS, baud, latency_ms, retries)
     timing: dict[str, Any] = {}
     try:
         bus.open()
@@ -192,7 +193,12 @@ def scan(
 
 
 def park_arm(
-    port: str, baud: int, latency_ms: float | None, servos: str, calibration: Path | None
+    port: str,
+    baud: int,
+    latency_ms: float | None,
+    servos: str,
+    calibration: Path | None,
+    retries: int = 3,
 ) -> str:
     """`hw park`: the arm to its sleep pose at the slow park profile, then torque off."""
     from backends.hardware.backend import HardwareBackend
@@ -208,6 +214,7 @@ def park_arm(
             latency_ms=latency_ms,
             servos=servos,  # type: ignore[arg-type]  # checked above
             calibration=str(calibration) if calibration else None,
+            retries=retries,
         )
         backend = HardwareBackend(config)
     except CalibrationError as exc:

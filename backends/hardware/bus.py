@@ -333,10 +333,13 @@ class DynamixelBus:
             return None, dxl.COMM_RX_CORRUPT, 0  # a reply to another request
         return rx[dxl.PKT_PARAMETER0 + 1 : dxl.PKT_PARAMETER0 + 1 + length], result, error
 
-    def _read_return_delay(self, dxl_id: int) -> float:
-        us = self.read(dxl_id, ct.RETURN_DELAY_TIME) * ct.RETURN_DELAY_US_PER_UNIT
-        self.return_delay_us[dxl_id] = us
-        return us
+    def read_block(self, dxl_id: int, address: int, length: int) -> bytes:
+        """`length` bytes of the control table from `address`, in one transaction."""
+
+        def once() -> _Reply:
+            return self._read_tx_rx(dxl_id, address, length)
+
+        return bytes(self._retry(once, f"read address {address}", dxl_id))
 
     def write(self, dxl_id: int, reg: ct.Register, value: int) -> None:
         value = ct.to_unsigned(int(value), reg.size)
@@ -452,18 +455,23 @@ class DynamixelBus:
             if model is None:
                 missing.append(dxl_id)
                 continue
+            # three reads, not seven: each transaction on a loaded host is a chance to stall
+            eeprom = self.read_block(dxl_id, ct.FIRMWARE_VERSION.address, 5)  # 6..10
+            ram = self.read_block(dxl_id, ct.PRESENT_POSITION.address, 15)  # 132..146
+            us = eeprom[3] * ct.RETURN_DELAY_US_PER_UNIT
+            self.return_delay_us[dxl_id] = us
             found.append(
                 ServoInfo(
                     dxl_id=dxl_id,
                     name=name,
                     model_number=model,
-                    firmware=self.read(dxl_id, ct.FIRMWARE_VERSION),
-                    position=ct.to_signed(self.read(dxl_id, ct.PRESENT_POSITION), 4),
-                    temperature_c=self.read(dxl_id, ct.PRESENT_TEMPERATURE),
-                    voltage_v=self.read(dxl_id, ct.PRESENT_INPUT_VOLTAGE) * ct.VOLT_PER_UNIT,
+                    firmware=eeprom[0],
+                    position=ct.to_signed(int.from_bytes(ram[0:4], "little"), 4),
+                    temperature_c=ram[14],
+                    voltage_v=int.from_bytes(ram[12:14], "little") * ct.VOLT_PER_UNIT,
                     hardware_error=self.read(dxl_id, ct.HARDWARE_ERROR_STATUS),
-                    return_delay_us=self._read_return_delay(dxl_id),
-                    drive_mode=self.read(dxl_id, ct.DRIVE_MODE),
+                    return_delay_us=us,
+                    drive_mode=eeprom[4],
                 )
             )
         return found, missing

@@ -34,6 +34,7 @@ BaudOpt = Annotated[int, typer.Option(help="bus rate, bps")]
 LatencyOpt = Annotated[
     float | None, typer.Option(help="adapter latency timer (default: read it, else 16)")
 ]
+RetriesOpt = Annotated[int, typer.Option(help="a failed bus transaction is retried this often")]
 NewtonPerAmpOpt = Annotated[
     float, typer.Option(help="pad force per ampere, measured with a force gauge")
 ]
@@ -81,12 +82,13 @@ def check(
     loop_samples: Annotated[
         int, typer.Option(help="samples of the timed 100 Hz control loop (0: none)")
     ] = 100,
+    retries: RetriesOpt = 3,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of a table")] = False,
 ) -> None:
     """Ping servos 1-6 and show ID, name, model, firmware, position, temperature, voltage,
     return delay and drive mode; time the bus and a 100 Hz control loop (nothing moves)."""
     with _failing():
-        bus = scan(port, baud, latency_ms, servos, loop_samples)
+        bus = scan(port, baud, latency_ms, servos, loop_samples, retries)
     if as_json:
         print(json.dumps(bus.as_dict(), indent=2))
     else:
@@ -203,6 +205,7 @@ def calibrate(
     servos: Annotated[
         str, typer.Option(help='the arm: "paper" (six XM430-W350) or "stock" (XL430 on IDs 4-6)')
     ] = "paper",
+    retries: RetriesOpt = 3,
     as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
 ) -> None:
     """Torque off and Drive Modes set, then: the arm held in its home pose (checked against
@@ -216,7 +219,7 @@ def calibrate(
     with _failing():
         summary = hw_calibrate.calibrate(
             port, out, baud=baud, latency_ms=latency_ms, newton_per_amp=newton_per_amp,
-            current_limit_a=current_limit_a, force=force, servos=servos,
+            current_limit_a=current_limit_a, force=force, servos=servos, retries=retries,
         )  # fmt: skip
     _show(summary, as_json, _calibration_table)
 
@@ -253,6 +256,7 @@ def park(
     latency_ms: LatencyOpt = None,
     servos: ServosOpt = "paper",
     calibration: CalibrationOpt = None,
+    retries: RetriesOpt = 3,
 ) -> None:
     """Hold torque, fold the arm slowly to its sleep pose, then turn torque off.
 
@@ -262,7 +266,7 @@ def park(
     from swingctl.hw_check import park_arm
 
     with _failing():
-        print(park_arm(port, baud, latency_ms, servos, calibration))
+        print(park_arm(port, baud, latency_ms, servos, calibration, retries))
 
 
 def print_plan(plans: list, recipe_name: str, as_json: bool) -> None:

@@ -266,7 +266,7 @@ def test_hw_park_folds_a_held_arm_then_turns_torque_off(emulator, tmp_path):
         servo.position = float(tick)
         servo.poke(ct.GOAL_POSITION, tick)
         servo.table[ct.TORQUE_ENABLE.address] = 1
-    lat = ["--latency-ms", str(LATENCY_MS)]
+    lat = ["--latency-ms", str(LATENCY_MS), "--retries", "8"]
     r = swingctl("hw", "park", "--port", emulator.port, *lat, cwd=tmp_path)
     assert r.returncode == 0, r.stderr + bus_state(emulator)
     assert "parked at the sleep pose" in r.stdout
@@ -332,6 +332,7 @@ def test_the_stock_arm_runs_with_its_xl430_gripper_in_pwm_mode(tmp_path, gelsigh
 
         # calibrated as the stock arm it is; as the paper's, refused naming the servos
         cal_args = ["hw", "calibrate", "--port", emu.port, "--latency-ms", str(LATENCY_MS)]
+        cal_args += ["--retries", "8"]
         cal_args += ["--out", str(tmp_path / "stock.json")]
         line = one_error_line(swingctl(*cal_args, cwd=cwd, stdin=""))
         assert "ID 4 (wrist_angle) is a XL430-W250" in line
@@ -568,7 +569,8 @@ def test_hw_calibrate_answers_from_stdin(tmp_path):
         out = tmp_path / "cal" / "rx150.json"
         env = os.environ | {"PYTHONPATH": str(ROOT)}
         cmd = [sys.executable, "-m", "swingctl", "hw", "calibrate", "--port", emulator.port]
-        cmd += ["--out", str(out), "--latency-ms", str(LATENCY_MS)]
+        # 8 retries: a stalled CI host left a transaction unanswered for 4 (see rig_recipe)
+        cmd += ["--out", str(out), "--latency-ms", str(LATENCY_MS), "--retries", "8"]
         proc = subprocess.Popen(
             cmd,
             env=env,
