@@ -144,7 +144,7 @@ def mlp(in_dim: int, hidden: int, out_dim: int, dropout: float) -> nn.Sequential
 class SwingNet(nn.Module):
     """Final-angle predictor of every Table I variant: (embedding, width) -> angle.
 
-    `none` sees only the width; `pp` sees the true properties in place of an embedding.
+    `none` sees only the width; `pp` sees the nominal (drawn) properties in place of an embedding.
     """
 
     def __init__(self, variant: str, dims: Dims) -> None:

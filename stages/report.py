@@ -134,12 +134,13 @@ def _why_pp(r: Results) -> str:
     if share is None or not np.isfinite(share):
         return ""
     # With the scatter's share s known exactly, its standard deviation (and so an error that
-    # follows it) shrinks by 1 - sqrt(1 - s): the most touch could gain over pp from the state.
+    # follows it) shrinks by 1 - sqrt(1 - s): what touch could gain over pp from the state;
+    # the specimen's own deviations from its drawing (object by object) come on top.
     gain = 1.0 - np.sqrt(1.0 - min(max(share, 0.0), 1.0))
     why = (
         f"the per-trial state (grasp offset, contact friction) explains {share:.1%} of the "
         f"trials' scatter about their object's mean curve: read perfectly, {gain:.0%} off the "
-        "error at most"
+        "error, besides what each specimen differs from its drawing"
     )
     comb = r.table2.get("unseen", {}).get("combined")
     if comb:
@@ -155,7 +156,7 @@ def _why_floor(r: Results) -> str:
     pp, floor = u.get("pp"), u.get("noise-floor")
     if pp is None or not floor:
         return ""
-    return f"pp, given the exact properties, is {pp / floor:.2f}x the floor on unseen objects"
+    return f"pp, given the nominal properties, is {pp / floor:.2f}x the floor on unseen objects"
 
 
 def _why_tilt(r: Results) -> str:
@@ -208,7 +209,7 @@ ANGLE_CLAIMS = (
     AngleClaim("Tilt unseen error is at most 0.75x None's", "tilt / none", 0.75, _why_tilt),
     AngleClaim("Combined beats Tilt, unseen", "combined - tilt", 0),
     AngleClaim("Combined beats Shake, unseen", "combined - shake", 0),
-    AngleClaim("Combined beats PP (true properties), unseen", "combined - pp", 0, _why_pp),
+    AngleClaim("Combined beats PP (nominal properties), unseen", "combined - pp", 0, _why_pp),
     AngleClaim(
         "Combined unseen error is within 1.5x the noise floor", "combined / noise-floor", 1.5,
         _why_floor,

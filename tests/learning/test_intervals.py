@@ -145,13 +145,13 @@ def test_findings_say_holds_fails_or_unresolved_from_the_paired_intervals() -> N
         "Tilt unseen error is at most 0.75x None's": iv.HOLDS,
         "Combined beats Tilt, unseen": iv.HOLDS,
         "Combined beats Shake, unseen": iv.UNRESOLVED,
-        "Combined beats PP (true properties), unseen": iv.FAILS,
+        "Combined beats PP (nominal properties), unseen": iv.FAILS,
         "Combined unseen error is within 1.5x the noise floor": iv.HOLDS,
         "Tilt beats shake on mass and centre of mass (unseen)": iv.NOT_TESTED,
         "Shake beats tilt on friction (unseen)": iv.NOT_TESTED,
     }
     by_claim = {f["claim"]: f for f in findings(r)}
-    pp = by_claim["Combined beats PP (true properties), unseen"]
+    pp = by_claim["Combined beats PP (nominal properties), unseen"]
     assert pp["holds"] is False and pp["parts"][0]["interval"][0] > 0
     assert "combined - pp = +" in pp["evidence"] and "(line 0)" in pp["evidence"]
     shake = by_claim["Combined beats Shake, unseen"]

@@ -125,7 +125,7 @@ def test_a_failed_finding_says_why_with_the_measured_numbers() -> None:
     )
     r.table1["unseen"]["noise-floor"] = 5.0
     why = {f["claim"]: f["why"] for f in findings(exact(r))}
-    pp_why = why["Combined beats PP (true properties), unseen"]
+    pp_why = why["Combined beats PP (nominal properties), unseen"]
     # 19% of the variance: the scatter's sd shrinks to sqrt(0.81) = 0.9, 10% off at most
     assert "19.0%" in pp_why and "10% off the error" in pp_why and "mass to 0.125" in pp_why
     assert "1.60x the floor" in why["Combined unseen error is within 1.5x the noise floor"]
