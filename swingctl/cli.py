@@ -56,7 +56,7 @@ dataset_command.register(app)
 
 # `hw` brings numpy, OpenCV and dynamixel-sdk (a fifth of a second): mounted for real only when
 # the command line asks for it; otherwise a stand-in with the same help lists it.
-HW_HELP = "The real rig: the servo bus, calibration, GelSight marker tracking."
+HW_HELP = "The real rig: the servo bus, calibration, parking, GelSight marker tracking."
 
 
 def _mount_hw(argv: list[str]) -> None:
