@@ -59,7 +59,9 @@ def test_the_hardware_backend_conforms_on_the_emulator() -> None:
             hw_tilt(),
             width_m=WIDTH,
             force_n=FORCE,
-            atol=0.05,  # real time: a busy host reads a sample a period late
+            # real time: a busy host reads a sample a period late, or (seen at a load of 8 on
+            # the 2 cores) three: 0.075 rad apart in the tilt's fastest move
+            atol=0.1,
             exact_tactile=False,  # a camera's frames are not replayed by a seed
         )
     assert first.state.steps == 0 and np.isnan(first.state.grasp_offset_mm)
