@@ -135,7 +135,7 @@ def test_dataset_info_numbers_match_a_hand_count(tiny_dataset, home):
     t = pq.read_table(root / "shards", columns=names).to_pydict()
     assert info["trials"] == len(t["object_id"]) == 16
     assert info["schema_version"] == dataset.SCHEMA_VERSION == 4
-    assert info["shard_schema_versions"] == [3]
+    assert info["shard_schema_versions"] == [4]
     assert info["outcomes"] == dict(Counter(t["outcome"]))
     assert {o: v["trials"] for o, v in info["objects"].items()} == dict(Counter(t["object_id"]))
     assert info["width_mm"] == [min(t["width_mm"]), max(t["width_mm"])]
@@ -157,7 +157,7 @@ def as_schema_2(src: Path, dst: Path) -> None:
     shutil.copytree(src, dst)
     (dst / "README.md").unlink()
     for path in sorted((dst / "shards").glob("*.parquet")):
-        t = pq.read_table(path)
+        t = pq.read_table(path).drop_columns(list(dataset.SPECIMEN_COLUMNS))  # came in schema 4
         for name in ("tilt", "shake"):
             values = dataset.tensor_numpy(t.column(name))
             t = t.set_column(
@@ -191,19 +191,23 @@ def test_a_schema_2_dataset_loads_as_it_is_migrates_and_is_migrated_on_resume(
     first = dataset.shard_files(resumed)[0]
     extra = pq.read_table(first).slice(0, 1).to_pylist()[0]
     extra.update(trial_id=999, tilt=was.tilt[0], shake=was.shake[0])
+    extra.update({name: float("nan") for name in dataset.SPECIMEN_COLUMNS})  # a new row has them
     dataset.write_shard(resumed, 999, [extra], shake_frames=65)
-    assert {dataset.shard_schema_version(p) for p in dataset.shard_files(resumed)} == {3}
+    assert {dataset.shard_schema_version(p) for p in dataset.shard_files(resumed)} == {4}
     assert len(dataset.load(resumed)) == 17
 
     res = run_cli(["dataset", "migrate", old, "--json"], home)
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["shards_rewritten"] == len(dataset.shard_files(old))
-    assert json.loads((old / "manifest.json").read_text())["schema_version"] == 3
+    assert json.loads((old / "manifest.json").read_text())["schema_version"] == 4
     migrated = dataset.load(old)
     assert np.array_equal(bits(migrated.tilt), bits(new.tilt))
     assert np.array_equal(bits(migrated.shake), bits(new.shake))
     for k, v in new.columns.items():
-        assert np.array_equal(migrated[k], v, equal_nan=v.dtype.kind == "f"), k
+        if k in dataset.SPECIMEN_COLUMNS:  # not known to the old schema: NaN, never made up
+            assert np.isnan(migrated[k]).all(), k
+        else:
+            assert np.array_equal(migrated[k], v, equal_nan=v.dtype.kind == "f"), k
     assert load_hf(old, tmp_path / "hf").num_rows == 16
     meta, _ = card(old)
     assert meta["dataset_info"]["splits"][0]["num_examples"] == 16
