@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swingctl.dataset import SCHEMA_VERSION, write_json, write_shard
+from swingctl.dataset import SCHEMA_VERSION, SPECIMEN_COLUMNS, write_json, write_shard
 
 ROOT = Path(__file__).resolve().parents[1]
 MATERIALS = ("foam", "tape", "plastic")
@@ -127,6 +127,7 @@ def make_dataset(root: Path, trials: int = 12, seed: int = 0, scramble: set[str]
                         "grasp_offset_mm": 0.0,
                         "contact_mu": 0.5,
                         "steps": 100,
+                        **dict.fromkeys(SPECIMEN_COLUMNS, float("nan")),  # no specimen here
                         "tilt": tilt,
                         "shake": shake.astype(np.float32),
                     }
