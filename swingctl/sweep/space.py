@@ -1,18 +1,7 @@
 """The `[sweep]` table as Optuna's search space, and the tuned recipe written back as TOML.
 
-Every searchable setting is one of
-- a distribution: `{low = .., high = .., log = true}` (a range) or `{choices = [...]}`;
-- a plain value: fixed at that value (it is written into every trial and into best.toml);
-so a recipe can narrow, widen or switch off any part of the space. Whether a range is
-suggested as an int or a float follows the type of the setting it fills (epochs: int).
-
-    [sweep.model]      lr, tilt_dim, frame_dim, fusion_dim, fusion_hidden, predictor_hidden,
-                       dropout, batch_size, epochs              -> the recipe's [train]
-    [sweep.sampling]   candidates, sampling, strategy, risk, width_trim_low/high
-                                                                -> the recipe's [deploy]
-
-`width_trim_low/high` cut a fraction of the swing's width range from either end: the deploy
-candidates then cover [lo + trim_low * span, hi - trim_high * span].
+What the table may hold (distributions, plain values, the width trims) is described once, in
+swingctl.config.sweep_table, which reads it without Optuna.
 """
 
 from __future__ import annotations

@@ -447,16 +447,7 @@ def test_collect_interrupted_then_resumed(rig, tmp_path):
         "--no-record",
         "--json",
     ]
-    env = os.environ | {"COLUMNS": "200", "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "swingctl", *args],
-        cwd=cwd,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=as_in_a_terminal,
-    )
+    proc = popen_swingctl(*args, cwd=cwd)
     first = out / "shards" / "shard-00000.parquet"
     deadline = time.monotonic() + 90
     while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
