@@ -1,7 +1,8 @@
 """`swingctl reproduce`: the whole experiment as one library call, on the Progress it is given.
 
-collect (or reuse / resume) -> train every variant on both splits (+ an ensemble of the
-combined model for the confident strategy) -> eval (Tables I, II, Fig. 6) -> Table III.
+collect (or reuse / resume) -> train every variant on both splits (+ the unseen split's other
+training seeds; combined's double as the confident strategy's ensemble) -> eval (Tables I,
+II, Fig. 6) -> Table III.
 Everything lands in one folder: dataset/, runs/, report/, recordings/, reproduce.json."""
 
 from __future__ import annotations
@@ -77,8 +78,11 @@ def _collect(req, recipe: Path, trials: list, recordings: Path | None, bar: Prog
 
 
 def _train(r, data_dir: Path, runs: Path, recordings: Path | None, parallel: int, bar: Progress):
-    """Every variant on both splits, then the ensemble; the summaries of the runs."""
-    from swingctl.learn.train import ENSEMBLE_DIR, train_all, train_ensemble
+    """Every variant on both splits, then every learned variant's other training seeds on the
+    unseen split (combined's also the confident strategy's ensemble); the summaries of the
+    runs of both splits."""
+    from stages.variants import ANGLE_VARIANTS
+    from swingctl.learn.train import train_all, train_seeds, training_seeds
 
     # the recipe's [train], not the dataset's: a tuned best.toml reuses the same data
     summaries = train_all(
@@ -89,15 +93,10 @@ def _train(r, data_dir: Path, runs: Path, recordings: Path | None, parallel: int
         recordings_dir=recordings,
         parallel=parallel,
     )
-    train_ensemble(
-        data_dir,
-        runs / ENSEMBLE_DIR,
-        seeds=range(r.deploy.ensemble),
-        settings=r.train,
-        progress=bar,
-        parallel=parallel,
-        reuse_from=runs / "combined-unseen",  # the recipe's seed: trained just above
-    )
+    counts = {v: r.training_seeds for v in ANGLE_VARIANTS}
+    counts["combined"] = max(r.training_seeds, r.deploy.ensemble)
+    seeds = {v: training_seeds(r.train.seed, n) for v, n in counts.items()}
+    train_seeds(data_dir, runs, seeds, settings=r.train, progress=bar, parallel=parallel)
     return summaries
 
 
@@ -151,13 +150,15 @@ def reproduce(
     parallel: int,
     started: str,
     bar: Progress,
+    train_seed: int | None = None,
 ) -> Reproduced:
     """Collect, train all variants on seen and unseen, evaluate, and run the swing-up table;
-    write OUT/reproduce.json and OUT/meta.json."""
+    write OUT/reproduce.json and OUT/meta.json. `train_seed` replaces the recipe's [train] seed
+    (the first of its training seeds)."""
     from swingctl.common.run_meta import write_meta
     from swingctl.learn.evaluate import evaluate
 
-    r = load_recipe(recipe)
+    r = load_recipe(recipe, train_seed=train_seed)
     data_dir, runs, report = out / "dataset", out / "runs", out / "report"
     recordings = out / "recordings" if record else None
     req, trials, reuse = _collect_request(r, data_dir, workers)

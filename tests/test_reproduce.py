@@ -33,18 +33,24 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
         "predictions.parquet",
     ):
         assert (out / "report" / name).is_file(), name
-    assert len(list((out / "runs" / "combined-unseen-ensemble").iterdir())) == 2
-    # the ensemble's seed 0 is the recipe's own combined-unseen run, copied, not trained again
-    sha = [
-        json.loads((out / "runs" / d / "config.json").read_text())["weights_sha256"]
-        for d in ("combined-unseen", "combined-unseen-ensemble/seed-0")
-    ]
-    assert sha[0] == sha[1]
-    # every ensemble seed's own unseen error; seed 0 is the recipe's, Table I's run
-    by_seed = json.loads((out / "report" / "report.json").read_text())["seed_mae"]
-    assert set(by_seed) == {"0", "1"}
-    assert by_seed["0"] == result["table1"]["unseen"]["combined"] != by_seed["1"]
-    assert "by training seed" in (out / "report" / "report.md").read_text()
+    # every learned variant's unseen run is trained with the recipe's 2 training seeds (and
+    # combined with the ensemble's 2); seed 0 is the recipe's own run, copied, not trained again
+    report_json = json.loads((out / "report" / "report.json").read_text())
+    for variant in ("none", "pp", "tilt", "shake", "combined"):
+        members = out / "runs" / f"{variant}-unseen-ensemble"
+        assert sorted(p.name for p in members.iterdir()) == ["seed-0", "seed-1"], variant
+        sha = [
+            json.loads((d / "config.json").read_text())["weights_sha256"]
+            for d in (out / "runs" / f"{variant}-unseen", members / "seed-0", members / "seed-1")
+        ]
+        assert sha[0] == sha[1] != sha[2], variant
+        # Table I's unseen cell is the mean of its seeds' errors, each seed's own in the report
+        by_seed = report_json["seed_mae"][f"unseen/{variant}"]
+        assert set(by_seed) == {"0", "1"} and by_seed["0"] != by_seed["1"], variant
+        mean = (by_seed["0"] + by_seed["1"]) / 2
+        assert abs(result["table1"]["unseen"][variant] - mean) < 1e-9, variant
+    assert set(report_json["seed_mae"]["seen/combined"]) == {"0"}  # the seen split: one seed
+    assert "By training seed" in (out / "report" / "report.md").read_text()
     assert (out / "recordings" / "collect.rrd").is_file()
     check_meta(out, result, recipe)
     # a tiny run says at the top of its report that it cannot test the claims, and why
@@ -70,7 +76,8 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
 def check_intervals(result: dict) -> None:
     """--json carries the intervals; one unseen object has none, so no claim is decided."""
     assert result["findings_basis"]["test_objects"] == 1
-    assert result["findings_basis"]["combined_training_seeds"] == 2  # the ensemble's
+    seeds = result["findings_basis"]["training_seeds"]
+    assert seeds == {"none": 2, "pp": 2, "tilt": 2, "shake": 2, "combined": 2}
     assert {f["verdict"] for f in result["findings"]} == {"unresolved at this size"}
     assert all(f["holds"] is None for f in result["findings"])  # never a bare NO
     assert result["table1_intervals"]["unseen"]["combined"] is None

@@ -1,7 +1,8 @@
 """`swingctl reproduce`: the whole experiment, one command, one progress view.
 
-collect (or reuse / resume) -> train every variant on both splits (+ an ensemble of the
-combined model for the confident strategy) -> eval (Tables I, II, Fig. 6) -> Table III:
+collect (or reuse / resume) -> train every variant on both splits (+ the unseen split's other
+training seeds; combined's double as the confident strategy's ensemble) -> eval (Tables I,
+II, Fig. 6) -> Table III:
 swingctl/reproduce.py; this module parses the options and renders the result."""
 
 from __future__ import annotations
@@ -24,6 +25,13 @@ def register(app: typer.Typer) -> None:
 OutOpt = Annotated[Path, typer.Option("--out", help="Experiment folder")]
 WorkersOpt = Annotated[int, typer.Option(min=1, max=64, help="Collection workers")]
 SwingTrialsOpt = Annotated[int, typer.Option(min=1, help="Table III trials per object and target")]
+TrainSeedOpt = Annotated[
+    int | None,
+    typer.Option(
+        help="First training seed, instead of the recipe's [train] seed (the dataset stays the "
+        "same): another seed should move the numbers inside their intervals, not a finding"
+    ),
+]
 TrainJobsOpt = Annotated[
     int,
     typer.Option(
@@ -41,6 +49,7 @@ def reproduce_command(
     json: JsonOpt = False,
     device: DeviceOpt = "auto",
     train_jobs: TrainJobsOpt = 0,
+    train_seed: TrainSeedOpt = None,
 ) -> None:
     """Collect, train all variants on seen and unseen, evaluate, and run the swing-up table."""
     from swingctl.common.run_meta import now
@@ -51,7 +60,7 @@ def reproduce_command(
     with console.progress(not json) as bar:
         done = reproduce(
             recipe, out, workers=workers, swing_trials=swing_trials, record=not no_record,
-            parallel=parallel, started=started, bar=bar,
+            parallel=parallel, started=started, bar=bar, train_seed=train_seed,
         )  # fmt: skip
     result, report = done.result, done.report
     if json:

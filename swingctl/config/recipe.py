@@ -108,6 +108,11 @@ class Recipe(Settings):
     seed: int = 0
     backend: Literal["sim", "hardware"] = "sim"
     trials_per_object: int = Field(50, ge=1)
+    # Every learned variant is trained on the unseen split with this many seeds ([train] seed
+    # and the next ones), so that each finding's interval covers how training fell and not
+    # only which objects were held out: with one seed, another seed flipped a verdict
+    # (docs/first-hour.md). Table I's unseen row is their mean.
+    training_seeds: int = Field(2, ge=1, le=16)
     objects: ObjectSet
     splits: Splits = Field(default_factory=Splits)
     sim: SimSettings = Field(default_factory=SimSettings)

@@ -19,7 +19,6 @@ from stages.train import (
     Arrays,
     Stats,
     TrainSettings,
-    angle_model,
     fit_head,
     predict_angles,
     predict_head,
@@ -34,7 +33,7 @@ from swingctl.data.dataset import Dataset, atomic_write_bytes
 from swingctl.data.splits import SPLITS, make_split
 from swingctl.learn import intervals, metrics, report
 from swingctl.learn import runs as checkpoint
-from swingctl.learn.train import ENSEMBLE_DIR, load_dataset, to_arrays
+from swingctl.learn.train import load_dataset, seeds_dir, to_arrays
 from swingctl.record.recording import log_embeddings
 
 EMBEDDING_VARIANTS = ("tilt", "shake", "combined")  # what Table II disentangles
@@ -96,16 +95,13 @@ def evaluate(
             progress.advance(task)
 
     res = report.Results()
-    members = Path(runs_dir) / ENSEMBLE_DIR
-    seeds = _seed_errors(data, members) if "unseen" in splits and members.is_dir() else {}
-    res.seed_mae = {k: float(v.mean()) for k, v in seeds.items()}
+    members = _seed_members(data, Path(runs_dir), runs, res.notes)
     rows: list[dict[str, Any]] = []
     figure = None
     for split_name in splits:
         mine = {v: (m, c) for (v, s), (m, c, _) in runs.items() if s == split_name}
-        split_rows, split_figure = _evaluate_split(
-            data, split_name, mine, res, out, tick, seeds if split_name == "unseen" else {}
-        )
+        others = {v: m for (v, s), m in members.items() if s == split_name}
+        split_rows, split_figure = _evaluate_split(data, split_name, mine, others, res, out, tick)
         rows += split_rows
         figure = figure or split_figure
         tick()
@@ -141,13 +137,15 @@ def _evaluate_split(
     data: Dataset,
     split_name: str,
     runs: dict[str, tuple[Any, dict]],
+    other_seeds: dict[str, list[tuple[Any, dict]]],
     res: report.Results,
     out: Path,
     tick: Callable[[], None],
-    combined_seeds: dict[str, np.ndarray],
 ) -> tuple[list[dict[str, Any]], str | None]:
     """Fill `res` for one split; return its prediction rows and Fig. 6's file, if drawn.
-    `combined_seeds`: the ensemble's per-trial errors by training seed (for the intervals)."""
+    `other_seeds`: per variant, its runs of other training seeds: Table I's and II's points are
+    the mean over every seed and their intervals resample the seed (the rows and Fig. 6 are the
+    recipe's run's)."""
     arrays = to_arrays(data)
     seed = int(data.manifest.get("recipe", {}).get("seed", 0))
     lo, hi = arrays.props.min(0), arrays.props.max(0)  # the paper's 0-1 scale: whole dataset
@@ -198,25 +196,30 @@ def _evaluate_split(
         )
     }
     figure = None
+    errors: dict[str, np.ndarray] = {}  # (K, N) per learned variant: one row per seed
     for variant, (model, config) in runs.items():
-        stats = Stats.from_dict(config["stats"])
-        if variant in ANGLE_VARIANTS:
-            preds[variant] = predict_angles(model, stats, test)
-        else:
-            trials2[variant] = _table2_trials(*predict_properties(model, stats, test), test, lo, hi)
-        if variant in EMBEDDING_VARIANTS:
-            trials2[variant] = _disentangle(model, stats, config, train, test, lo, hi)
+        seeds = [(model, config), *other_seeds.get(variant, [])]
+        outputs = [_outputs(variant, m, c, train, test, lo, hi) for m, c in seeds]
+        if outputs[0][0] is not None:
+            preds[variant] = outputs[0][0]
+            errors[variant] = np.stack([np.abs(a - test.angle_deg) for a, _ in outputs])
+            res.seed_mae[f"{split_name}/{variant}"] = {
+                str(c["settings"]["seed"]): float(e.mean())
+                for (_, c), e in zip(seeds, errors[variant], strict=True)
+            }
+        per_seed = [t for _, t in outputs if t is not None]
+        if per_seed:
+            trials2[variant] = {c: np.stack([t[c] for t in per_seed]) for c in per_seed[0]}
         if variant == "combined" and split_name == "unseen":
-            figure = _figure(model, stats, test, objects, out)
+            figure = _figure(model, Stats.from_dict(config["stats"]), test, objects, out)
         tick()
     t2.update({v: {c: float(x.mean()) for c, x in cols.items()} for v, cols in trials2.items()})
-    errors = {name: np.abs(p - test.angle_deg) for name, p in preds.items()}
-    if "combined" in runs and combined_seeds:
-        errors["combined"] = _with_seeds(errors["combined"], runs["combined"][1], combined_seeds)
+    for name, p in preds.items():
+        errors.setdefault(name, np.abs(p - test.angle_deg)[None])
     _resample(res, split_name, objects, errors, trials2)
     rows = []
     for name, p in preds.items():
-        t1[name] = metrics.mae(p, test.angle_deg)
+        t1[name] = float(errors[name].mean())  # over every seed: each seed's MAE, averaged
         rows += [
             {
                 "trial_id": int(data["trial_id"][split.test[i]]),
@@ -230,14 +233,6 @@ def _evaluate_split(
             for i in range(len(test))
         ]
     return rows, figure
-
-
-def _with_seeds(
-    errors: np.ndarray, config: dict[str, Any], seeds: dict[str, np.ndarray]
-) -> np.ndarray:
-    """(K, N): the recipe's run's per-trial errors, then every other training seed's."""
-    own = str(config["settings"]["seed"])
-    return np.stack([errors] + [e for k, e in seeds.items() if k != own])
 
 
 def _resample(
@@ -264,25 +259,62 @@ def _resample(
     )
 
 
-def _seed_errors(data: Dataset, members: Path) -> dict[str, np.ndarray]:
-    """Unseen test trials' absolute errors of every training seed of the ensemble: how much
-    Table I's one seed could have read otherwise."""
-    arrays = to_arrays(data)
+def _seed_members(
+    data: Dataset,
+    runs_dir: Path,
+    runs: dict[tuple[str, str], tuple[Any, dict, Path]],
+    notes: list[str],
+) -> dict[tuple[str, str], list[tuple[Any, dict]]]:
+    """Per (variant, split): the runs of its other training seeds (RUNS/<variant>-<split>-
+    ensemble/, as `reproduce` trains them), beside the run itself. Members trained otherwise
+    than the run (other settings than the seed) are left out with a note: mixing them would
+    resample two experiments as one."""
     frames = int(data.shake.shape[1])
-    runs = checkpoint.load_ensemble(
-        members, variant="combined", split="unseen", shake_frames=frames
-    )
-    if runs[0][1]["dataset"].get("fingerprint") != checkpoint.dataset_fingerprint(data):
-        raise UserError(f"{members} was trained on another dataset; retrain it on this one")
-    settings = TrainSettings(**runs[0][1]["settings"])
-    test = arrays.take(make_split(data, "unseen", settings.val_fraction_for("unseen")).test)
-    return {
-        str(config["settings"]["seed"]): np.abs(
-            predict_angles(angle_model(model), Stats.from_dict(config["stats"]), test)
-            - test.angle_deg
+    fp = checkpoint.dataset_fingerprint(data)
+    out = {}
+    for (variant, split), (_, config, _) in runs.items():
+        folder = seeds_dir(runs_dir, variant, split)
+        if not folder.is_dir():
+            continue
+        members = checkpoint.load_ensemble(
+            folder, variant=variant, split=split, shake_frames=frames
         )
-        for model, config in runs
-    }
+        if members[0][1]["dataset"].get("fingerprint") != fp:
+            raise UserError(f"{folder} was trained on another dataset; retrain it on this one")
+        own = _but_seed(config)
+        same = [(m, c) for m, c in members if _but_seed(c) == own]
+        if len(same) < len(members):
+            notes.append(
+                f"{folder.name}: {len(members) - len(same)} run(s) trained with other settings "
+                f"than {variant}-{split} left out of the intervals"
+            )
+        seed = config["settings"]["seed"]
+        out[(variant, split)] = [(m, c) for m, c in same if c["settings"]["seed"] != seed]
+    return out
+
+
+def _but_seed(config: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in config["settings"].items() if k != "seed"}
+
+
+def _outputs(
+    variant: str,
+    model: Any,
+    config: dict[str, Any],
+    train: Arrays,
+    test: Arrays,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> tuple[np.ndarray | None, dict[str, np.ndarray] | None]:
+    """One run's predicted angles of the test trials (an angle variant) and its Table II per
+    trial (a property variant, or an embedding disentangled); None where it has none."""
+    stats = Stats.from_dict(config["stats"])
+    if variant not in ANGLE_VARIANTS:
+        return None, _table2_trials(*predict_properties(model, stats, test), test, lo, hi)
+    angles = predict_angles(model, stats, test)
+    if variant in EMBEDDING_VARIANTS:
+        return angles, _disentangle(model, stats, config, train, test, lo, hi)
+    return angles, None
 
 
 def _disentangle(

@@ -69,7 +69,7 @@ class Results:
     table2: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     split_sizes: dict[str, dict[str, int]] = field(default_factory=dict)
     diagnostics: dict[str, float] = field(default_factory=dict)  # what explains a finding
-    seed_mae: dict[str, float] = field(default_factory=dict)  # combined unseen, by train seed
+    seed_mae: dict[str, dict[str, float]] = field(default_factory=dict)  # split/row -> seed -> MAE
     notes: list[str] = field(default_factory=list)
     scale: dict[str, Any] = field(default_factory=dict)  # trials per object, combined's epochs
     # split -> Table I row -> (B,) MAE over each bootstrap resample of the test objects (the
@@ -317,23 +317,28 @@ def findings(r: Results) -> list[dict[str, Any]]:
 
 def findings_basis(r: Results) -> dict[str, Any]:
     """What the findings rest on: the unseen split's test objects and trials, its training
-    objects, the training seeds resampled, the resamples and the level."""
+    objects, each learned row's training seeds, the resamples and the level."""
     sizes = r.split_sizes.get("unseen", {})
     resamples = len(next(iter(r.resamples.get("unseen", {}).values()), ()))
-    seeds = r.training_seeds.get("unseen/combined", 1)
+    seeds = {
+        row: r.training_seeds[f"unseen/{row}"]
+        for row in TABLE1_ROWS
+        if f"unseen/{row}" in r.training_seeds and row not in ("random", "noise-floor")
+    }
     n_objects, trials = sizes.get("test_objects", 0), sizes.get("test", 0)
     few = f" (below {iv.MIN_OBJECTS} objects: no interval)" if n_objects < iv.MIN_OBJECTS else ""
+    each = ", ".join(f"{row} {k}" for row, k in seeds.items())
     text = (
         f"{n_objects} unseen test object{'s' * (n_objects != 1)} ({trials} trials){few}, "
-        f"{sizes.get('train_objects', 0)} training objects; training seeds: combined {seeds}, "
-        f"the others 1; {iv.LEVEL:.0%} intervals from {resamples} bootstrap resamples of the "
-        "test objects" + (" and of combined's seeds" if seeds > 1 else "")
+        f"{sizes.get('train_objects', 0)} training objects; training seeds: {each or 'none'}; "
+        f"{iv.LEVEL:.0%} intervals from {resamples} bootstrap resamples of the test objects"
+        + (" and of the training seeds" if max(seeds.values(), default=1) > 1 else "")
     )
     return {
         "test_objects": n_objects,
         "test_trials": trials,
         "train_objects": sizes.get("train_objects", 0),
-        "combined_training_seeds": seeds,
+        "training_seeds": seeds,
         "resamples": resamples,
         "level": iv.LEVEL,
         "text": text,
@@ -481,12 +486,15 @@ def markdown(r: Results, figure: str | None) -> str:
         "(an oracle that knows each object's mean response); the paper reports none.",
         "",
     ]
-    if r.seed_mae:
-        each = ", ".join(f"seed {k} {v:.1f}" for k, v in r.seed_mae.items())
+    seeded = {k: v for k, v in r.seed_mae.items() if len(v) > 1}
+    if seeded:
+        each = "; ".join(
+            f"{k}: " + ", ".join(f"seed {seed} {mae:.1f}" for seed, mae in v.items())
+            for k, v in seeded.items()
+        )
         lines += [
-            f"combined, unseen, by training seed (the ensemble's runs): {each}; mean "
-            f"{np.mean(list(r.seed_mae.values())):.1f}. Table I shows the recipe's seed; its "
-            "interval also resamples which seed trained it.",
+            f"By training seed: {each}. Table I shows their mean; its interval also resamples "
+            "which seed trained the run.",
             "",
         ]
     lines += [

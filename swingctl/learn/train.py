@@ -8,7 +8,8 @@ object stayed in hand are learned from: a dropped object has no final angle.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterable, Sequence
+import shutil
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,6 @@ from swingctl.learn import runs as checkpoint
 from swingctl.record.recording import Recorder
 
 EpochCallback = Callable[[int, float, float], None]
-ENSEMBLE_DIR = "combined-unseen-ensemble"  # RUNS/<this>/seed-<k>: K training seeds
 
 
 # --- data -----------------------------------------------------------------------------------
@@ -364,6 +364,20 @@ def train_all(
     return [s for s in summaries if s is not None]
 
 
+def seeds_dir(runs_dir: Path | str, variant: str, split: str = "unseen") -> Path:
+    """RUNS/<variant>-<split>-ensemble/: that run's K training seeds, as seed-<k>/ each."""
+    return Path(runs_dir) / f"{variant}-{split}-ensemble"
+
+
+ENSEMBLE_DIR = seeds_dir("", "combined").name  # deploy's confident strategy reads this one
+
+
+def training_seeds(first: int, n: int) -> list[int]:
+    """The seeds of an experiment's K training runs of one variant: the recipe's, then the
+    next ones, so that another recipe seed draws other runs, not the same ones again."""
+    return [first + k for k in range(n)]
+
+
 def train_ensemble(
     dataset_dir: Path | str,
     out_dir: Path | str,
@@ -380,43 +394,97 @@ def train_ensemble(
     """K training seeds of one variant into OUT/seed-<k>/ (load with `load_ensemble(OUT)`).
 
     The split and its validation carve stay the recipe's; only the weights' seed changes.
-    A seed whose identical run is already in `reuse_from` (reproduce: the recipe's own
-    combined-unseen run) is copied from there instead of trained again. `parallel`: the
-    seeds left to train go side by side in that many processes (see `run_jobs`).
+    A seed whose identical run is already in `reuse_from` (reproduce: the recipe's own run)
+    is copied from there instead of trained again. `parallel`: the seeds left to train go
+    side by side in that many processes (see `run_jobs`).
     """
+    members = [_Member(variant, Path(out_dir), tuple(seeds), reuse_from)]
+    return _train_members(dataset_dir, split, members, settings, progress, force, parallel)[0]
+
+
+def train_seeds(
+    dataset_dir: Path | str,
+    runs_dir: Path | str,
+    seeds: Mapping[str, Sequence[int]],
+    split: str = "unseen",
+    settings: TrainSettings | None = None,
+    progress: Progress | None = None,
+    *,
+    parallel: int = 1,
+) -> dict[str, list[dict[str, Any]]]:
+    """Every variant's training seeds into `seeds_dir(RUNS, variant, split)`, all in one pool
+    (two variants' last seeds train side by side); the recipe's own run, RUNS/<variant>-<split>,
+    is copied in rather than trained again. A member of another seed is removed: the
+    evaluation reads every member, and a stale one would mix another experiment into it."""
+    members = [
+        _Member(v, seeds_dir(runs_dir, v, split), tuple(k), Path(runs_dir) / f"{v}-{split}")
+        for v, k in seeds.items()
+    ]
+    for m in members:
+        keep = {f"seed-{k}" for k in m.seeds}
+        for old in m.out_dir.glob("seed-*") if m.out_dir.is_dir() else []:
+            if old.name not in keep:
+                shutil.rmtree(old)
+    done = _train_members(dataset_dir, split, members, settings, progress, False, parallel)
+    return {m.variant: d for m, d in zip(members, done, strict=True)}
+
+
+@dataclass(frozen=True)
+class _Member:
+    """One variant's seeds: where they go, and the run folder an identical one may come from."""
+
+    variant: str
+    out_dir: Path
+    seeds: tuple[int, ...]
+    reuse_from: Path | None
+
+
+def _train_members(
+    dataset_dir: Path | str,
+    split: str,
+    members: list[_Member],
+    settings: TrainSettings | None,
+    progress: Progress | None,
+    force: bool,
+    parallel: int,
+) -> list[list[dict[str, Any]]]:
+    """Train (or reuse, or copy in) every member's seeds; the summaries, member by member."""
     data = load_dataset(dataset_dir)
     base = settings or settings_for(data)
     sp = make_split(data, split, base.val_fraction_for(split))
-    out: list[dict[str, Any] | None] = []
+    out: list[list[dict[str, Any] | None]] = []
     jobs: list[TrainJob] = []
-    where: list[int] = []
-    for seed in seeds:
-        s = base.model_copy(update={"seed": int(seed)})
-        run_dir = Path(out_dir) / f"seed-{seed}"
-        summary = _cached(run_dir, data, variant, split, s)
-        source = Path(reuse_from) if reuse_from is not None else None
-        same = source is not None and _cached(source, data, variant, split, s)
-        if summary is None and source is not None and same:
-            import shutil
-
-            shutil.rmtree(run_dir, ignore_errors=True)
-            shutil.copytree(source, run_dir)
-            summary = _cached(run_dir, data, variant, split, s)
-        out.append(summary)
-        if summary is None:
-            where.append(len(out) - 1)
-            settings_json = s.model_dump(mode="json")
-            jobs.append(
-                TrainJob(str(dataset_dir), variant, split, settings_json, str(run_dir), None, force)
-            )
+    where: list[tuple[int, int]] = []
+    for i, m in enumerate(members):
+        out.append([])
+        for seed in m.seeds:
+            s = base.model_copy(update={"seed": int(seed)})
+            run_dir = m.out_dir / f"seed-{seed}"
+            summary = _cached(run_dir, data, m.variant, split, s)
+            source = m.reuse_from
+            if summary is None and source and _cached(source, data, m.variant, split, s):
+                shutil.rmtree(run_dir, ignore_errors=True)
+                shutil.copytree(source, run_dir)
+                summary = _cached(run_dir, data, m.variant, split, s)
+            out[i].append(summary)
+            if summary is None:
+                where.append((i, len(out[i]) - 1))
+                settings_json = s.model_dump(mode="json")
+                jobs.append(
+                    TrainJob(
+                        str(dataset_dir), m.variant, split, settings_json, str(run_dir), None, force
+                    )
+                )
 
     def one(job: TrainJob) -> dict[str, Any]:
         s = TrainSettings(**job.settings)
-        return train_run(data, variant, sp, s, Path(job.run_dir), force=force, progress=progress)
+        return train_run(
+            data, job.variant, sp, s, Path(job.run_dir), force=force, progress=progress
+        )
 
-    for i, summary in zip(where, run_jobs(jobs, parallel, run_one=one), strict=True):
-        out[i] = summary
-    return [s for s in out if s is not None]
+    for (i, j), summary in zip(where, run_jobs(jobs, parallel, run_one=one), strict=True):
+        out[i][j] = summary
+    return [[s for s in member if s is not None] for member in out]
 
 
 def recorder(data: Dataset, settings: TrainSettings, path: Path | None) -> Recorder:

@@ -163,11 +163,8 @@ def test_findings_say_holds_fails_or_unresolved_from_the_paired_intervals() -> N
     shake = by_claim["Combined beats Shake, unseen"]
     assert shake["holds"] is None and "[" in shake["evidence"]  # the straddling interval, shown
     basis = findings_basis(r)
-    assert (basis["test_objects"], basis["resamples"], basis["combined_training_seeds"]) == (
-        N_OBJECTS,
-        iv.RESAMPLES,
-        1,
-    )
+    assert (basis["test_objects"], basis["resamples"]) == (N_OBJECTS, iv.RESAMPLES)
+    assert basis["training_seeds"] == {}  # these Results name no runs, so no seeds
     assert "8 unseen test objects (160 trials), 20 training objects" in basis["text"]
     cells = table1_intervals(r)["unseen"]
     assert cells["pp"][0] < r.table1["unseen"]["pp"] < cells["pp"][1]
@@ -186,3 +183,20 @@ def test_a_single_unseen_object_leaves_every_claim_unresolved() -> None:
     first = findings(r)[0]
     assert first["verdict"] == iv.UNRESOLVED and "[no interval]" in first["evidence"]
     assert "no interval" in findings_basis(r)["text"]
+
+
+def test_a_claim_one_training_seed_decides_is_unresolved_when_another_seed_disagrees() -> None:
+    """tilt / none below 0.75: seed 0's tilt (0.4x none) holds alone; a second seed at 0.9x
+    none puts half the resamples above the line, so the claim is no longer decided by seed 0."""
+    none, tilt = object_errors(40.0, 1), object_errors(16.0, 2)
+    claim = "Tilt unseen error is at most 0.75x None's"
+
+    def verdict(errors: dict[str, np.ndarray]) -> str:
+        r = synthetic_results(errors, object_errors(8.0, 7))
+        return {f["claim"]: f["verdict"] for f in findings(r)}[claim]
+
+    assert verdict({"none": none, "tilt": tilt}) == iv.HOLDS
+    two_seeds = np.stack([tilt, object_errors(36.0, 3)])
+    assert verdict({"none": np.stack([none, object_errors(40.0, 4)]), "tilt": two_seeds}) == (
+        iv.UNRESOLVED
+    )
