@@ -1,12 +1,14 @@
 """Whether two runs of the main job that should agree give the same findings.
 
-    python benchmarks/findings_stability.py RUN_A/reproduce.json RUN_B/reproduce.json
+    swingctl reproduce recipes/quick.toml --out A
+    swingctl reproduce recipes/quick.toml --out B --train-seed 10
+    python benchmarks/findings_stability.py A/reproduce.json B/reproduce.json
 
-Two `swingctl reproduce` experiments on the same dataset with another training seed (copy the
-first's `dataset/` into the second's folder and set `[train] seed` in a copy of the recipe):
-prints each finding's verdict and statistic in both, and exits 1 where a verdict changed. A
-finding is meant to be decided by its interval, so another seed (or the fields' last digits)
-may move the numbers inside it but should not flip a verdict.
+B trains every variant with other seeds (10 and 11 against A's 0 and 1: no run in common) on
+a dataset collected again (equal to A's where the collection is deterministic, else differing
+in the fields' last digits). Prints each finding's verdict and statistic in both, and exits 1
+where a verdict changed. A finding is decided by its interval, which resamples the training
+seeds, so another seed may move the numbers inside it but should not flip a verdict.
 """
 
 from __future__ import annotations

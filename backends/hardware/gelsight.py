@@ -9,12 +9,11 @@ asked for the recipe's resolution, FPS, FOURCC and exposure, and refused if it d
 give them (V4L2 silently picks the nearest mode it has).
 
 `LatestFrame` reads a live camera in its own thread and hands the loop the newest frame at
-once. `GelSight` owns a
-`MarkerTracker`; the first frame (or the one given to `set_reference`, taken with nothing
-touching the gel) is the reference. A live camera is read by a background thread that
-tracks every frame, so the tracker never skips the small frame-to-frame steps it relies on
-and `read()` returns the latest field at once (the robot's timing loop never waits for a
-frame); a file is read one frame per `read()`.
+once; a file is read one frame per `read()`. `GelSight` is a `LatestFrame` whose thread
+tracks every frame with its `MarkerTracker`, so the tracker never skips the small
+frame-to-frame steps it relies on and `read()` returns the latest field at once; the first
+frame (or the one given to `set_reference`, taken with nothing touching the gel) is the
+reference.
 """
 
 from __future__ import annotations
@@ -23,6 +22,7 @@ import contextlib
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -171,17 +171,29 @@ def open_capture(source: str | int, settings: CameraSettings | None = None) -> t
 
 class LatestFrame:
     """A camera whose frames are read in their own thread: `read()` returns the newest at
-    once, so the 100 Hz loop never waits ~33 ms for a sensor's next frame. A video file
-    (not paced) is read in order, one frame per `read()`."""
+    once, so the 100 Hz loop never waits ~33 ms for a sensor's next frame. `process` runs on
+    every frame as it is read (the GelSight's tracker: it must see every small step) and
+    `read()` returns its result. A video file (not paced) is read in order, one frame per
+    `read()`; `threaded` overrides which of the two a source gets."""
 
-    def __init__(self, capture: Any, source: str | int, live: bool) -> None:
-        self.capture, self.source, self.live = capture, source, live
-        self.frames_read = 0  # by the thread (or the caller, for a file)
-        self._latest: np.ndarray | None = None
+    def __init__(
+        self,
+        capture: Any,
+        source: str | int,
+        live: bool,
+        *,
+        threaded: bool | None = None,
+        process: Callable[[np.ndarray], Any] = lambda frame: frame,
+    ) -> None:
+        self.capture, self.source = capture, source
+        self.threaded = live if threaded is None else threaded
+        self.frames_read = 0  # by the thread (or the caller, unthreaded)
+        self._process = process
+        self._latest: Any = None
         self._error: Exception | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        if live:
+        if self.threaded:
             self._thread = threading.Thread(target=self._run, name="camera", daemon=True)
             self._thread.start()
 
@@ -191,30 +203,32 @@ class LatestFrame:
         require_frames(capture, source, live)
         return cls(capture, source, live)
 
+    def _next(self) -> Any:
+        ok, frame = self.capture.read()
+        if not ok or frame is None:
+            raise CameraError(f"no frame from camera {self.source}")
+        self.frames_read += 1
+        return self._process(frame)
+
     def _run(self) -> None:
         while not self._stop.is_set():
-            ok, frame = self.capture.read()
-            if not ok or frame is None:
-                self._error = CameraError(f"no frame from camera {self.source}")
+            try:
+                self._latest = self._next()
+            except Exception as exc:  # surfaced by the next read()
+                self._error = exc
                 return
-            self._latest = frame
-            self.frames_read += 1
 
-    def read(self, timeout_s: float = 1.0) -> np.ndarray:
-        if not self.live:
-            ok, frame = self.capture.read()
-            if not ok or frame is None:
-                raise CameraError(f"no frame from camera {self.source}")
-            self.frames_read += 1
-            return frame
+    def read(self, timeout_s: float = 1.0) -> Any:
+        if not self.threaded:
+            return self._next()
         deadline = time.monotonic() + timeout_s
         while self._latest is None and self._error is None:
             if time.monotonic() > deadline:
                 raise CameraError(f"no frame from camera {self.source} within {timeout_s} s")
             time.sleep(0.002)
         if self._error is not None:
-            raise self._error
-        assert self._latest is not None
+            err = self._error
+            raise err if isinstance(err, CameraError) else CameraError(f"{self.source}: {err}")
         return self._latest
 
     def close(self) -> None:
@@ -250,74 +264,38 @@ class GelSight:
     ) -> None:
         self.source = source
         self.crop = settings.crop if settings is not None else 0.0
-        self.capture, live = open_capture(source, settings)
-        require_frames(self.capture, source, live)
+        capture, live = open_capture(source, settings)
+        require_frames(capture, source, live)
         self.tracker = MarkerTracker(rows, cols, dot_diameter_px=dot_diameter_px)
-        self.threaded = live if threaded is None else threaded
-        self._lock = threading.Lock()
-        self._latest: tuple[float, np.ndarray, np.ndarray] | None = None
-        self._error: Exception | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        if self.threaded:
-            self._thread = threading.Thread(target=self._run, name="gelsight", daemon=True)
-            self._thread.start()
+        self._lock = threading.Lock()  # the tracker: tracked in the thread, reset by the caller
+        self._frames = LatestFrame(capture, source, live, threaded=threaded, process=self._track)
+        self.threaded = self._frames.threaded
 
-    def _grab(self) -> np.ndarray:
-        ok, frame = self.capture.read()
-        if not ok or frame is None:
-            raise CameraError(f"no frame from {self.source}")
+    def _track(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frame (cropped) and its field."""
         if self.crop > 0:  # the gel's edge (its frame and shadow) is no marker
             h, w = frame.shape[:2]
             dy, dx = round(h * self.crop), round(w * self.crop)
             frame = frame[dy : h - dy, dx : w - dx]
-        return frame
-
-    def _track(self, frame: np.ndarray) -> None:
-        try:
-            self.tracker.update(frame)
-        except TrackerError as exc:
-            raise CameraError(f"{self.source}: {exc}") from None
         with self._lock:
-            self._latest = (time.monotonic(), frame, self.tracker.field())
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
             try:
-                self._track(self._grab())
-            except Exception as exc:  # surfaced by the next read()
-                self._error = exc
-                return
+                self.tracker.update(frame)
+            except TrackerError as exc:
+                raise CameraError(f"{self.source}: {exc}") from None
+            return frame, self.tracker.field()
 
     def set_reference(self, frame: np.ndarray | None = None) -> None:
-        """Take the undeformed reference: `frame`, or the next frame from the camera."""
+        """Take the undeformed reference: `frame`, or the camera's latest (threaded) or next
+        (file) frame."""
+        if frame is None:
+            frame = self._frames.read()[0]
         with self._lock:
-            self.tracker.set_reference(self._grab() if frame is None else frame)
+            self.tracker.set_reference(frame)
 
     def read(self, timeout_s: float = 1.0) -> TactileReading:
         """The field of the latest frame (threaded) or of the next frame (file)."""
-        if not self.threaded:
-            self._track(self._grab())
-        else:
-            deadline = time.monotonic() + timeout_s
-            while self._latest is None and self._error is None:
-                if time.monotonic() > deadline:
-                    raise CameraError(f"no frame from {self.source} within {timeout_s} s")
-                time.sleep(0.005)
-        if self._error is not None:
-            raise (
-                self._error
-                if isinstance(self._error, CameraError)
-                else CameraError(f"{self.source}: {self._error}")
-            )
-        with self._lock:
-            assert self._latest is not None
-            _, frame, field = self._latest
+        frame, field = self._frames.read(timeout_s)
         return TactileReading(field=field.copy(), frame=frame)
 
     def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
-        with contextlib.suppress(Exception):
-            self.capture.release()
+        self._frames.close()
