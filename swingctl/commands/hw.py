@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import select
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -219,9 +220,32 @@ def calibrate(
     with _failing():
         summary = hw_calibrate.calibrate(
             port, out, baud=baud, latency_ms=latency_ms, newton_per_amp=newton_per_amp,
-            current_limit_a=current_limit_a, force=force, servos=servos, retries=retries,
+            current_limit_a=current_limit_a, force=force, ask=_answer,
+            sample_until=_sample_until_enter, servos=servos, retries=retries,
         )  # fmt: skip
     _show(summary, as_json, _calibration_table)
+
+
+def _answer(prompt: str) -> str:
+    """One line from the operator (stdin: a terminal, or a script in tests)."""
+    print(prompt, flush=True)
+    line = sys.stdin.readline()
+    if not line:
+        raise UserError("calibration aborted: no answer on stdin (nothing was written)")
+    return line.strip()
+
+
+def _sample_until_enter(prompt: str, sample: Callable[[], None]) -> None:
+    """Print `prompt`, then call `sample` (the positions) until a line comes on stdin."""
+    print(prompt, flush=True)
+    while True:
+        sample()
+        ready, _, _ = select.select([sys.stdin], [], [], 0.02)
+        if ready:
+            if not sys.stdin.readline():
+                raise UserError("calibration aborted: no answer on stdin (nothing was written)")
+            sample()  # where the joints are as Enter is pressed
+            return
 
 
 def _calibration_table(summary: dict[str, Any]) -> Table:

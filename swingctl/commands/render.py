@@ -74,5 +74,6 @@ def findings_table(payload: dict[str, Any]) -> Table:
     for f in payload.get("findings") or []:
         verdict = f.get("verdict", "not tested")
         style = VERDICT_STYLE.get(verdict, "")
-        t.add_row(escape(f["claim"]), f"[{style}]{escape(verdict)}[/]", escape(f["evidence"]))
+        evidence = f["evidence"] + (f"; but {f['untrained']}" if f.get("untrained") else "")
+        t.add_row(escape(f["claim"]), f"[{style}]{escape(verdict)}[/]", escape(evidence))
     return t

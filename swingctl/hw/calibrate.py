@@ -7,14 +7,12 @@ more than a few degrees off means a horn mounted wrongly, or the arm not at home
 taken as the zero, since a few degrees of hand error would move the position limits past the
 mechanical stops. Then each joint is moved by hand to both of its stops: the recorded limits
 are those stops less a margin, never wider than the RX150 spec. Last, the gripper closed and
-opened on two gauge blocks. Prompts go to stdout and answers come from stdin, so a script
-can answer them."""
+opened on two gauge blocks. The operator is reached through the `ask` and `sample_until` it is
+given (the command's: prompts on stdout, answers on stdin, so a script can answer them)."""
 
 from __future__ import annotations
 
 import math
-import select
-import sys
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -38,28 +36,6 @@ from swingctl.common.errors import UserError
 XM430_MAX_CURRENT_A = 1193 * ct.AMP_PER_CURRENT_UNIT  # the Current Limit register's maximum
 STOP_MARGIN_DEG = 5.0  # the limits stay this far inside the stops the operator found
 MIN_TRAVEL_DEG = 10.0  # a joint moved less than this either way was not taken to its stops
-
-
-def sample_until_enter(prompt: str, sample: Callable[[], None]) -> None:
-    """Print `prompt`, then call `sample` (the positions) until a line comes on stdin."""
-    print(prompt, flush=True)
-    while True:
-        sample()
-        ready, _, _ = select.select([sys.stdin], [], [], 0.02)
-        if ready:
-            if not sys.stdin.readline():
-                raise UserError("calibration aborted: no answer on stdin (nothing was written)")
-            sample()  # where the joints are as Enter is pressed
-            return
-
-
-def answer(prompt: str) -> str:
-    """One line from the operator (stdin: a terminal, or a script in tests)."""
-    print(prompt, flush=True)
-    line = sys.stdin.readline()
-    if not line:
-        raise UserError("calibration aborted: no answer on stdin (nothing was written)")
-    return line.strip()
 
 
 def width_mm(ask: Callable[[str], str], prompt: str, default_mm: float) -> float:
@@ -146,7 +122,7 @@ def record_poses(
     baud: int,
     latency_ms: float | None,
     ask: Callable[[str], str],
-    sample_until: Callable[[str, Callable[[], None]], None] = sample_until_enter,
+    sample_until: Callable[[str, Callable[[], None]], None],
     servos: str = "paper",
     retries: int = 3,
 ) -> tuple[dict[str, int], dict[str, int], dict[str, int], float, int, float, int, list[str]]:
@@ -215,18 +191,21 @@ def calibrate(
     newton_per_amp: float,
     current_limit_a: float,
     force: bool,
-    ask: Callable[[str], str] = answer,
+    ask: Callable[[str], str],
+    sample_until: Callable[[str, Callable[[], None]], None],
     servos: str = "paper",
     retries: int = 3,
 ) -> dict[str, Any]:
-    """Record the calibration with the operator and write it to `out`; its summary. Bad
+    """Record the calibration with the operator and write it to `out`; its summary. `ask`
+    puts a prompt to the operator and returns the answer; `sample_until` puts one and calls
+    its sampler until the operator answers (the command's terminal, or a test's script). Bad
     input or a gripper that did not move is a UserError (nothing written); a bus fault a
     BackendError."""
     check_request(out, force, current_limit_a)
     if servos not in SERVO_MODELS:
         raise UserError(f'--servos must be "paper" or "stock", not {servos!r}')
     home, lows, highs, closed_mm, closed_tick, open_mm, open_tick, drive_set = record_poses(
-        port, baud, latency_ms, ask, servos=servos, retries=retries
+        port, baud, latency_ms, ask, sample_until, servos=servos, retries=retries
     )
     joints = range_limits(Calibration(), lows, highs).joints
     if abs(open_tick - closed_tick) < 20:

@@ -207,6 +207,11 @@ def _evaluate_split(
                 str(c["settings"]["seed"]): float(e.mean())
                 for (_, c), e in zip(seeds, errors[variant], strict=True)
             }
+            res.seed_val_mae[f"{split_name}/{variant}"] = {
+                str(c["settings"]["seed"]): c["training"]["val_mae_deg"]
+                for _, c in seeds
+                if c["training"].get("val_mae_deg") is not None
+            }
         per_seed = [t for _, t in outputs if t is not None]
         if per_seed:
             trials2[variant] = {c: np.stack([t[c] for t in per_seed]) for c in per_seed[0]}

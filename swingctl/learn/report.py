@@ -70,6 +70,8 @@ class Results:
     split_sizes: dict[str, dict[str, int]] = field(default_factory=dict)
     diagnostics: dict[str, float] = field(default_factory=dict)  # what explains a finding
     seed_mae: dict[str, dict[str, float]] = field(default_factory=dict)  # split/row -> seed -> MAE
+    # the same runs' error on their validation trials (training objects): `learned_nothing`
+    seed_val_mae: dict[str, dict[str, float]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     scale: dict[str, Any] = field(default_factory=dict)  # trials per object, combined's epochs
     # split -> Table I row -> (B,) MAE over each bootstrap resample of the test objects (the
@@ -217,6 +219,37 @@ ANGLE_CLAIMS = (
 )  # fmt: skip
 
 
+def learned_nothing(r: Results, row: str) -> str:
+    """Why a learned row's comparisons say nothing of its input, or "" where they do.
+
+    A model whose validation error (on training objects, never the test objects) is not below
+    none's, the width alone, for every training seed it has learned nothing from its input:
+    comparing it with another model tests its training, not what its exploration reveals. At
+    the quick recipe's size shake's training does so in about three seeds of four, and then
+    "combined beats shake" held or not by whether one of its two seeds trained
+    (docs/first-hour.md). Where one seed learned, its interval over the seeds decides."""
+    own, none = r.seed_val_mae.get(f"unseen/{row}", {}), r.seed_val_mae.get("unseen/none", {})
+    if row == "none" or not own or not none:
+        return ""
+    base = float(np.mean(list(none.values())))
+    if any(mae < none.get(seed, base) for seed, mae in own.items()):
+        return ""
+    each = ", ".join(f"{mae:.1f}" for mae in own.values())
+    return (
+        f"{row} learned nothing beyond the width (validation {each} deg, not below none's "
+        f"{base:.1f}): this tests its training, not its input"
+    )
+
+
+def _untrained(
+    r: Results, text: str, rows: tuple[str, ...], evidence: str, parts: list[dict]
+) -> dict | None:
+    """The claim's finding where one of its rows learned nothing: unresolved, whatever its
+    parts' intervals say (they are kept as measured); else None."""
+    why = "; ".join(w for w in (learned_nothing(r, row) for row in rows) if w)
+    return _finding(text, iv.UNRESOLVED, evidence, why, parts) | {"untrained": why} if why else None
+
+
 def n_test_objects(r: Results, split: str) -> int:
     return int(r.split_sizes.get(split, {}).get("test_objects", 0))
 
@@ -258,8 +291,12 @@ def _angle_finding(r: Results, c: AngleClaim) -> dict[str, Any]:
     verdict = iv.verdict(est, c.line)
     digits, unit = ("{:.2f}", "") if c.kind == "ratio" else ("{:+.1f}", " deg")
     evidence = _stated(c.statistic, est, c.line, digits, unit)
+    parts = [_part(c.statistic, est, c.line, verdict)]
+    untrained = _untrained(r, c.text, c.rows, evidence, parts)
+    if untrained is not None:
+        return untrained
     why = c.why(r) if c.why is not None and verdict != iv.HOLDS else ""
-    return _finding(c.text, verdict, evidence, why, [_part(c.statistic, est, c.line, verdict)])
+    return _finding(c.text, verdict, evidence, why, parts)
 
 
 def _table2_estimate(r: Results, col: str) -> iv.Estimate | None:
@@ -300,11 +337,13 @@ def _table2_findings(r: Results) -> list[dict[str, Any]]:
         f"accuracy shake {t2['shake']['friction_acc']:.1%}, tilt {t2['tilt']['friction_acc']:.1%}; "
         + _stated("tilt - shake", acc, 0.0, "{:+.1%}")
     )
+    fric_parts = [_part("tilt - shake", acc, 0.0, fric)]
+    mass_verdict = iv.all_of([p["verdict"] for p in parts])
     return [
-        _finding(
-            mass_text, iv.all_of([p["verdict"] for p in parts]), mass_evidence, _why_tilt(r), parts
-        ),
-        _finding(fric_text, fric, fric_evidence, parts=[_part("tilt - shake", acc, 0.0, fric)]),
+        _untrained(r, mass_text, ("tilt", "shake"), mass_evidence, parts)
+        or _finding(mass_text, mass_verdict, mass_evidence, _why_tilt(r), parts),
+        _untrained(r, fric_text, ("tilt", "shake"), fric_evidence, fric_parts)
+        or _finding(fric_text, fric, fric_evidence, parts=fric_parts),
     ]
 
 

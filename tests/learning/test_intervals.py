@@ -200,3 +200,31 @@ def test_a_claim_one_training_seed_decides_is_unresolved_when_another_seed_disag
     assert verdict({"none": np.stack([none, object_errors(40.0, 4)]), "tilt": two_seeds}) == (
         iv.UNRESOLVED
     )
+
+
+def test_a_model_that_learned_nothing_beyond_the_width_decides_no_comparison() -> None:
+    """Combined clearly beats shake by its interval; but where every shake seed's validation
+    error is not below none's (it learned the width alone), the claim is unresolved and says
+    why, the interval kept as measured. One shake seed below none's gives the interval back."""
+    errors = {
+        "none": object_errors(40.0, 1),
+        "shake": np.stack([object_errors(38.0, 2), object_errors(39.0, 3)]),
+        "combined": object_errors(12.0, 4),
+    }
+    r = synthetic_results(errors, object_errors(8.0, 7))
+    claim = "Combined beats Shake, unseen"
+
+    def finding(shake_val: dict[str, float]) -> dict:
+        r.seed_val_mae = {"unseen/none": {"0": 37.7, "1": 37.8}, "unseen/shake": shake_val}
+        return {f["claim"]: f for f in findings(r)}[claim]
+
+    failed = finding({"0": 38.5, "1": 39.1})
+    assert failed["verdict"] == iv.UNRESOLVED and failed["parts"][0]["verdict"] == iv.HOLDS
+    assert "shake learned nothing beyond the width" in failed["untrained"]
+    assert "38.5, 39.1" in failed["why"]
+    one_learned = finding({"0": 38.5, "1": 33.4})
+    assert one_learned["verdict"] == iv.HOLDS and "untrained" not in one_learned
+    touch = {f["claim"]: f for f in findings(r)}[
+        "Touch beats no touch: Combined's unseen error below None's"
+    ]
+    assert touch["verdict"] == iv.HOLDS  # none is the baseline: never "learned nothing"

@@ -255,3 +255,39 @@ def test_losses_go_to_the_epoch_timeline(small_dataset: Path) -> None:
     assert [c[0] for c in spy.calls] == ["epoch", "train/loss", "val/loss"] * 2
     assert [c[1] for c in spy.calls if c[0] == "epoch"] == [1, 2]
     assert s["run"] is None and s["epochs"] == 2
+
+
+def test_eval_averages_a_runs_training_seeds_and_leaves_out_a_stranger(
+    app, evaluated, small_dataset: Path, tmp_path: Path
+) -> None:
+    """Beside RUNS/tilt-unseen, its seeds folder (as reproduce trains it): Table I's cell is the
+    seeds' mean, the interval resamples both, and a member trained with other settings than the
+    run is left out with a note rather than mixed in."""
+    from swingctl.learn.train import load_dataset, seeds_dir, settings_for, train_seeds
+
+    runs = tmp_path / "runs"
+    shutil.copytree(evaluated[0], runs)
+    settings = settings_for(load_dataset(small_dataset), epochs=4)
+    train_seeds(small_dataset, runs, {"tilt": (0, 1)}, settings=settings)
+    members = seeds_dir(runs, "tilt")
+    assert sorted(p.name for p in members.iterdir()) == ["seed-0", "seed-1"]
+    stranger = settings.model_copy(update={"epochs": 2, "seed": 2})
+    train_seeds(small_dataset, tmp_path / "other", {"tilt": (2,)}, settings=stranger)
+    shutil.copytree(seeds_dir(tmp_path / "other", "tilt") / "seed-2", members / "seed-2")
+    r = runner.invoke(
+        app, ["eval", str(small_dataset), "--runs", str(runs), "--out", str(tmp_path / "rep"),
+              "--json"],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.stderr
+    payload = json.loads(r.stdout)
+    by_seed = payload["seed_mae"]["unseen/tilt"]
+    assert set(by_seed) == {"0", "1"} and by_seed["0"] == pytest.approx(
+        evaluated[2]["table1"]["unseen"]["tilt"]
+    )  # seed 0 is the run itself
+    assert payload["table1"]["unseen"]["tilt"] == pytest.approx(sum(by_seed.values()) / 2)
+    assert payload["findings_basis"]["training_seeds"]["tilt"] == 2
+    assert payload["findings_basis"]["training_seeds"]["none"] == 1
+    assert any("tilt-unseen-ensemble: 1 run(s) trained with other" in n for n in payload["notes"])
+    # another seed list removes the member it no longer names: it would be read as one
+    train_seeds(small_dataset, runs, {"tilt": (0,)}, settings=settings)
+    assert sorted(p.name for p in members.iterdir()) == ["seed-0"]
