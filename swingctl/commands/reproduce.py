@@ -28,7 +28,7 @@ SwingTrialsOpt = Annotated[int, typer.Option(min=1, help="Table III trials per o
 TrainSeedOpt = Annotated[
     int | None,
     typer.Option(
-        help="First training seed, instead of the recipe's [train] seed (the dataset stays the "
+        help="First training seed, instead of the recipe's \\[train] seed (the dataset stays the "
         "same): another seed should move the numbers inside their intervals, not a finding"
     ),
 ]
