@@ -294,12 +294,11 @@ class DynamixelBus:
             return None
 
     def silent(self, ids: Iterable[int]) -> list[int]:
-        """The IDs that do not answer one ping each (no retries: this follows a failure)."""
-        retries, self.retries = self.retries, 0
-        try:
-            return [i for i in ids if self.try_ping(i) is None]
-        finally:
-            self.retries = retries
+        """The IDs that do not answer a ping, with the bus's retries: one lost or garbled reply
+        (noise, a late packet) must not count a servo as gone, since a safe stop turns torque
+        off at once for a gone servo, dropping an arm it could have parked. A servo really
+        gone costs the retries' drains, a few tens of ms; an unplugged adapter fails at once."""
+        return [i for i in ids if self.try_ping(i) is None]
 
     def read(self, dxl_id: int, reg: ct.Register) -> int:
         def once() -> _Reply:

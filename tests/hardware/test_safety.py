@@ -83,6 +83,23 @@ def test_a_software_fault_parks_the_arm_before_torque_off(backend):
     assert parked(emu)
 
 
+def test_one_garbled_reply_during_the_stop_still_parks(backend):
+    """The safe stop asks every servo whether it is there: one reply lost to noise (a broken
+    CRC) is retried, not taken as a gone servo that would turn torque off at once."""
+    rig, emu = backend
+    rig.prepare(OBJ, 0)
+
+    def jammed(*_a: object) -> None:
+        emu.corrupt_next(1)  # the stop's first ping answers with a broken CRC
+        raise TimeoutError("the recycle box timed out")
+
+    rig.gelsight = type("Cam", (), {"read": jammed, "close": lambda self: None})()
+    with pytest.raises(BackendError, match=r"recycle box timed out.*parked at the sleep pose"):
+        rig.execute(tilt())
+    assert all(v == 0 for v in emu.torque_enabled().values())
+    assert parked(emu)
+
+
 def test_a_servo_hardware_fault_turns_torque_off_at_once(backend):
     rig, emu = backend
     rig.prepare(OBJ, 0)
