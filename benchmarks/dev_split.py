@@ -15,11 +15,12 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from stages.train import fit, predict_angles
-from swingctl.data.splits import make_split
+from stages.train import Arrays, TrainSettings, fit, predict_angles
+from swingctl.data.splits import Split, make_split
 from swingctl.learn import metrics
 from swingctl.learn.train import load_dataset, settings_for, to_arrays
 
@@ -33,6 +34,53 @@ HELD_OUT = (
 )
 
 
+@dataclass(frozen=True)
+class HeldOut:
+    """The unseen protocol on training objects: its split, the held-out trials and their
+    truth, and the held-out objects' noise floor."""
+
+    settings: TrainSettings
+    split: Split
+    arrays: Arrays
+    objects: np.ndarray
+    test: Arrays
+    truth: np.ndarray
+    floor: float
+
+    def describe(self) -> str:
+        s = self.split
+        return (
+            f"train {len(s.train)} val {len(s.val)} held out {len(s.test)}"
+            f" (noise floor {self.floor:.2f} deg)"
+        )
+
+
+def held_out(dataset: str, overrides: dict, trials: int | None = None) -> HeldOut:
+    """The dataset without its unseen test objects (never read), HELD_OUT held out instead;
+    each object cut to its first `trials` trials when given (what a smaller recipe collects)."""
+    data = load_dataset(dataset)
+    recipe = data.manifest["recipe"]
+    data = data.subset(~np.isin(data["object_id"], recipe["splits"]["unseen_test_objects"]))
+    if trials is not None:
+        data = data.subset(first_trials(data["object_id"], data["trial_id"], trials))
+    data.manifest = {**data.manifest, "recipe": _held_out(recipe)}
+    settings = settings_for(data).model_copy(update=overrides)
+    split = make_split(data, "unseen", settings.val_objects_fraction)
+    arrays, objects = to_arrays(data), data["object_id"]
+    floor, _ = metrics.noise_floor(objects, arrays.width_mm, arrays.angle_deg, split.test)
+    test, truth = arrays.take(split.test), arrays.angle_deg[split.test]
+    return HeldOut(settings, split, arrays, objects, test, truth, float(floor))
+
+
+def first_trials(object_ids: np.ndarray, trial_ids: np.ndarray, n: int) -> np.ndarray:
+    """A mask of each object's first `n` trials (by trial id)."""
+    keep = np.zeros(len(object_ids), bool)
+    for obj in np.unique(object_ids):
+        rows = np.flatnonzero(object_ids == obj)
+        keep[rows[np.argsort(trial_ids[rows])[:n]]] = True
+    return keep
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("dataset")
@@ -40,17 +88,11 @@ def main() -> None:
     ap.add_argument("--seeds", default="0")
     ap.add_argument("--set", default="{}", help="[train] overrides as JSON")
     args = ap.parse_args()
-    data = load_dataset(args.dataset)
-    recipe = data.manifest["recipe"]
-    data = data.subset(~np.isin(data["object_id"], recipe["splits"]["unseen_test_objects"]))
-    data.manifest = {**data.manifest, "recipe": _held_out(recipe)}
-    settings = settings_for(data).model_copy(update=json.loads(args.set))
-    split = make_split(data, "unseen", settings.val_objects_fraction)
-    arrays, objects = to_arrays(data), data["object_id"]
-    test, truth = arrays.take(split.test), arrays.angle_deg[split.test]
-    floor, _ = metrics.noise_floor(objects, arrays.width_mm, arrays.angle_deg, split.test)
-    print(f"train {len(split.train)} val {len(split.val)} held out {len(split.test)}", end="")
-    print(f" (noise floor {floor:.2f} deg)", flush=True)
+    h = held_out(args.dataset, json.loads(args.set))
+    settings, split, arrays, objects, test, truth = (
+        h.settings, h.split, h.arrays, h.objects, h.test, h.truth,
+    )  # fmt: skip
+    print(h.describe(), flush=True)
     for variant in args.variants.split(","):
         preds = []
         for seed in map(int, args.seeds.split(",")):

@@ -21,13 +21,10 @@ import json
 import time
 
 import numpy as np
-from dev_split import _held_out
+from dev_split import held_out
 
 from stages.train import fit, predict_angles
-from swingctl.data.splits import make_split
 from swingctl.learn import intervals as iv
-from swingctl.learn import metrics
-from swingctl.learn.train import load_dataset, settings_for, to_arrays
 
 VARIANTS = ("none", "tilt", "shake", "combined")
 # (statistic, kind, a, b, line): the claim is that the statistic lies below the line
@@ -40,15 +37,6 @@ CLAIMS = (
 )
 
 
-def first_trials(object_ids: np.ndarray, trial_ids: np.ndarray, n: int) -> np.ndarray:
-    """A mask of each object's first `n` trials (by trial id): what a smaller recipe collects."""
-    keep = np.zeros(len(object_ids), bool)
-    for obj in np.unique(object_ids):
-        rows = np.flatnonzero(object_ids == obj)
-        keep[rows[np.argsort(trial_ids[rows])[:n]]] = True
-    return keep
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("dataset")
@@ -57,21 +45,12 @@ def main() -> None:
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--set", default="{}", help="[train] overrides as JSON")
     args = ap.parse_args()
-    data = load_dataset(args.dataset)
-    recipe = data.manifest["recipe"]
-    data = data.subset(~np.isin(data["object_id"], recipe["splits"]["unseen_test_objects"]))
-    data = data.subset(first_trials(data["object_id"], data["trial_id"], args.trials))
-    data.manifest = {**data.manifest, "recipe": _held_out(recipe)}
-    settings = settings_for(data).model_copy(update=json.loads(args.set))
+    h = held_out(args.dataset, json.loads(args.set), trials=args.trials)
+    settings, split, arrays, test, truth = h.settings, h.split, h.arrays, h.test, h.truth
     seeds = [int(k) for k in args.seeds.split(",")]
     variants = args.variants.split(",")
-    split = make_split(data, "unseen", settings.val_objects_fraction)
-    arrays, objects = to_arrays(data), data["object_id"]
-    test, truth = arrays.take(split.test), arrays.angle_deg[split.test]
-    floor, _ = metrics.noise_floor(objects, arrays.width_mm, arrays.angle_deg, split.test)
-    print(f"{args.trials} trials per object: train {len(split.train)} val {len(split.val)}", end="")
-    print(f" held out {len(split.test)} (noise floor {floor:.2f} deg)", flush=True)
-    codes, n = iv.object_codes(objects[split.test])
+    print(f"{args.trials} trials per object: {h.describe()}", flush=True)
+    codes, n = iv.object_codes(h.objects[split.test])
     draws = iv.draw(n)
     points, samples = {}, {}
     for variant in variants:
