@@ -63,7 +63,7 @@ class _SyncRead(dxl.GroupSyncRead):
         self.first_silent = None
         result = dxl.COMM_RX_FAIL
         for dxl_id in self.data_dict:
-            data, result, error = self.ph.readRx(self.port, dxl_id, self.data_length)
+            data, result, error = self._read_rx(dxl_id)
             self.data_dict[dxl_id] = data
             self.errors[dxl_id] = error
             if result != dxl.COMM_SUCCESS:
@@ -71,6 +71,24 @@ class _SyncRead(dxl.GroupSyncRead):
                 return result
         self.last_result = result == dxl.COMM_SUCCESS
         return result
+
+    def _read_rx(self, dxl_id: int) -> tuple[list[int], int, int]:
+        """The SDK's readRx, but a status of another length is not this read's answer: the SDK
+        slices `data_length` bytes from whatever packet of that ID comes first, so a late reply
+        to an earlier, longer read (a retry on a loaded host leaves one behind) would be taken
+        as a 1-byte Hardware Error Status that is not there. Skip it, as the SDK skips another
+        ID's packet, and wait for the real one within the same timeout."""
+        while True:
+            rx, result = self.ph.rxPacket(self.port, False)
+            if result != dxl.COMM_SUCCESS:
+                return [], result, 0
+            if rx[dxl.PKT_ID] != dxl_id:
+                continue
+            error = rx[dxl.PKT_ERROR]
+            length = dxl.DXL_MAKEWORD(rx[dxl.PKT_LENGTH_L], rx[dxl.PKT_LENGTH_H])
+            if length == self.data_length + 4 or error & 0x7F:  # data, or refused without
+                start = dxl.PKT_PARAMETER0 + 1
+                return rx[start : start + self.data_length], result, error
 
 
 class _Port(dxl.PortHandler):
@@ -512,11 +530,17 @@ class DynamixelBus:
                 continue
             try:
                 self._port.setBaudRate(rate)
-                if self._ph.ping(self._port, first)[1] == dxl.COMM_SUCCESS:
-                    return (
-                        f"no servo answered on {self.port_name} at {here} bps; "
-                        f"they answer at {rate} bps (use --baud {rate})"
-                    )
+                # with the bus's retries: one lost reply (a busy host, noise) at the right
+                # rate would otherwise send the user to check power and cables
+                self.ping(first)
+                return (
+                    f"no servo answered on {self.port_name} at {here} bps; "
+                    f"they answer at {rate} bps (use --baud {rate})"
+                )
+            except BusLostError:
+                break
+            except BusError:
+                continue
             except PORT_ERRORS:
                 break
             finally:

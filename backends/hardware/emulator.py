@@ -13,7 +13,8 @@ fingers): it stops there and its present current (or load) rises to the goal's.
 `events` records each torque change with where the servo was: the order of a park.
 
 Faults to inject: `silence(ids)` (a servo that does not answer, or a daisy chain cut
-mid-trajectory), `corrupt_next(n)` (status packets with a broken CRC), `set_hardware_error`
+mid-trajectory), `corrupt_next(n)` (status packets with a broken CRC), `late_reply` (a
+status the host gave up on, arriving before the next answer), `set_hardware_error`
 (Hardware Error Status bits, the alert bit in every status, and torque off as the firmware
 does), `after_packets(n, action)` (trigger any of these at a deterministic point) and
 `unplug()` (the USB adapter disappears: the pty master closes). The baud rate the host set
@@ -344,6 +345,7 @@ class ServoBusEmulator:
         # the arm was parked and let go
         self.events: list[tuple[float, int, str, int]] = []
         self._corrupt = 0
+        self._late: collections.deque[bytes] = collections.deque()
         self._triggers: list[tuple[int, Callable[[], None]]] = []
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -383,6 +385,12 @@ class ServoBusEmulator:
         """Break the CRC of the next `n` status packets."""
         with self._lock:
             self._corrupt = n
+
+    def late_reply(self, dxl_id: int, data: bytes) -> None:
+        """Before the next answer, a status of `dxl_id` carrying `data`: the reply to an earlier
+        request that the host gave up on, arriving late (a loaded host, a retry)."""
+        with self._lock:
+            self._late.append(p.build_status(dxl_id, 0, data))
 
     def set_hardware_error(self, dxl_id: int, bits: int) -> None:
         with self._lock:
@@ -458,7 +466,7 @@ class ServoBusEmulator:
             if servo.torque != torque[i]:
                 on = "torque on" if servo.torque else "torque off"
                 self.events.append((now, i, on, round(servo.position)))
-        out = []
+        out = [(0.0, self._late.popleft())] if self._late and replies else []
         for reply in replies:
             if self._corrupt > 0:
                 self._corrupt -= 1
