@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,14 +25,9 @@ from swingctl.data.splits import Split, make_split
 from swingctl.learn import metrics
 from swingctl.learn.train import load_dataset, settings_for, to_arrays
 
-HELD_OUT = (
-    "tape-7.3g@160mm",
-    "tape-14.5g@115mm",
-    "tape-3.7g@160mm",
-    "foam-7.3g@160mm",
-    "foam-14.5g@115mm",
-    "foam-3.7g@160mm",
-)
+# three (mass, position) pairs, none of them the unseen split's, in two materials
+PAIRS = ("7.3g@160mm", "14.5g@115mm", "3.7g@160mm")
+HELD_OUT = tuple(f"{material}-{pair}" for material in ("tape", "foam") for pair in PAIRS)
 
 
 @dataclass(frozen=True)
@@ -40,6 +36,7 @@ class HeldOut:
     truth, and the held-out objects' noise floor."""
 
     settings: TrainSettings
+    held: tuple[str, ...]
     split: Split
     arrays: Arrays
     objects: np.ndarray
@@ -55,21 +52,40 @@ class HeldOut:
         )
 
 
-def held_out(dataset: str, overrides: dict, trials: int | None = None) -> HeldOut:
-    """The dataset without its unseen test objects (never read), HELD_OUT held out instead;
-    each object cut to its first `trials` trials when given (what a smaller recipe collects)."""
+def held_out(
+    dataset: str,
+    overrides: dict,
+    trials: int | None = None,
+    drop: Iterable[str] | None = None,
+    held: Iterable[str] = HELD_OUT,
+) -> HeldOut:
+    """The dataset without `drop` (by default its recipe's unseen test objects; never read),
+    `held` held out instead as the unseen split; each object cut to its first `trials` trials
+    when given (what a smaller recipe collects)."""
     data = load_dataset(dataset)
     recipe = data.manifest["recipe"]
-    data = data.subset(~np.isin(data["object_id"], recipe["splits"]["unseen_test_objects"]))
+    drop = recipe["splits"]["unseen_test_objects"] if drop is None else list(drop)
+    held = tuple(held)
+    unknown = sorted(set(held) - set(data["object_id"]) | set(held) & set(drop))
+    if unknown:
+        raise SystemExit(f"not objects of this dataset that may be held out: {unknown}")
+    data = data.subset(~np.isin(data["object_id"], drop))
     if trials is not None:
         data = data.subset(first_trials(data["object_id"], data["trial_id"], trials))
-    data.manifest = {**data.manifest, "recipe": _held_out(recipe)}
+    splits = {**recipe["splits"], "unseen_test_objects": list(held)}
+    data.manifest = {**data.manifest, "recipe": {**recipe, "splits": splits}}
     settings = settings_for(data).model_copy(update=overrides)
     split = make_split(data, "unseen", settings.val_objects_fraction)
     arrays, objects = to_arrays(data), data["object_id"]
     floor, _ = metrics.noise_floor(objects, arrays.width_mm, arrays.angle_deg, split.test)
     test, truth = arrays.take(split.test), arrays.angle_deg[split.test]
-    return HeldOut(settings, split, arrays, objects, test, truth, float(floor))
+    return HeldOut(settings, held, split, arrays, objects, test, truth, float(floor))
+
+
+def every_material(object_ids: Iterable[str], materials: Iterable[str]) -> tuple[str, ...]:
+    """The (mass, position) pairs of `object_ids` ("foam-7.3g@115mm") in every material."""
+    pairs = dict.fromkeys(i.split("-", 1)[1] for i in object_ids)
+    return tuple(f"{material}-{pair}" for material in materials for pair in pairs)
 
 
 def first_trials(object_ids: np.ndarray, trial_ids: np.ndarray, n: int) -> np.ndarray:
@@ -110,13 +126,9 @@ def main() -> None:
         if len(preds) > 1:
             print(f"  {variant:9s} ensemble of {len(preds)}: {metrics.mae(mean, truth):6.2f} deg")
         ids = objects[split.test]
-        for obj in HELD_OUT:
+        for obj in h.held:
             err = (mean - truth)[ids == obj]
             print(f"    {obj:18s} error {np.abs(err).mean():6.1f}  bias {err.mean():+6.1f}")
-
-
-def _held_out(recipe: dict) -> dict:
-    return {**recipe, "splits": {**recipe["splits"], "unseen_test_objects": list(HELD_OUT)}}
 
 
 if __name__ == "__main__":
