@@ -28,6 +28,7 @@ from dev_split import HELD_OUT, held_out
 
 from stages.train import angle_model, fit, predict_angles
 from swingctl.learn import intervals as iv
+from swingctl.learn.report import learned
 
 VARIANTS = ("none", "tilt", "shake", "combined")
 # (statistic, kind, a, b, line): the claim is that the statistic lies below the line
@@ -58,6 +59,7 @@ def main() -> None:
         help="run sizes K, comma-separated: decide the claims again on each run of K "
         "consecutive seeds and count the verdicts that differ between runs of one size",
     )
+    ap.add_argument("--save", help="an .npz of each variant's residuals, seed by seed")
     args = ap.parse_args()
     held = args.held_out.split(",")
     h = held_out(args.dataset, json.loads(args.set), args.trials, held=held)
@@ -69,6 +71,7 @@ def main() -> None:
     codes, n = iv.object_codes(h.objects[split.test])
     draws = iv.draw(n)
     errors: dict[str, np.ndarray] = {}
+    residuals: dict[str, list[np.ndarray]] = {}
     val_mae: dict[str, list[float]] = {}
     for variant in variants:
         rows, val_mae[variant] = [], []
@@ -77,7 +80,8 @@ def main() -> None:
             s = settings.model_copy(update={"seed": seed})
             run = fit(variant, arrays.take(split.train), val, s)
             model = angle_model(run.model)
-            rows.append(np.abs(predict_angles(model, run.stats, test) - truth))
+            residuals.setdefault(variant, []).append(predict_angles(model, run.stats, test) - truth)
+            rows.append(np.abs(residuals[variant][-1]))
             on_val = np.abs(predict_angles(model, run.stats, val) - val_truth).mean()
             val_mae[variant].append(float(on_val))
             print(f"  {variant:9s} seed {seed}: {rows[-1].mean():6.2f} deg", end="")
@@ -86,6 +90,8 @@ def main() -> None:
         errors[variant] = np.stack(rows)
         interval = iv.interval(iv.resampled_means(errors[variant], codes, draws), n, iv.ERROR)
         print(f"  {variant:9s} {errors[variant].mean():6.2f} deg {iv.fmt_interval(interval)}")
+    if args.save:
+        np.savez(args.save, codes=codes, **{v: np.stack(r) for v, r in residuals.items()})
     print(f"seeds {args.seeds}:")
     _claims(errors, val_mae, list(range(len(seeds))), codes, draws, n)
     for k in [int(k) for k in args.groups.split(",") if k]:
@@ -128,10 +134,10 @@ def _claims(
 
 
 def _learned_nothing(val_mae: dict[str, list[float]], variant: str, group: list[int]) -> bool:
-    """No seed of `group` has a validation error below none's of the same seed."""
+    """No seed of `group` has a validation error that shows it learned (report.learned)."""
     if "none" not in val_mae:
         return False
-    return all(val_mae[variant][i] >= val_mae["none"][i] for i in group)
+    return not any(learned(val_mae[variant][i], val_mae["none"][i]) for i in group)
 
 
 if __name__ == "__main__":

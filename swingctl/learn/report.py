@@ -219,25 +219,37 @@ ANGLE_CLAIMS = (
 )  # fmt: skip
 
 
+# A model within this fraction of none's validation error has not left the width-only
+# solution: none's own seeds differ by 1-2 % (32.6-33.0, 31.6-32.0 and 29.7-30.2° on the
+# sister grids' validation objects, benchmarks/sister_grid*.toml), and a shake model stuck on
+# that plateau came 0.3° below none's by chance (docs/first-hour.md).
+LEARNED_MARGIN = 0.05
+
+
+def learned(val_mae: float, none_val_mae: float) -> bool:
+    """Whether a model's validation error shows it learned from its input, not the width alone."""
+    return val_mae < (1 - LEARNED_MARGIN) * none_val_mae
+
+
 def learned_nothing(r: Results, row: str) -> str:
     """Why a learned row's comparisons say nothing of its input, or "" where they do.
 
     A model whose validation error (on training objects, never the test objects) is not below
-    none's, the width alone, for every training seed it has learned nothing from its input:
-    comparing it with another model tests its training, not what its exploration reveals. At
-    the quick recipe's size shake's training does so in about three seeds of four, and then
-    "combined beats shake" held or not by whether one of its two seeds trained
+    none's, the width alone, by LEARNED_MARGIN, for every training seed, has learned nothing
+    from its input: comparing it with another model tests its training, not what its
+    exploration reveals. At the quick recipe's size shake's training does so in most seeds,
+    and then "combined beats shake" held or not by whether one of its two seeds trained
     (docs/first-hour.md). Where one seed learned, its interval over the seeds decides."""
     own, none = r.seed_val_mae.get(f"unseen/{row}", {}), r.seed_val_mae.get("unseen/none", {})
     if row == "none" or not own or not none:
         return ""
     base = float(np.mean(list(none.values())))
-    if any(mae < none.get(seed, base) for seed, mae in own.items()):
+    if any(learned(mae, none.get(seed, base)) for seed, mae in own.items()):
         return ""
     each = ", ".join(f"{mae:.1f}" for mae in own.values())
     return (
-        f"{row} learned nothing beyond the width (validation {each} deg, not below none's "
-        f"{base:.1f}): this tests its training, not its input"
+        f"{row} learned nothing beyond the width (validation {each} deg, not "
+        f"{LEARNED_MARGIN:.0%} below none's {base:.1f}): this tests its training, not its input"
     )
 
 

@@ -203,9 +203,9 @@ def test_a_claim_one_training_seed_decides_is_unresolved_when_another_seed_disag
 
 
 def test_a_model_that_learned_nothing_beyond_the_width_decides_no_comparison() -> None:
-    """Combined clearly beats shake by its interval; but where every shake seed's validation
-    error is not below none's (it learned the width alone), the claim is unresolved and says
-    why, the interval kept as measured. One shake seed below none's gives the interval back."""
+    """Combined clearly beats shake by its interval; but where no shake seed's validation
+    error is 5 % below none's (it learned the width alone), the claim is unresolved and says
+    why, the interval kept as measured. One shake seed well below none's gives it back."""
     errors = {
         "none": object_errors(40.0, 1),
         "shake": np.stack([object_errors(38.0, 2), object_errors(39.0, 3)]),
@@ -222,6 +222,8 @@ def test_a_model_that_learned_nothing_beyond_the_width_decides_no_comparison() -
     assert failed["verdict"] == iv.UNRESOLVED and failed["parts"][0]["verdict"] == iv.HOLDS
     assert "shake learned nothing beyond the width" in failed["untrained"]
     assert "38.5, 39.1" in failed["why"]
+    # 0.7 deg below none's: within none's own seed spread, the width-only plateau still
+    assert finding({"0": 38.5, "1": 37.0})["verdict"] == iv.UNRESOLVED
     one_learned = finding({"0": 38.5, "1": 33.4})
     assert one_learned["verdict"] == iv.HOLDS and "untrained" not in one_learned
     touch = {f["claim"]: f for f in findings(r)}[
