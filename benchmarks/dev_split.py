@@ -53,19 +53,13 @@ class HeldOut:
 
 
 def held_out(
-    dataset: str,
-    overrides: dict,
-    trials: int | None = None,
-    drop: Iterable[str] | None = None,
-    held: Iterable[str] = HELD_OUT,
+    dataset: str, overrides: dict, trials: int | None = None, held: Iterable[str] = HELD_OUT
 ) -> HeldOut:
-    """The dataset without `drop` (by default its recipe's unseen test objects; never read),
-    `held` held out instead as the unseen split; each object cut to its first `trials` trials
-    when given (what a smaller recipe collects)."""
+    """The dataset without its unseen test objects (never read), `held` held out instead;
+    each object cut to its first `trials` trials when given (what a smaller recipe collects)."""
     data = load_dataset(dataset)
     recipe = data.manifest["recipe"]
-    drop = recipe["splits"]["unseen_test_objects"] if drop is None else list(drop)
-    held = tuple(held)
+    drop, held = recipe["splits"]["unseen_test_objects"], tuple(held)
     unknown = sorted(set(held) - set(data["object_id"]) | set(held) & set(drop))
     if unknown:
         raise SystemExit(f"not objects of this dataset that may be held out: {unknown}")
@@ -80,12 +74,6 @@ def held_out(
     floor, _ = metrics.noise_floor(objects, arrays.width_mm, arrays.angle_deg, split.test)
     test, truth = arrays.take(split.test), arrays.angle_deg[split.test]
     return HeldOut(settings, held, split, arrays, objects, test, truth, float(floor))
-
-
-def every_material(object_ids: Iterable[str], materials: Iterable[str]) -> tuple[str, ...]:
-    """The (mass, position) pairs of `object_ids` ("foam-7.3g@115mm") in every material."""
-    pairs = dict.fromkeys(i.split("-", 1)[1] for i in object_ids)
-    return tuple(f"{material}-{pair}" for material in materials for pair in pairs)
 
 
 def first_trials(object_ids: np.ndarray, trial_ids: np.ndarray, n: int) -> np.ndarray:

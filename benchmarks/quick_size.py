@@ -6,11 +6,13 @@
 The paper dataset's unseen test objects are dropped first and never looked at. Its 27 training
 objects replay the unseen protocol as `dev_split.py` does (six of them held out, two materials
 x three (mass, position) pairs, or `--held-out`'s), each cut to its first `--trials` trials:
-the data a quick
-recipe of that size would collect. Trains none, tilt, shake and combined at the given [train]
-settings and prints, on the held-out objects, each variant's error and the comparisons the
-report decides (touch against none, combined against each action) with their 95 % intervals
-and verdicts (`swingctl/learn/intervals.py`: whole objects resampled, widened for few objects).
+the data a quick recipe of that size would collect. A dataset of the sister grids
+(`sister_grid*.toml`, objects that no recipe tests) replays a candidate recipe whole.
+
+Trains none, tilt, shake and combined at the given [train] settings and prints, on the
+held-out objects, each variant's error and the comparisons the report decides (touch against
+none, combined against each action) with their 95 % intervals and verdicts
+(`swingctl/learn/intervals.py`: whole objects resampled, widened for few objects).
 With several `--seeds` each variant is trained once per seed, as `reproduce` does with a
 recipe's `training_seeds`: its error is their mean and every resample also draws the seed.
 `--groups 2,3` decides the claims again on each run of K consecutive seeds, as K
