@@ -120,8 +120,8 @@ def test_eval_swing_interrupted_then_resumed_gives_the_uninterrupted_table(
     ):
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr  # what an exit other than Ctrl-C's said
     done = len(journal.read_text().splitlines())
     assert 3 <= done < 24
     again = run_cli(args(report), home)
