@@ -227,7 +227,9 @@ def test_a_late_reply_to_a_longer_read_is_not_a_sync_reads_answer(emulator):
     """The SDK slices the asked length from the first packet of the servo's ID: a late reply
     to a 10-byte current-and-position read, taken as a 1-byte Hardware Error Status, reported
     a fault no servo had (CI, a loaded host) and dropped the arm with torque off."""
-    bus = open_bus(emulator, retries=0)  # no retry hides a wrong answer
+    # the bus's retries: a 1-byte answer sliced from the late reply is a success to the SDK, so
+    # no retry hides it, and a slow host's timeout is retried as on a real bus
+    bus = open_bus(emulator)
     emulator.late_reply(1, bytes([7, 0, 0, 0, 0, 0, 0x10, 0x08, 0, 0]))
     assert bus.hardware_errors([1, 2, 3]) == {}
     emulator.late_reply(2, bytes([1]))  # and a short one before a longer read
