@@ -48,6 +48,11 @@ class ServoFaultError(BusError):
     """A servo reports a Hardware Error Status (its firmware has already dropped torque)."""
 
 
+def data_length(rx: list[int]) -> int:
+    """The data bytes a status packet carries (its Length counts instruction, error and CRC)."""
+    return dxl.DXL_MAKEWORD(rx[dxl.PKT_LENGTH_L], rx[dxl.PKT_LENGTH_H]) - 4
+
+
 class _SyncRead(dxl.GroupSyncRead):
     """GroupSyncRead that keeps what the SDK's drops: each status's error byte (bit 7 is the
     hardware alert) and the first servo that did not answer (the SDK stops listening there,
@@ -85,8 +90,7 @@ class _SyncRead(dxl.GroupSyncRead):
             if rx[dxl.PKT_ID] != dxl_id:
                 continue
             error = rx[dxl.PKT_ERROR]
-            length = dxl.DXL_MAKEWORD(rx[dxl.PKT_LENGTH_L], rx[dxl.PKT_LENGTH_H])
-            if length == self.data_length + 4 or error & 0x7F:  # data, or refused without
+            if data_length(rx) == self.data_length or error & 0x7F:  # data, or refused without
                 start = dxl.PKT_PARAMETER0 + 1
                 return rx[start : start + self.data_length], result, error
 
@@ -346,7 +350,7 @@ class DynamixelBus:
         error = rx[dxl.PKT_ERROR]
         if error & 0x7F:
             return None, result, error  # refused: the servo's own answer, without data
-        if dxl.DXL_MAKEWORD(rx[dxl.PKT_LENGTH_L], rx[dxl.PKT_LENGTH_H]) != length + 4:
+        if data_length(rx) != length:
             return None, dxl.COMM_RX_CORRUPT, 0  # a reply to another request
         return rx[dxl.PKT_PARAMETER0 + 1 : dxl.PKT_PARAMETER0 + 1 + length], result, error
 
@@ -377,8 +381,7 @@ class DynamixelBus:
             rx, result, error = self._ph.txRxPacket(self._port, tx)
             if result == dxl.COMM_SUCCESS:
                 error = rx[dxl.PKT_ERROR]
-                length = dxl.DXL_MAKEWORD(rx[dxl.PKT_LENGTH_L], rx[dxl.PKT_LENGTH_H])
-                if length != 4 and not error & 0x7F:
+                if data_length(rx) != 0 and not error & 0x7F:
                     return None, dxl.COMM_RX_CORRUPT, 0
             return None, result, error
 
