@@ -83,6 +83,20 @@ class TactileReading:
     time_s: float = 0.0  # when it was read, from the start of the trajectory that read it
 
 
+@dataclass(frozen=True)
+class Shape:
+    """One solid of the rig in its body's frame, for a 3D view. `size` as MuJoCo gives it:
+    half sizes for a box, (radius, half length) along z for a capsule or a cylinder."""
+
+    body: str  # "" for the world
+    name: str
+    kind: str  # box | capsule | cylinder
+    pos: tuple[float, ...]  # (3,) m
+    size: tuple[float, ...]
+    quat_wxyz: tuple[float, ...]
+    rgba: tuple[float, ...]  # 0-1
+
+
 @dataclass
 class TrajectoryResult:
     """What was measured along a trajectory, one row per sample."""
@@ -97,6 +111,8 @@ class TrajectoryResult:
     # body name -> (N, 7) pos+quat (wxyz), where the backend knows its bodies' poses (the sim
     # when asked for them: SimConfig.record_poses); None elsewhere
     poses: dict[str, np.ndarray] | None = None
+    # the solids those bodies carry (this object's own, where it is a specimen); with poses
+    scene: tuple[Shape, ...] | None = None
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from backends.sim.specimens import Tolerances
 from stages import tilt as tilt_stage
 from swingctl.commands import learn, rig, view
 from swingctl.commands import swing as deploy_commands
@@ -225,7 +226,10 @@ def check_scene(logged: dict) -> None:
         assert column(logged[entity], "Boxes3D:half_sizes"), entity
     assert column(logged["/scene/object/rack"], "Capsules3D:lengths")
     centers = column(logged["/scene/object/disk"], "Cylinders3D:centers")
-    assert len(centers) == 4 and centers[0][0][2] == pytest.approx(-0.115)
+    # this specimen's disk, on its seat within the print's band of the nominal 115 mm
+    band = Tolerances().disk_pos_m
+    assert len(centers) == 4 and all(c == centers[0] for c in centers)
+    assert centers[0][0][2] == pytest.approx(-0.115, abs=band) and centers[0][0][2] != -0.115
     z = np.array(column(logged["/scene/hand"], "Transform3D:translation", by="sim_time"))
     wrist = column(logged["/robot/wrist/z"], "Scalars:scalars", by="sim_time")
     assert len(z) == len(wrist) > 1000

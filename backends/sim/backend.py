@@ -30,7 +30,7 @@ from backends.base import (
     TrialState,
     hold_last,
 )
-from backends.sim import contact, rig, specimens
+from backends.sim import contact, rig, scene, specimens
 from backends.sim.angle_sensor import SimSensor, unwrap_near
 from backends.sim.gelsight import GelSettings, Loads, MarkerModel
 from backends.sim.specimens import Specimen, Tolerances
@@ -262,6 +262,7 @@ class SimBackend(Backend):
             self._geom_rigid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, rig.RIGID_GEOM)
             self._geom_handle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, rig.HANDLE_GEOM)
             self._body_names = [m.body(i).name for i in range(1, m.nbody)]
+            self._scene = scene.shapes(m)
             self._grip_actuators = [m.actuator(GRIP_GEL).id, m.actuator(GRIP_RIGID).id]
             # columns of qpos rows (the states that `mujoco.rollout` returns)
             self._q_wrist_z = _qpos_address(m, WRIST_Z)
@@ -384,6 +385,7 @@ class SimBackend(Backend):
             poses=None
             if poses is None
             else dict(zip(self._body_names, poses.transpose(1, 0, 2), strict=True)),
+            scene=None if poses is None else self._scene,
         )
 
     def _step_loop(

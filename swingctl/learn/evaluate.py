@@ -32,7 +32,7 @@ from swingctl.common.run_meta import now, write_meta
 from swingctl.data.dataset import Dataset, atomic_write_bytes
 from swingctl.data.splits import SPLITS, make_split
 from swingctl.learn import intervals, metrics, report
-from swingctl.learn import runs as checkpoint
+from swingctl.learn.runs import CONFIG, dataset_fingerprint, load_ensemble, load_run
 from swingctl.learn.train import load_dataset, seeds_dir, to_arrays
 from swingctl.record.recording import log_embeddings
 
@@ -43,8 +43,8 @@ def _find_runs(runs_dir: Path, frames: int) -> dict[tuple[str, str], tuple[Any, 
     if not runs_dir.is_dir():
         raise UserError(f"{runs_dir}: no such runs folder")
     runs: dict[tuple[str, str], tuple[Any, dict, Path]] = {}
-    for d in sorted(p for p in runs_dir.iterdir() if (p / checkpoint.CONFIG).is_file()):
-        model, config = checkpoint.load_run(d, shake_frames=frames)
+    for d in sorted(p for p in runs_dir.iterdir() if (p / CONFIG).is_file()):
+        model, config = load_run(d, shake_frames=frames)
         key = (config["variant"], config["split"])
         if key in runs:
             raise UserError(f"{runs[key][2]} and {d} both hold {key[0]}/{key[1]}; keep one")
@@ -78,7 +78,7 @@ def evaluate(
     started = now()
     data = load_dataset(dataset_dir)
     runs = _find_runs(Path(runs_dir), int(data.shake.shape[1]))
-    fp = checkpoint.dataset_fingerprint(data)
+    fp = dataset_fingerprint(data)
     for _model, config, d in runs.values():
         if config["dataset"].get("fingerprint") != fp:
             raise UserError(
@@ -275,15 +275,13 @@ def _seed_members(
     than the run (other settings than the seed) are left out with a note: mixing them would
     resample two experiments as one."""
     frames = int(data.shake.shape[1])
-    fp = checkpoint.dataset_fingerprint(data)
+    fp = dataset_fingerprint(data)
     out = {}
     for (variant, split), (_, config, _) in runs.items():
         folder = seeds_dir(runs_dir, variant, split)
         if not folder.is_dir():
             continue
-        members = checkpoint.load_ensemble(
-            folder, variant=variant, split=split, shake_frames=frames
-        )
+        members = load_ensemble(folder, variant=variant, split=split, shake_frames=frames)
         if members[0][1]["dataset"].get("fingerprint") != fp:
             raise UserError(f"{folder} was trained on another dataset; retrain it on this one")
         own = _but_seed(config)

@@ -31,7 +31,15 @@ from swingctl.common.run_meta import now, write_meta
 from swingctl.data.dataset import Dataset, load
 from swingctl.data.splits import SPLITS, Split, make_split
 from swingctl.learn import metrics
-from swingctl.learn import runs as checkpoint
+from swingctl.learn.runs import (
+    TILT_SHAPE,
+    check_target,
+    dataset_info,
+    identity,
+    make_config,
+    read_config,
+    save_run,
+)
 from swingctl.record.recording import Recorder
 
 EpochCallback = Callable[[int, float, float], None]
@@ -45,7 +53,7 @@ def load_dataset(path: Path | str) -> Dataset:
     data = load(path, only_ok=True)
     if len(data) == 0:
         raise UserError(f"{path}: no trial kept the object in hand; nothing to learn from")
-    if data.tilt.shape[1:] != tuple(checkpoint.TILT_SHAPE) or data.shake.shape[2:] != (12, 14, 2):
+    if data.tilt.shape[1:] != tuple(TILT_SHAPE) or data.shake.shape[2:] != (12, 14, 2):
         raise UserError(
             f"{path}: tactile tensors of shape {data.tilt.shape[1:]} and "
             f"{data.shake.shape[1:]}, expected (3, 12, 14, 2) and (T, 12, 14, 2)"
@@ -115,7 +123,7 @@ def train_run(
     check_variant(variant)
     recorder = recorder or Recorder("train")
     arrays = to_arrays(data)
-    fingerprint = checkpoint.dataset_info(data)
+    fingerprint = dataset_info(data)
     probe = {
         "variant": variant,
         "split": split.name,
@@ -123,7 +131,7 @@ def train_run(
         "settings": settings.model_dump(mode="json"),
     }
     if run_dir is not None:
-        checkpoint.check_target(run_dir, probe, force)  # refuse before spending the time
+        check_target(run_dir, probe, force)  # refuse before spending the time
     task = None
     if progress is not None:
         task = progress.add_task(f"train {variant}/{split.name}", total=settings.epochs)
@@ -161,11 +169,9 @@ def train_run(
         pred = predict_angles(angle_model(result.model), result.stats, val)
         summary["val_mae_deg"] = metrics.mae(pred, val.angle_deg)
     if run_dir is not None:
-        config = checkpoint.make_config(
-            variant, split.name, settings, data, result, split.as_dict()
-        )
+        config = make_config(variant, split.name, settings, data, result, split.as_dict())
         config["training"]["val_mae_deg"] = summary.get("val_mae_deg")
-        checkpoint.save_run(run_dir, result.model, config, result.history)
+        save_run(run_dir, result.model, config, result.history)
         write_meta(run_dir, started, [recorder.path], variant=variant, split=split.name)
     return summary
 
@@ -175,16 +181,16 @@ def _cached(
 ) -> dict | None:
     """The summary of an identical run already on disk, or None."""
     try:
-        old = checkpoint.read_config(run_dir)
+        old = read_config(run_dir)
     except UserError:
         return None
     probe = {
         "variant": variant,
         "split": split,
         "settings": s.model_dump(mode="json"),
-        "dataset": checkpoint.dataset_info(data),
+        "dataset": dataset_info(data),
     }
-    if checkpoint.identity(old) != checkpoint.identity(probe):
+    if identity(old) != identity(probe):
         return None
     t = old.get("training", {})
     return {

@@ -27,7 +27,6 @@ Levels (each includes the one before)
 
 from __future__ import annotations
 
-import functools
 import re
 import uuid
 from collections.abc import Mapping, Sequence
@@ -38,7 +37,7 @@ import pyarrow as pa
 import rerun as rr
 from numpy.typing import ArrayLike
 
-from backends.base import FIELD_COLS, FIELD_ROWS, TactileReading, TrajectoryResult
+from backends.base import FIELD_COLS, FIELD_ROWS, Shape, TactileReading, TrajectoryResult
 from swingctl.record.blueprint import blueprint_for
 from swingctl.record.levels import LEVEL_HELP, LEVELS, Level  # noqa: F401 (re-exported)
 
@@ -78,64 +77,33 @@ def frame_grid_px(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
     return (np.stack([cols, rows], -1).reshape(-1, 2) + 0.5) * pitch, pitch
 
 
-def disk_position_m(object_id: str) -> float | None:
-    """The disk's distance below the grasp point, from an id like `foam-7.3g@115mm`
-    (backends/objects.object_id); None if the id does not say."""
-    m = re.search(r"@([0-9.]+)mm$", object_id)
-    return float(m.group(1)) / 1000.0 if m else None
+def primitive(shape: Shape) -> rr.AsComponents:
+    """A rig solid as the Rerun primitive of its kind, in its body's frame."""
+    pos, size = np.array(shape.pos), shape.size
+    w, x, y, z = shape.quat_wxyz
+    quat = [x, y, z, w]  # MuJoCo wxyz -> Rerun xyzw
+    color = (np.array(shape.rgba) * 255).astype(np.uint8)
+    if shape.kind == "box":
+        return rr.Boxes3D(
+            half_sizes=[size], centers=[pos], quaternions=[quat], colors=[color],
+            fill_mode="solid",
+        )  # fmt: skip
+    if shape.kind == "capsule":  # a capsule runs along +z from its translation
+        axis = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+        return rr.Capsules3D(
+            lengths=[2 * size[1]], radii=[size[0]], translations=[pos - axis * size[1]],
+            quaternions=[quat], colors=[color],
+        )  # fmt: skip
+    if shape.kind == "cylinder":
+        return rr.Cylinders3D(
+            lengths=[2 * size[1]], radii=[size[0]], centers=[pos], quaternions=[quat],
+            colors=[color], fill_mode="solid",
+        )  # fmt: skip
+    raise ValueError(f"no Rerun primitive for a {shape.kind}")
 
 
-@functools.cache
-def rig_primitives() -> tuple[list[tuple[str, rr.AsComponents]], dict]:
-    """The rig's geoms as Rerun primitives in their bodies' frames, read from the compiled
-    MJCF (so they never drift from backends/sim/rig.py): (static ones, the disk's entity,
-    length, radius, colour). The disk's place depends on the object, so it is logged per
-    trial, not static."""
-    import mujoco
-
-    from backends import objects
-    from backends.sim import rig, specimens
-
-    m = rig.compile_model(specimens.nominal(objects.make_object("foam", 7.3, 115)))
-    static: list[tuple[str, rr.AsComponents]] = []
-    disk: dict = {}
-    for g in range(m.ngeom):
-        body = m.body(m.geom_bodyid[g]).name
-        entity = f"scene/{'box' if m.geom_bodyid[g] == 0 else body}/{m.geom(g).name}"
-        pos, size = m.geom_pos[g], m.geom_size[g]
-        quat = m.geom_quat[g][[1, 2, 3, 0]]  # MuJoCo wxyz -> Rerun xyzw
-        color = (m.geom_rgba[g] * 255).astype(np.uint8)
-        kind = m.geom_type[g]
-        prim: rr.Boxes3D | rr.Capsules3D | rr.Cylinders3D
-        if kind == mujoco.mjtGeom.mjGEOM_BOX:
-            prim = rr.Boxes3D(
-                half_sizes=[size], centers=[pos], quaternions=[quat], colors=[color],
-                fill_mode="solid",
-            )  # fmt: skip
-        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
-            axis = _zaxis(m.geom_quat[g])  # a capsule runs along +z from its translation
-            prim = rr.Capsules3D(
-                lengths=[2 * size[1]], radii=[size[0]], translations=[pos - axis * size[1]],
-                quaternions=[quat], colors=[color],
-            )  # fmt: skip
-        elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
-            prim = rr.Cylinders3D(
-                lengths=[2 * size[1]], radii=[size[0]], centers=[pos], quaternions=[quat],
-                colors=[color], fill_mode="solid",
-            )  # fmt: skip
-        else:
-            continue
-        if m.geom(g).name == "disk":
-            disk = {"entity": entity, "length": 2 * size[1], "radius": size[0], "color": color}
-        else:
-            static.append((entity, prim))
-    return static, disk
-
-
-def _zaxis(quat_wxyz: np.ndarray) -> np.ndarray:
-    """The z axis of a rotation given as a MuJoCo quaternion."""
-    w, x, y, z = quat_wxyz
-    return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+def scene_entity(shape: Shape) -> str:
+    return f"scene/{shape.body or 'box'}/{shape.name}"
 
 
 class Recorder:
@@ -332,23 +300,16 @@ class Recorder:
             )
             self.stream.send_columns(f"scene/{body}", indexes=idx, columns=columns)
 
-    def _log_scene(self, stream: rr.RecordingStream, object_id: str) -> None:
-        """The rig's geometry: static once; the object's disk at the start of each trial."""
-        static, disk = rig_primitives()
+    def _log_scene(self, stream: rr.RecordingStream, scene: tuple[Shape, ...]) -> None:
+        """The rig's solids: static once; the object's disk (where this specimen carries it)
+        at the start of each trial."""
+        for shape in scene:
+            disk = shape.name == "disk"
+            if disk or not self._scene_logged:
+                stream.log(scene_entity(shape), primitive(shape), static=not disk)
         if not self._scene_logged:
             stream.log("scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-            for entity, prim in static:
-                stream.log(entity, prim, static=True)
             self._scene_logged = True
-        depth = disk_position_m(object_id)
-        if disk and depth is not None:
-            stream.log(
-                disk["entity"],
-                rr.Cylinders3D(
-                    lengths=[disk["length"]], radii=[disk["radius"]], centers=[[0, 0, -depth]],
-                    colors=[disk["color"]], fill_mode="solid",
-                ),
-            )  # fmt: skip
 
     def log_trial(self, row: Mapping, stages: Mapping[str, TrajectoryResult]) -> None:
         """Everything of one trial, as much as the level asks for (module docstring)."""
@@ -366,8 +327,9 @@ class Recorder:
         self.stream.set_time("trial", sequence=tid)
         self.stream.set_time(self.time_name, duration=start)
         full = self.level == "full"
-        if full and any(s.poses for s in stages.values()):
-            self._log_scene(self.stream, str(row["object_id"]))
+        scene = next((s.scene for s in stages.values() if s.scene), None)
+        if full and scene:
+            self._log_scene(self.stream, scene)
         for name in STAGE_ORDER:
             measured = stages.get(name)
             if measured is None:
