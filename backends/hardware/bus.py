@@ -426,7 +426,11 @@ class DynamixelBus:
             return None, result, 0
 
         # every servo answers in turn, each after its Return Delay Time
-        self._port.reply_delay_ms = sum(self.return_delay_us.get(i, 0.0) for i in ids) / 1000
+        # (a servo not yet identified or configured is assumed at the factory's delay: a
+        # timeout too short for it reads a healthy bus as a silent one)
+        self._port.reply_delay_ms = (
+            sum(self.return_delay_us.get(i, ct.FACTORY_RETURN_DELAY_US) for i in ids) / 1000
+        )
         try:
             self._retry(once, f"sync read address {start}", None)
         except BusLostError:

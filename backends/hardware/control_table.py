@@ -123,6 +123,7 @@ PWM_PER_UNIT = 0.00113  # Goal PWM / PWM Limit, fraction of full voltage
 MAX_PWM_UNITS = 885
 LOAD_PER_UNIT = 0.001  # XL430 Present Load, fraction of the maximum torque
 RETURN_DELAY_US_PER_UNIT = 2.0
+FACTORY_RETURN_DELAY_US = 250 * RETURN_DELAY_US_PER_UNIT  # until a servo's own is read
 XM430_NO_LOAD_RAD_S = 46 * 2 * 3.141592653589793 / 60  # 46 rpm at 12 V
 
 

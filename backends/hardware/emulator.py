@@ -439,9 +439,13 @@ class ServoBusEmulator:
             for packet in parser.feed(data):
                 with self._lock:
                     replies = self._handle(packet)
+                # Return Delay Time: each servo waits, then answers. Its delay counts from the
+                # bus going quiet, so a host that oversleeps one does not push back the rest
+                due = time.monotonic()
                 for delay, reply in replies:
-                    if delay > 0:
-                        time.sleep(delay)  # Return Delay Time: the servo waits, then answers
+                    due += delay
+                    if (wait := due - time.monotonic()) > 0:
+                        time.sleep(wait)
                     try:
                         os.write(self.master_fd, reply)
                     except OSError:

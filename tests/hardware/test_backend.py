@@ -14,7 +14,7 @@ from backends.hardware.backend import SLEEP_POSE, HardwareBackend, HardwareConfi
 from backends.hardware.calibration import JOINT_IDS, Calibration
 from backends.hardware.emulator import ServoBusEmulator, rx150_servos
 from backends.hardware.motion import LimitError
-from tests.hardware.support import LATENCY_MS
+from tests.hardware.support import LATENCY_MS, RETRIES
 
 OBJ = ObjectSpec("foam-d2", "foam", 0.6, 0.0073, 0.10, 0.025, 0.09, 0.0003)
 WIDTH, FORCE = 0.035, 8.0
@@ -26,6 +26,7 @@ def config(emu: ServoBusEmulator, **kw) -> HardwareConfig:
     base = dict(
         port=emu.port,
         latency_ms=LATENCY_MS,
+        retries=RETRIES,
         move_speed_rad_s=3.0,
         settle_s=0.05,
         max_joint_speed_rad_s=4.4,

@@ -9,10 +9,11 @@ from backends.hardware import control_table as ct
 from backends.hardware.bus import BusError, DynamixelBus
 from backends.hardware.calibration import JOINT_IDS
 from backends.hardware.emulator import EmulatedServo, ServoBusEmulator, rx150_servos
-from tests.hardware.support import LATENCY_MS
+from tests.hardware.support import LATENCY_MS, RETRIES
 
 
 def open_bus(emu: ServoBusEmulator, **kw) -> DynamixelBus:
+    kw.setdefault("retries", RETRIES)
     bus = DynamixelBus(emu.port, JOINT_IDS, latency_ms=LATENCY_MS, **kw)
     bus.open()
     return bus

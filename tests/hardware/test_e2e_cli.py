@@ -30,7 +30,7 @@ from backends.hardware.backend import SLEEP_POSE
 from backends.hardware.calibration import JOINT_IDS, Calibration
 from backends.hardware.emulator import ServoBusEmulator, rx150_servos
 from tests.conftest import as_in_a_terminal
-from tests.hardware.support import LATENCY_MS, ROOT
+from tests.hardware.support import LATENCY_MS, RETRIES, ROOT
 
 OBJECT = "foam-7.3g@115mm"
 THETA_DEG = 63.0  # the angle camera's object tag turns by this after the rest frames
@@ -99,10 +99,7 @@ def rig_recipe(folder: Path, port: str, video: Path, **hardware) -> dict:
         "park_accel_rad_s2": 20.0,
         "settle_s": 0.05,
         "prepare_timeout_s": 2.0,
-        # the emulator thread shares two cores with a client that spins on the port: CI runs'
-        # stalled VMs left a transaction unanswered for 4 and for 9 tries at a fixed wait; with
-        # the bus's doubling wait, 9 tries ride out about 1.1 s
-        "retries": 8,
+        "retries": RETRIES,  # the emulator's stalls: tests/hardware/support.py
         **hardware,
     }
     return data
@@ -266,7 +263,7 @@ def test_hw_park_folds_a_held_arm_then_turns_torque_off(emulator, tmp_path):
         servo.position = float(tick)
         servo.poke(ct.GOAL_POSITION, tick)
         servo.table[ct.TORQUE_ENABLE.address] = 1
-    lat = ["--latency-ms", str(LATENCY_MS), "--retries", "8"]
+    lat = ["--latency-ms", str(LATENCY_MS), "--retries", str(RETRIES)]
     r = swingctl("hw", "park", "--port", emulator.port, *lat, cwd=tmp_path)
     assert r.returncode == 0, r.stderr + bus_state(emulator)
     assert "parked at the sleep pose" in r.stdout
@@ -332,7 +329,7 @@ def test_the_stock_arm_runs_with_its_xl430_gripper_in_pwm_mode(tmp_path, gelsigh
 
         # calibrated as the stock arm it is; as the paper's, refused naming the servos
         cal_args = ["hw", "calibrate", "--port", emu.port, "--latency-ms", str(LATENCY_MS)]
-        cal_args += ["--retries", "8"]
+        cal_args += ["--retries", str(RETRIES)]
         cal_args += ["--out", str(tmp_path / "stock.json")]
         line = one_error_line(swingctl(*cal_args, cwd=cwd, stdin=""))
         assert "ID 4 (wrist_angle) is a XL430-W250" in line
@@ -560,8 +557,7 @@ def test_hw_calibrate_answers_from_stdin(tmp_path):
         out = tmp_path / "cal" / "rx150.json"
         env = os.environ | {"PYTHONPATH": str(ROOT)}
         cmd = [sys.executable, "-m", "swingctl", "hw", "calibrate", "--port", emulator.port]
-        # 8 retries: a stalled CI host left a transaction unanswered for 4 (see rig_recipe)
-        cmd += ["--out", str(out), "--latency-ms", str(LATENCY_MS), "--retries", "8"]
+        cmd += ["--out", str(out), "--latency-ms", str(LATENCY_MS), "--retries", str(RETRIES)]
         proc = subprocess.Popen(
             cmd,
             env=env,
