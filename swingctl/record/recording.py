@@ -103,6 +103,7 @@ def primitive(shape: Shape) -> rr.AsComponents:
 
 
 def scene_entity(shape: Shape) -> str:
+    """scene/<body>/<geom>; the world's solids are the recycle box's."""
     return f"scene/{shape.body or 'box'}/{shape.name}"
 
 
@@ -301,12 +302,12 @@ class Recorder:
             self.stream.send_columns(f"scene/{body}", indexes=idx, columns=columns)
 
     def _log_scene(self, stream: rr.RecordingStream, scene: tuple[Shape, ...]) -> None:
-        """The rig's solids: static once; the object's disk (where this specimen carries it)
-        at the start of each trial."""
+        """The rig's solids: static once; the object's (this specimen's handle, rack and
+        disk) at the start of each trial."""
         for shape in scene:
-            disk = shape.name == "disk"
-            if disk or not self._scene_logged:
-                stream.log(scene_entity(shape), primitive(shape), static=not disk)
+            own = shape.body == "object"
+            if own or not self._scene_logged:
+                stream.log(scene_entity(shape), primitive(shape), static=not own)
         if not self._scene_logged:
             stream.log("scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
             self._scene_logged = True
