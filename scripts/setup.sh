@@ -12,7 +12,10 @@ PY=${PYTHON:-python3}
 .venv/bin/python -m pip install -q --upgrade pip
 # constraints.txt pins every package to what the README's numbers were measured with
 .venv/bin/python -m pip install -q -c constraints.txt torch==2.13.0
-.venv/bin/python -m pip install -q -c constraints.txt -e ".[dev,ray]"
+# setuptools warns that an editable install's source folders "may take precedence during
+# imports": here they are the packages, so the warning says nothing to whoever runs this
+PYTHONWARNINGS="ignore:Editable installation" \
+  .venv/bin/python -m pip install -q -c constraints.txt -e ".[dev,ray]"
 if [ "${1:-}" = "--services" ]; then
   bash scripts/services.sh
 fi
