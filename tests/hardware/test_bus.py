@@ -9,14 +9,7 @@ from backends.hardware import control_table as ct
 from backends.hardware.bus import BusError, DynamixelBus
 from backends.hardware.calibration import JOINT_IDS
 from backends.hardware.emulator import EmulatedServo, ServoBusEmulator, rx150_servos
-from tests.hardware.support import LATENCY_MS, RETRIES
-
-
-def open_bus(emu: ServoBusEmulator, **kw) -> DynamixelBus:
-    kw.setdefault("retries", RETRIES)
-    bus = DynamixelBus(emu.port, JOINT_IDS, latency_ms=LATENCY_MS, **kw)
-    bus.open()
-    return bus
+from tests.hardware.support import LATENCY_MS, open_bus
 
 
 def test_identify_finds_all_six_servos_with_their_state(emulator):
@@ -188,8 +181,7 @@ def test_a_stock_arm_where_the_paper_arm_is_expected_names_each_servo():
 
 
 def test_wrong_baud_rate_says_which_rate_answers(emulator):
-    bus = DynamixelBus(emulator.port, JOINT_IDS, baudrate=57600, latency_ms=LATENCY_MS)
-    bus.open()
+    bus = open_bus(emulator, baudrate=57600)
     with pytest.raises(BusError, match=r"at 57600 bps; they answer at 1000000 bps"):
         bus.require_all()
 

@@ -18,12 +18,12 @@ from backends.base import BackendError, Trajectory
 from backends.hardware import control_table as ct
 from backends.hardware.angle import draw_tags
 from backends.hardware.backend import SLEEP_POSE, HardwareBackend
-from backends.hardware.bus import BusError, DynamixelBus
+from backends.hardware.bus import BusError
 from backends.hardware.calibration import JOINT_IDS, Calibration
 from backends.hardware.emulator import ServoBusEmulator
 from backends.hardware.gelsight import CameraError, CameraSettings, LatestFrame
 from backends.hardware.motion import LimitError
-from tests.hardware.support import LATENCY_MS, RETRIES
+from tests.hardware.support import open_bus
 from tests.hardware.test_backend import FORCE, OBJ, OBSTACLE_M, WIDTH, config, tilt
 from tests.hardware.test_backend import swing as tactile_swing
 
@@ -175,8 +175,7 @@ def test_an_acceleration_over_the_limit_is_refused_before_anything_moves(backend
 def test_return_delay_time_delays_every_reply(emulator):
     """The factory's 500 us per servo, before each status packet: a 6-servo sync read takes
     at least 3 ms (a lower bound: a busy host only makes it longer)."""
-    bus = DynamixelBus(emulator.port, JOINT_IDS, latency_ms=LATENCY_MS, retries=RETRIES)
-    bus.open()
+    bus = open_bus(emulator)
     bus.identify()
     assert set(bus.return_delay_us.values()) == {500.0}
     t = time.perf_counter()
@@ -195,8 +194,7 @@ def test_a_16_ms_latency_timer_is_refused_at_connect_not_only_warned_about(emula
 
 
 def test_the_alert_bit_and_the_silent_servo_are_named(emulator):
-    bus = DynamixelBus(emulator.port, JOINT_IDS, latency_ms=LATENCY_MS)
-    bus.open()
+    bus = open_bus(emulator)
     emulator.set_hardware_error(5, 1 << 2)
     bus.sync_read([ct.PRESENT_POSITION], JOINT_IDS.values())
     assert bus.alerts == {5}  # the status's bit 7, which the SDK's group read drops
@@ -262,8 +260,7 @@ def test_a_camera_is_refused_if_it_does_not_give_the_recipe_settings(tmp_path):
 def test_the_emulated_servo_honours_its_profile(emulator):
     """Profile Velocity caps a goal jump's speed: a late sample's catch-up is not at full
     speed. An upper bound on the distance covered in the time that really passed."""
-    bus = DynamixelBus(emulator.port, JOINT_IDS, latency_ms=LATENCY_MS, retries=RETRIES)
-    bus.open()
+    bus = open_bus(emulator)
     units = ct.velocity_units(0.5)
     bus.write(1, ct.PROFILE_VELOCITY, units)
     bus.write(1, ct.PROFILE_ACCELERATION, ct.accel_units(50.0))
@@ -279,8 +276,7 @@ def test_the_emulated_servo_honours_its_profile(emulator):
 
 
 def test_the_emulated_servo_reads_mirrored_under_the_other_drive_mode(emulator):
-    bus = DynamixelBus(emulator.port, JOINT_IDS, latency_ms=LATENCY_MS)
-    bus.open()
+    bus = open_bus(emulator)
     emulator.servos[1].position = 2248.0
     bus.write(1, ct.DRIVE_MODE, ct.DRIVE_REVERSE)
     assert ct.to_signed(bus.read(1, ct.PRESENT_POSITION), 4) == 4096 - 2248
@@ -288,8 +284,7 @@ def test_the_emulated_servo_reads_mirrored_under_the_other_drive_mode(emulator):
 
 
 def test_position_limits_hold_in_mode_3_only(emulator):
-    bus = DynamixelBus(emulator.port, JOINT_IDS, latency_ms=LATENCY_MS)
-    bus.open()
+    bus = open_bus(emulator)
     for dxl_id, mode in ((1, ct.MODE_POSITION), (6, ct.MODE_CURRENT_BASED_POSITION)):
         bus.write(dxl_id, ct.OPERATING_MODE, mode)
         bus.write(dxl_id, ct.MAX_POSITION_LIMIT, 2600)
@@ -306,8 +301,7 @@ def test_an_xl430_has_no_current_registers_and_no_mode_5():
     from backends.hardware.emulator import rx150_servos
 
     with ServoBusEmulator(rx150_servos(servos="stock")) as emu:
-        bus = DynamixelBus(emu.port, JOINT_IDS, latency_ms=LATENCY_MS)
-        bus.open()
+        bus = open_bus(emu)
         assert bus.ping(6) == ct.XL430_W250
         with pytest.raises(BusError, match="refused"):
             bus.read(6, ct.CURRENT_LIMIT)
