@@ -6,9 +6,11 @@
 
 B trains every variant with other seeds (10 and 11 against A's 0 and 1: no run in common) on
 a dataset collected again (equal to A's where the collection is deterministic, else differing
-in the fields' last digits). Prints each finding's verdict and statistic in both, and exits 1
-where a verdict changed. A finding is decided by its interval, which resamples the training
-seeds, so another seed may move the numbers inside it but should not flip a verdict.
+in the fields' last digits). Prints each finding's verdict and statistic in both, counts the
+verdicts that changed, and exits 1 where one run contradicts the other (a claim holds in one
+and fails in the other). A claim whose interval ends near its line may be resolved by one
+seed pair and not by another; that is counted and shown, not failed: no rule on a finite
+sample can keep a claim at the edge of resolution on one side of it (docs/first-hour.md).
 """
 
 from __future__ import annotations
@@ -30,13 +32,14 @@ def main() -> None:
     ap.add_argument("b", type=Path)
     args = ap.parse_args()
     a, b = verdicts(args.a), verdicts(args.b)
-    changed = 0
+    changed = contradicted = 0
     for claim in a:
         (va, ea), (vb, eb) = a[claim], b.get(claim, ("missing", ""))
         changed += va != vb
+        contradicted += {va, vb} == {"holds", "fails"}
         print(f"{'  ' if va == vb else '! '}{claim}\n    A: {va}: {ea}\n    B: {vb}: {eb}")
-    print(f"{changed} of {len(a)} verdicts changed")
-    sys.exit(1 if changed else 0)
+    print(f"{changed} of {len(a)} verdicts changed, {contradicted} contradict (holds vs fails)")
+    sys.exit(1 if contradicted else 0)
 
 
 if __name__ == "__main__":
