@@ -22,7 +22,7 @@ OBSTACLE_M = 0.040  # the handle stops the fingers here
 
 
 def config(emu: ServoBusEmulator, **kw) -> HardwareConfig:
-    # the test swing's wrist turns at 4.3 rad/s, over the recipe default's 4.0
+    # headroom over the tilt's 3.4 rad/s wrist, for a late sample's catch-up
     base = dict(
         port=emu.port,
         latency_ms=LATENCY_MS,
@@ -68,9 +68,13 @@ def shake() -> Trajectory:
 
 
 def swing(width_open: float = 0.045) -> Trajectory:
-    """Momentum (up and rotating), impulse (down and back) while opening, re-tighten."""
-    z = np.concatenate([smooth(0, 0.03, 50), smooth(0.03, -0.02, 40), np.full(30, -0.02)])
-    a = np.concatenate([smooth(0, 30, 50), smooth(30, -10, 40), np.full(30, -10)])
+    """Momentum (up and rotating), impulse (down and back) while opening, re-tighten.
+
+    Its wrist peaks at 2.2 rad/s, half the profile's cap. At twice that (4.1 rad/s, near the
+    cap) a servo cannot make up lost time: a host stall of some 40 ms left it 126 ticks behind
+    in CI, past the following-error guard's 0.15 rad (a real arm would stop too)."""
+    z = np.concatenate([smooth(0, 0.015, 50), smooth(0.015, -0.01, 40), np.full(30, -0.01)])
+    a = np.concatenate([smooth(0, 15, 50), smooth(15, -5, 40), np.full(30, -5)])
     w = np.concatenate([np.full(50, WIDTH), np.full(40, width_open), np.full(30, WIDTH)])
     n = len(z)
     return Trajectory(100.0, z, np.radians(a), w, np.full(n, FORCE), tactile_at=np.array([119]))
