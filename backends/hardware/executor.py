@@ -197,14 +197,16 @@ def run_plan(
         # ahead, a burst of goals leaves it behind); off the stretch, it is not following
         while ref + 1 < k and times[ref + 1] <= times[k] - period:
             ref += 1
-        error = 0
+        error, worst = 0, arm_ids[0]
         for i in arm_ids:
             recent = plan.goal_ticks[i][ref : k + 1]
             p = int(ticks[i][k])
-            error = max(error, int(recent.min()) - p, p - int(recent.max()))
+            off = max(int(recent.min()) - p, p - int(recent.max()))
+            if off > error:
+                error, worst = off, i
         behind = behind + 1 if error > guards.max_following_error_ticks else 0
         if behind >= guards.following_samples:
-            message = _stalled_message(bus, arm_ids, error, k)
+            message = _stalled_message(bus, arm_ids, error, k, worst)
             raise (ServoFaultError if "hardware error" in message else BusError)(message)
         # a joint that pushes against something draws current before it lags
         for i, limit in limits.items():
@@ -229,7 +231,9 @@ class CollisionError(BusError):
     """An arm joint drew more than its current (or load) limit: blocked by something."""
 
 
-def _stalled_message(bus: DynamixelBus, ids: list[int], error: int, k: int) -> str:
+def _stalled_message(
+    bus: DynamixelBus, ids: list[int], error: int, k: int, joint: int | None = None
+) -> str:
     bus.alerts.clear()
     errors = bus.hardware_errors()
     if errors:
@@ -238,4 +242,5 @@ def _stalled_message(bus: DynamixelBus, ids: list[int], error: int, k: int) -> s
             f"{ct.describe_hardware_error(s)}"
             for i, s in errors.items()
         )
-    return f"the arm stopped following its trajectory at sample {k} ({error} ticks behind)"
+    who = "" if joint is None else f"servo ID {joint} ({bus.ids.get(joint, '?')}) "
+    return f"the arm stopped following its trajectory at sample {k} ({who}{error} ticks behind)"

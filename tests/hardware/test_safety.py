@@ -130,6 +130,21 @@ def test_a_blocked_joint_drawing_current_stops_the_trajectory_and_parks(backend)
     assert parked(emu)
 
 
+def test_a_joint_that_stops_following_without_a_fault_is_named_and_parked(backend):
+    """No hardware error, no current over its limit: the wrist just falls behind (its Profile
+    Velocity dropped to a crawl mid-swing). The following-error guard names it and parks."""
+    rig, emu = backend
+    rig.prepare(OBJ, 0)
+    rig.grasp(WIDTH, FORCE)
+    emu.after_packets(40, lambda: emu.servos[4].poke(ct.PROFILE_VELOCITY, 1))  # 0.024 rad/s
+    with pytest.raises(
+        BackendError,
+        match=r"stopped following .* \(servo ID 4 \(wrist_angle\) \d+ ticks behind\).*parked",
+    ):
+        rig.execute(swing())
+    assert parked(emu)  # the park writes its own profile, so the crawling wrist folds too
+
+
 def test_closed_loop_widths_past_the_gripper_range_are_refused_in_mode_5(emulator):
     """Mode 5 ignores Min/Max Position Limit: the emulator takes any goal, so only the
     software check stops a re-tightening width past the fingers' travel."""
