@@ -121,10 +121,7 @@ def _claims(
         if a not in errors or b not in errors:
             out.append("")
             continue
-        ea, eb = errors[a][group], errors[b][group]
-        points = (float(ea.mean()), float(eb.mean()))
-        samples = (iv.resampled_means(ea, codes, draws), iv.resampled_means(eb, codes, draws))
-        est = iv.paired(kind, points, samples, n)
+        est = paired_claim(errors[a][group], errors[b][group], kind, codes, draws, n)
         verdict = iv.verdict(est, line)
         idle = [v for v in (a, b) if v != "none" and _learned_nothing(val_mae, v, group)]
         if idle:
@@ -133,6 +130,16 @@ def _claims(
         print(f" below {line:g}: {verdict}")
         out.append(verdict)
     return out
+
+
+def paired_claim(
+    ea: np.ndarray, eb: np.ndarray, kind: iv.Kind, codes: np.ndarray, draws: iv.Draws, n: int
+) -> iv.Estimate:
+    """a / b or a - b of two variants' (seeds, trials) errors, with its interval over the
+    resampled objects and seeds, as the report builds a claim's."""
+    points = (float(ea.mean()), float(eb.mean()))
+    samples = (iv.resampled_means(ea, codes, draws), iv.resampled_means(eb, codes, draws))
+    return iv.paired(kind, points, samples, n)
 
 
 def _learned_nothing(val_mae: dict[str, list[float]], variant: str, group: list[int]) -> bool:

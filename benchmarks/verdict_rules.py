@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from quick_size import CLAIMS
+from quick_size import CLAIMS, paired_claim
 
 from swingctl.learn import intervals as iv
 
@@ -28,9 +28,8 @@ def decide(
     draws = iv.draw(n)
 
     def one(seeds: list[int], kind: iv.Kind, a: str, b: str, line: float) -> str:
-        ea, eb = errors[a][seeds], errors[b][seeds]
-        samples = (iv.resampled_means(ea, codes, draws), iv.resampled_means(eb, codes, draws))
-        return iv.verdict(iv.paired(kind, (ea.mean(), eb.mean()), samples, n), line)
+        est = paired_claim(errors[a][seeds], errors[b][seeds], kind, codes, draws, n)
+        return iv.verdict(est, line)
 
     out = []
     for _, kind, a, b, line in CLAIMS:

@@ -190,7 +190,7 @@ def run_plan(
         if gripper_id in rows:
             gripper_present = int(rows[gripper_id][ct.PRESENT_POSITION])
         if bus.alerts:  # a status packet's alert bit: some servo reports a hardware error
-            raise ServoFaultError(_stalled_message(bus, arm_ids, 0, k))
+            raise ServoFaultError(_stalled_message(bus, 0, k))
         # following error: how far each joint is from the goals it was sent since the last
         # one that went out at least a period ago. After a host stall the late samples fire
         # back to back, and a joint may be anywhere on that stretch (a late read finds it
@@ -206,7 +206,7 @@ def run_plan(
                 error, worst = off, i
         behind = behind + 1 if error > guards.max_following_error_ticks else 0
         if behind >= guards.following_samples:
-            message = _stalled_message(bus, arm_ids, error, k, worst)
+            message = _stalled_message(bus, error, k, worst)
             raise (ServoFaultError if "hardware error" in message else BusError)(message)
         # a joint that pushes against something draws current before it lags
         for i, limit in limits.items():
@@ -221,7 +221,7 @@ def run_plan(
         # it even where the trajectory would not move that joint far enough to notice
         due = error_check_every and k % error_check_every == error_check_every - 1
         if due and bus.hardware_errors(ids):
-            raise ServoFaultError(_stalled_message(bus, arm_ids, error, k))
+            raise ServoFaultError(_stalled_message(bus, error, k))
         if on_sample is not None:
             on_sample(k)
     return Execution(times, ticks, currents, TimingStats.from_times(times, plan.rate_hz))
@@ -231,9 +231,7 @@ class CollisionError(BusError):
     """An arm joint drew more than its current (or load) limit: blocked by something."""
 
 
-def _stalled_message(
-    bus: DynamixelBus, ids: list[int], error: int, k: int, joint: int | None = None
-) -> str:
+def _stalled_message(bus: DynamixelBus, error: int, k: int, joint: int | None = None) -> str:
     bus.alerts.clear()
     errors = bus.hardware_errors()
     if errors:
