@@ -24,6 +24,7 @@ LAYERS = [
     "swingctl.record",
     "swingctl.data",
     "swingctl.config",
+    "swingctl.export",
     "swingctl.hw",
     "swingctl.learn",
     "swingctl.rig",

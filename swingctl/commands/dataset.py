@@ -1,5 +1,6 @@
-"""`swingctl dataset info DIR` and `swingctl dataset migrate DIR`: what a dataset holds, and
-its shards and card brought to the current schema.
+"""`swingctl dataset info DIR`, `swingctl dataset migrate DIR` and `swingctl dataset export DIR`:
+what a dataset holds, its shards and card brought to the current schema, and the dataset in
+another format (LeRobotDataset v3.0: swingctl/export/lerobot.py).
 
 `info` reads the scalar columns only (never the tensors; swingctl/data/summary.py), so it
 is quick on a paper-sized dataset. Heavy modules are imported inside the commands:
@@ -9,7 +10,7 @@ is quick on a paper-sized dataset. Heavy modules are imported inside the command
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import typer
 
@@ -18,7 +19,8 @@ if TYPE_CHECKING:
 
 app = typer.Typer(
     name="dataset",
-    help="Look into a dataset folder (info), or bring an older one to the current schema.",
+    help="Look into a dataset folder (info), bring an older one to the current schema (migrate), "
+    "or write it in another format (export).",
     no_args_is_help=True,
 )
 
@@ -131,3 +133,48 @@ def migrate_command(path: DirArg, json: JsonFlag = False) -> None:
         console.print_json(result)
     else:
         console.out.print(console.summary_table(f"migrated {path}", result))
+
+
+@app.command("export")
+def export_command(
+    path: DirArg,
+    out: Annotated[Path, typer.Option("--out", help="The exported dataset's folder")],
+    format: Annotated[
+        Literal["lerobot"], typer.Option("--format", help="lerobot: LeRobotDataset v3.0")
+    ] = "lerobot",
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace OUT if it exists (once the export is done)")
+    ] = False,
+    resume: Annotated[
+        bool,
+        typer.Option("--resume", help="Continue an interrupted export of the same dataset"),
+    ] = False,
+    json: JsonFlag = False,
+) -> None:
+    """Write the dataset as a LeRobotDataset (v3.0): one episode per trial, a frame per tactile
+    read; atomic (OUT appears complete or not at all) and resumable."""
+    from swingctl.common import console
+    from swingctl.export import lerobot
+
+    with console.progress() as bar:
+        task = bar.add_task("export", total=None)
+        summary = lerobot.export(
+            path,
+            out,
+            force=force,
+            resume=resume,
+            on_start=lambda n: bar.update(task, total=n),
+            on_episodes=lambda n: bar.advance(task, n),
+        )
+    if json:
+        console.print_json(summary)
+        return
+    rows = {k: v for k, v in summary.items() if k not in ("tactile_mean",)}
+    rows["bytes"] = (
+        f"{summary['bytes'] / 1e6:.1f} MB (dataset {summary['source_bytes'] / 1e6:.1f} MB)"
+    )
+    rows.pop("source_bytes")
+    rows["skipped_trials"] = (
+        ", ".join(f"{k} {v}" for k, v in summary["skipped_trials"].items()) or "-"
+    )
+    console.out.print(console.summary_table(f"exported {path} to {out}", rows))
