@@ -271,3 +271,39 @@ def test_the_export_opens_in_lerobot(exported, tmp_path) -> None:
     assert got["lerobot"] == "0.4.4"
     assert got["episodes"] == len(src) and got["frames"] == len(src) * F and got["fps"] == 100
     assert got["stats_checked"] == 7 * 10
+
+
+def test_a_hardware_dataset_exports_the_same_way(tiny_dataset, tmp_path) -> None:
+    """A dataset as the hardware backend writes it (no specimen, no contact friction: NaN; no
+    sim steps), made here from the tiny one: the same files, the real arm's robot_type."""
+    import pyarrow as pa
+
+    from swingctl.data import schema
+    from swingctl.export import lerobot
+
+    ds, _ = tiny_dataset
+    hw = tmp_path / "hw"
+    shutil.copytree(ds, hw)
+    manifest = json.loads((hw / "manifest.json").read_text())
+    (hw / "manifest.json").write_text(json.dumps(manifest | {"backend": "hardware"}))
+    for path in schema.shard_files(hw):
+        table = pq.read_table(path)
+        n = table.num_rows
+        for name in (*schema.SPECIMEN_COLUMNS, "contact_mu", "grasp_offset_mm", "steps"):
+            value = (
+                pa.array(np.zeros(n, np.int64)) if name == "steps" else pa.array(np.full(n, np.nan))
+            )
+            table = table.set_column(table.column_names.index(name), name, value)
+        pq.write_table(table, path)
+    summary = lerobot.export(hw, tmp_path / "out")
+    assert summary["robot_type"] == "reactorx150_xm430-w350"
+    out = tmp_path / "out"
+    info = json.loads((out / "meta" / "info.json").read_text())
+    assert info["swingctl"]["backend"] == "hardware"
+    eps = pq.read_table(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+    assert np.isnan(eps.column("actual_mass_kg").to_numpy()).all()
+    assert np.isfinite(eps.column("mass_kg").to_numpy()).all()  # the nominal object
+    src = _source(ds)
+    data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet")
+    tactile = np.asarray(data.column("observation.tactile").to_pylist(), np.float32)
+    assert np.array_equal(tactile[:F], np.concatenate([src.tilt[0], src.shake[0]]))

@@ -169,7 +169,7 @@ def export_command(
     if json:
         console.print_json(summary)
         return
-    rows = {k: v for k, v in summary.items() if k not in ("tactile_mean",)}
+    rows = dict(summary)
     rows["bytes"] = (
         f"{summary['bytes'] / 1e6:.1f} MB (dataset {summary['source_bytes'] / 1e6:.1f} MB)"
     )

@@ -237,7 +237,7 @@ def export(
         n = _write_part(source, tmp, p, part)
         if on_episodes:
             on_episodes(n)
-    agg = _write_meta(source, tmp, manifest, p)
+    _write_meta(source, tmp, manifest, p)
     (tmp / STATE).unlink()
     _install(tmp, out)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
@@ -258,7 +258,6 @@ def export(
         "resumed_parts": len(done),
         "bytes": size,
         "source_bytes": src_size,
-        "tactile_mean": agg[TACTILE]["mean"].tolist(),
         "wall_s": round(time.perf_counter() - started, 3),
     }
 
@@ -415,7 +414,7 @@ def _robot_type(manifest: dict[str, Any]) -> str:
     return ROBOT_TYPES.get(backend, f"reactorx150_xm430-w350_{backend}")
 
 
-def _write_meta(source: Path, tmp: Path, manifest: dict[str, Any], p: Plan) -> dict:
+def _write_meta(source: Path, tmp: Path, manifest: dict[str, Any], p: Plan) -> None:
     agg = stats.aggregate(_episode_stats(tmp))
     schema.write_json(tmp / "meta" / "stats.json", stats.to_json(agg))
     _write_tasks(tmp / "meta" / "tasks.parquet", p.tasks)
@@ -451,7 +450,6 @@ def _write_meta(source: Path, tmp: Path, manifest: dict[str, Any], p: Plan) -> d
     from swingctl.export import card
 
     schema.atomic_write_bytes(tmp / "README.md", card.render(source, manifest, info).encode())
-    return agg
 
 
 def _write_tasks(path: Path, tasks: list[str]) -> None:
