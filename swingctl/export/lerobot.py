@@ -225,7 +225,8 @@ def export(
     manifest = dataset.read_manifest(source)
     _check_paths(source, out, force)
     p = plan(source, episodes_per_file)
-    tmp = _partial(out)
+    target = out.resolve()  # "." or "dir/" name their folder too
+    tmp = _partial(target)
     finger = _fingerprint(source, p)
     kept = _prepare(tmp, finger, resume)
     if on_start:
@@ -239,8 +240,8 @@ def export(
             on_episodes(n)
     _write_meta(source, tmp, manifest, p)
     (tmp / STATE).unlink()
-    _install(tmp, out)
-    size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    _install(tmp, target)
+    size = sum(f.stat().st_size for f in target.rglob("*") if f.is_file())
     src_size = sum(f.stat().st_size for f in source.rglob("*") if f.is_file())
     return {
         "dataset": str(source),
