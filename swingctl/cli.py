@@ -115,4 +115,12 @@ def main(argv: list[str] | None = None) -> None:
             raise
         error_line(str(exc))
         sys.exit(2)
+    except BaseException as exc:
+        # SIGTERM or SIGHUP while the arm was driven (the hardware backend's StopSignal): it
+        # has parked; the exit code is the shell's for that signal
+        signum = getattr(exc, "signum", None)
+        if signum is None:
+            raise
+        error_line(f"stopped by {exc}")
+        sys.exit(128 + signum)
     sys.exit(code if isinstance(code, int) else 0)

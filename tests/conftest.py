@@ -35,7 +35,8 @@ def as_in_a_terminal() -> None:
     """A `preexec_fn` for a child that a test interrupts: SIGINT as a foreground command gets
     it. A shell starts background jobs (`pytest &`) with SIGINT ignored, which their children
     inherit, and Python then installs no KeyboardInterrupt handler: Ctrl-C would do nothing."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # nohup ignores SIGHUP, too
+        signal.signal(sig, signal.SIG_DFL)
 
 
 def clean_env(home: Path) -> dict[str, str]:

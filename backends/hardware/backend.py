@@ -1,20 +1,24 @@
 """`HardwareBackend`: the Backend verbs on the ReactorX-150, the GelSight and the angle camera.
 
 Safety is the frame around everything. The RX150 has no brakes: torque off with the arm up
-drops it onto the GelSight and the object. So every verb runs inside `_guarded`, and any
-error ends in `_safe_stop`:
-- a software fault (a camera, the recycle box's timeout, the arrival check, a collision, a
-  transient bus error, Ctrl-C): hold torque, let the servos' own slow profile take the arm
-  to the sleep pose, then torque off (`park`); a second Ctrl-C meanwhile is held back;
-- a servo hardware fault or a lost bus (a servo or the adapter gone): torque off at once on
-  every servo that answers, since nothing can be commanded safely any more.
+drops it onto the GelSight and the object. One rule (`safety.py`): never drop a raised arm
+that can still hold. Every verb runs inside `_guarded`, and any error ends in `_stop`:
+- a servo that faulted or went silent loses torque alone (its firmware has dropped it
+  already); if it is the shoulder or the elbow, every other joint holds where it is;
+- otherwise the healthy joints park: torque held, the servos' own slow profile (in the units
+  Drive Mode says they use) to the sleep pose, then torque off once they have arrived;
+- a park that cannot arrive (a blocked joint, a refused goal, a failed read) holds where it
+  is (goal := present) and names the joint; a dead adapter leaves the servos holding their
+  last goals, since nothing can be told to them.
+Ctrl-C, SIGTERM and SIGHUP stop the same way; any of them during a park is held back.
 A LimitError (a command refused before anything was sent) leaves the rig as it was, powered.
 Nothing is opened by the constructor: `connect()` (or `with`, or the first verb) opens the
 cameras, then the bus, and configures the servos (`_configure`: EEPROM written only where it
-differs, Drive Mode refused if it differs, profiles, limits), then powers them holding where
-they are. Every goal continues from the last goal commanded, never from the present
-position (a P-controlled joint sits below its goal under gravity, and would sag further at
-every move). `close()` (also registered with atexit) parks the arm when it is healthy.
+differs and only on a servo at rest, Drive Mode's direction refused if it differs, profiles,
+limits), then powers them holding where they are. Every goal continues from the last goal
+commanded, never from the present position (a P-controlled joint sits below its goal under
+gravity, and would sag further at every move). `close()` (also registered with atexit)
+parks the arm when it is healthy.
 """
 
 from __future__ import annotations
@@ -23,11 +27,9 @@ import atexit
 import contextlib
 import logging
 import math
-import signal
-import threading
 import time
 import weakref
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,7 +48,7 @@ from backends.base import (
 )
 from backends.hardware import control_table as ct
 from backends.hardware.angle import ArucoAngleSensor
-from backends.hardware.bus import BusLostError, DynamixelBus, ServoFaultError
+from backends.hardware.bus import BusError, DynamixelBus, PortLostError, ServoFaultError
 from backends.hardware.calibration import (
     ARM_JOINTS,
     GRIPPER,
@@ -65,17 +67,33 @@ from backends.hardware.motion import (
     gripper_range_ticks,
     plan,
 )
+from backends.hardware.safety import (
+    LOAD_BEARING,
+    SLEEP_POSE,
+    ParkError,
+    StopSignal,
+    describe,
+    hold,
+    install_stop_signals,
+    lost_servos,
+    profile_units,
+    restore_signals,
+    signals_held,
+)
 
 log = logging.getLogger(__name__)
 
-# Interbotix's rx150 sleep pose: folded, resting on its own stops (rad)
-SLEEP_POSE = {
-    "waist": 0.0,
-    "shoulder": -1.80,
-    "elbow": 1.55,
-    "wrist_angle": 0.80,
-    "wrist_rotate": 0.0,
-}
+# Profile Velocity and Acceleration (and Velocity Limit) sit this far above the planner's top
+# speed and acceleration: a servo at its profile's cap cannot make up a host stall, and the
+# following-error guard then stops a healthy swing (seen in CI at 4.14 of 4.4 rad/s)
+PROFILE_HEADROOM = 1.25
+# park before the firmware's overheating shutdown: at Temperature Limit less this; a stalled
+# XM430 warms by well under 1 deg C/s, so the margin leaves a slow park its time
+TEMPERATURE_MARGIN_C = 8
+# the stock XL430 gripper's PWM Limit at most (Interbotix's gripper_pressure_upper_limit)
+MAX_GRIPPER_PWM = 350 / ct.MAX_PWM_UNITS
+# a parking joint that has moved less than this for STUCK_S while away from its goal is stuck
+STUCK_TICKS, STUCK_S = 3, 1.0
 
 
 @dataclass
@@ -122,9 +140,17 @@ class HardwareBackend(Backend):
         # the stock XL430 gripper has no current-based mode: PWM, with a PWM limit (Interbotix)
         self.pwm_gripper = self.models[self.gripper_id] == ct.XL430_W250
         self.pwm_limit = config.gripper_pwm_limit if self.pwm_gripper else None
+        if self.pwm_limit is not None and self.pwm_limit > MAX_GRIPPER_PWM:
+            raise BackendError(
+                f"gripper_pwm_limit {self.pwm_limit:g} is over {MAX_GRIPPER_PWM:.3f} (350 of "
+                "885, Interbotix's gripper_pressure_upper_limit): the XL430 gripper would "
+                "overload holding an object for seconds"
+            )
         self.last_timing: TimingStats | None = None
-        self.last_stop: str | None = None  # how the last fault ended: "parked" or "torque off"
+        self.last_stop: str | None = None  # how the last stop ended, for its error line
         self._healthy = False
+        self._signals: dict[int, object] = {}  # the SIGTERM/SIGHUP handlers to restore
+        self._temperature_limits: dict[int, int] = {}  # servo ID -> park at this, deg C
         self._grasp_width: float | None = None
         self._goal: dict[int, int] = {}  # the last Goal Position commanded to each servo
         self._profile: tuple[int, int] | None = None  # (velocity, acceleration) units written
@@ -151,11 +177,13 @@ class HardwareBackend(Backend):
         except BaseException:
             self._close_cameras()
             raise
+        powered: list[int] = []  # the servos this connect turned on
         try:
+            self._check_sleep_pose()
             self.bus.open()
             self.bus.require_all()
             self._check_rate()
-            self._configure()
+            self._configure(powered)
             if self.angle_sensor is None and self._angle_frames is not None:
                 self.angle_sensor = ArucoAngleSensor(
                     config.object_tag, config.gripper_tag, config.angle_sign
@@ -163,35 +191,48 @@ class HardwareBackend(Backend):
             self._healthy = True
         except BaseException:
             # refused at connect: leave torque as it was found (a held arm must not drop
-            # because a register was wrong), unless this connect had already powered it
-            self.bus.close(torque_off=bool(self._goal))
+            # because a register was wrong); only what this connect powered goes back off
+            for i in powered:
+                with contextlib.suppress(BusError):
+                    self.bus.write(i, ct.TORQUE_ENABLE, 0)
+            self.bus.close(torque_off=False)
             self._close_cameras()
             raise
+        self._signals = install_stop_signals()
         atexit.register(_weak_close, weakref.ref(self))
 
     # -- configuration --
-    def _configure(self) -> None:
-        """What Interbotix and LeRobot configure, checked and written only where it differs;
-        then torque on, each servo holding the goal it had (or where it is, if unpowered)."""
+    def _configure(self, powered: list[int]) -> None:
+        """What Interbotix and LeRobot configure, checked and written only where it differs
+        and only on a servo at rest; then torque on, each servo holding the goal it had (or
+        where it is, if unpowered). `powered` gets the IDs this turned on."""
         cal, config, bus = self.calibration, self.config, self.bus
         self._check_drive_modes()
         torque = {i: bus.read(i, ct.TORQUE_ENABLE) for i in JOINT_IDS.values()}
-        eeprom = self._eeprom_plan()
-        pending = {
-            i: regs
-            for i, regs in eeprom.items()
-            if any(bus.read(i, r) != ct.to_unsigned(v, r.size) for r, v in regs)
-        }
-        held = [i for i in pending if torque[i]]
-        if held:
-            names = ", ".join(f"ID {i} ({bus.ids[i]})" for i in held)
-            raise BackendError(
-                f"servo {names} on {bus.port_name} holds torque and its EEPROM settings need "
-                "writing (torque off would drop the arm): run `swingctl hw park` first"
+        pending: dict[int, list[tuple[ct.Register, int, int]]] = {}  # (register, have, want)
+        for i, regs in self._eeprom_plan().items():
+            found = [(r, bus.read(i, r), ct.to_unsigned(v, r.size)) for r, v in regs]
+            if diff := [(r, h, w) for r, h, w in found if h != w]:
+                pending[i] = diff
+        if held := [i for i in pending if torque[i]]:
+            said = "; ".join(
+                f"ID {i} ({bus.ids[i]}): " + ", ".join(_eeprom_change(r, h, w) for r, h, w in d)
+                for i, d in pending.items()
+                if i in held
             )
-        for i, regs in pending.items():
-            for reg, value in regs:
-                bus.write_eeprom(i, reg, value)
+            raise BackendError(
+                f"servos on {bus.port_name} hold torque and their EEPROM needs writing ({said}); "
+                "torque off would drop the arm: run `swingctl hw park` first"
+            )
+        for i, diff in pending.items():
+            for reg, was, want in diff:
+                log.info("servo ID %d: %s", i, _eeprom_change(reg, was, want))
+                bus.write_eeprom(i, reg, want)
+        for i in JOINT_IDS.values():
+            # a watchdog error left by another tool refuses every goal until it is cleared
+            bus.ensure(i, ct.BUS_WATCHDOG, 0)
+            limit = bus.read(i, ct.TEMPERATURE_LIMIT)
+            self._temperature_limits[i] = limit - TEMPERATURE_MARGIN_C
         bus.alerts.clear()
         # goals: a powered servo keeps the goal it holds; an unpowered one holds where it is
         rows = bus.sync_read([ct.GOAL_POSITION, ct.PRESENT_POSITION], JOINT_IDS.values())
@@ -207,7 +248,23 @@ class HardwareBackend(Backend):
         else:
             bus.write(self.gripper_id, ct.GOAL_CURRENT, cal.gripper.current_limit_units // 2)
         self._set_profile(config.max_joint_speed_rad_s, config.max_joint_accel_rad_s2)
-        bus.set_torque(JOINT_IDS.values(), True)
+        for i in JOINT_IDS.values():
+            if not torque[i]:
+                powered.append(i)
+                bus.write(i, ct.TORQUE_ENABLE, 1)
+
+    def _check_sleep_pose(self) -> None:
+        """A park must be able to arrive: the sleep pose inside every calibrated limit (and
+        so inside the position limits written from them, which refuse a goal past them)."""
+        for name, q in SLEEP_POSE.items():
+            c = self.calibration.joint(name)
+            if not c.min_rad - 1e-9 <= q <= c.max_rad + 1e-9:
+                raise BackendError(
+                    f"the sleep pose's {name} ({math.degrees(q):.1f} deg) is outside its "
+                    f"calibrated limits [{math.degrees(c.min_rad):.1f}, "
+                    f"{math.degrees(c.max_rad):.1f}] deg: a park could not arrive; recalibrate "
+                    "(`swingctl hw calibrate`) with the joint's stop beyond its sleep angle"
+                )
 
     @property
     def _gripper_lo(self) -> int:
@@ -232,12 +289,15 @@ class HardwareBackend(Backend):
                 "(docs/hardware.md: a udev rule), or `latency_ms` if it already is"
             )
 
-    def _check_drive_modes(self) -> None:
+    def _check_drive_modes(self, skip: Collection[int] = ()) -> None:
         """Drive Mode bit 0 (direction) as the calibration says, or refuse: a servo reading
-        the other way round would move mirrored. The profile bit is ours and is set."""
+        the other way round would move mirrored. The profile bit is read before every park
+        and cleared at connect."""
         bus = self.bus
         wrong = []
         for name, dxl_id in JOINT_IDS.items():
+            if dxl_id in skip:
+                continue
             want = self.calibration.joint(name).reverse if name != GRIPPER else False
             have = bus.read(dxl_id, ct.DRIVE_MODE)
             if bool(have & ct.DRIVE_REVERSE) != want:
@@ -256,10 +316,12 @@ class HardwareBackend(Backend):
 
     def _eeprom_plan(self) -> dict[int, list[tuple[ct.Register, int]]]:
         """Each servo's EEPROM settings: Return Delay Time 0, Drive Mode (velocity-based
-        profile), Operating Mode, Velocity Limit, Current (XM430) or PWM Limit, position
-        limits. Written with torque off, and only where they differ."""
+        profile, no torque on by goal update), Homing Offset 0 (the calibration's zero is the
+        raw tick), Shutdown and Temperature Limit at the factory's, Operating Mode, Velocity
+        Limit, Current (XM430) or PWM Limit, position limits. Written with torque off, and
+        only where they differ."""
         cal, config = self.calibration, self.config
-        velocity_limit = ct.velocity_units(config.max_joint_speed_rad_s)
+        velocity_limit = ct.velocity_units(config.max_joint_speed_rad_s * PROFILE_HEADROOM)
         arm_current = round(config.arm_current_limit_a / ct.AMP_PER_CURRENT_UNIT)
         out: dict[int, list[tuple[ct.Register, int]]] = {}
         for name, dxl_id in JOINT_IDS.items():
@@ -267,7 +329,10 @@ class HardwareBackend(Backend):
             have_drive = self.bus.read(dxl_id, ct.DRIVE_MODE)
             regs: list[tuple[ct.Register, int]] = [
                 (ct.RETURN_DELAY_TIME, 0),  # 500 us each reply at the factory's 250
-                (ct.DRIVE_MODE, have_drive & ~ct.DRIVE_TIME_PROFILE),
+                (ct.DRIVE_MODE, have_drive & ~(ct.DRIVE_TIME_PROFILE | ct.DRIVE_TORQUE_ON_BY_GOAL)),
+                (ct.HOMING_OFFSET, 0),
+                (ct.SHUTDOWN, ct.FACTORY_SHUTDOWN),
+                (ct.TEMPERATURE_LIMIT, ct.FACTORY_TEMPERATURE_LIMIT_C),
                 (ct.VELOCITY_LIMIT, velocity_limit),
             ]
             if name == GRIPPER:
@@ -294,10 +359,14 @@ class HardwareBackend(Backend):
         return out
 
     def _set_profile(self, speed_rad_s: float, accel_rad_s2: float) -> None:
-        """Profile Velocity and Acceleration of every position-controlled servo: the servo
-        shapes each goal's move with them, so a goal that jumps (a late sample's catch-up, a
-        park) never runs at full speed."""
-        profile = (ct.velocity_units(speed_rad_s), ct.accel_units(accel_rad_s2))
+        """Profile Velocity and Acceleration of every position-controlled servo, with headroom
+        over the planner's limits: the servo shapes each goal's move with them, so a goal that
+        jumps (a late sample's catch-up) never runs at full speed. Velocity-based: `_configure`
+        has cleared Drive Mode's time-based bit before any move."""
+        profile = (
+            ct.velocity_units(speed_rad_s * PROFILE_HEADROOM),
+            ct.accel_units(accel_rad_s2 * PROFILE_HEADROOM),
+        )
         if profile == self._profile:
             return
         ids = self.arm_ids if self.pwm_gripper else list(JOINT_IDS.values())
@@ -306,74 +375,150 @@ class HardwareBackend(Backend):
         self._profile = profile
 
     # -- safety --
-    def park(self) -> None:
-        """Hold torque, go to the sleep pose at the slow park profile, then torque off."""
-        with _sigint_held():
+    def park(self, skip: Collection[int] = ()) -> None:
+        """Hold torque, go to the sleep pose at the slow park profile, then torque off; the
+        servos in `skip` (faulted or silent) are left alone. A park that cannot arrive holds
+        every powered joint where it is and raises ParkError naming the joint."""
+        with signals_held():
             try:
-                self._park()
-            finally:
-                self.bus.close(torque_off=True)
+                self._park(skip)
+            except BaseException as exc:
+                hold(self.bus, self._answering(skip), self._pwm_gripper_id)
+                self.bus.close(torque_off=False)
                 self._healthy = False
+                reason = str(exc) if isinstance(exc, ParkError) else f"the park failed: {exc}"
+                raise ParkError(
+                    f"{reason}; every powered joint holds where it is: clear the way (or "
+                    "support the arm), then `swingctl hw park`"
+                ) from exc
+            if self.pwm_gripper and self.gripper_id not in skip:
+                self.bus.write(self.gripper_id, ct.GOAL_PWM, 0)
+            for i in self._answering(skip):  # (a): at the sleep pose, arrived
+                self.bus.write(i, ct.TORQUE_ENABLE, 0)
+            self.bus.close(torque_off=False)
+            self._healthy = False
 
-    def park_now(self) -> None:
-        """`swingctl hw park`: open the bus, check the servos and their directions (a mirrored
-        servo would park the wrong way), park from wherever the arm is, torque off. EEPROM is
-        left as it is: a held arm must not lose torque for a register."""
+    @property
+    def _pwm_gripper_id(self) -> int | None:
+        return self.gripper_id if self.pwm_gripper else None
+
+    def _answering(self, skip: Collection[int]) -> list[int]:
+        return [i for i in JOINT_IDS.values() if i not in skip]
+
+    def park_now(self) -> str:
+        """`swingctl hw park`: open the bus, check the servos' directions (a mirrored servo would
+        park the wrong way), park from wherever the arm is, torque off. A servo that faulted
+        or is missing is left alone, as in a stop; any refusal leaves torque as it was found.
+        EEPROM is left as it is: a held arm must not lose torque for a register."""
         self._closed = True  # one use: nothing else runs on this backend
-        self.bus.open()
+        self._check_sleep_pose()
+        bus = self.bus
+        bus.open()
         try:
-            self.bus.require_all()
-            self._check_drive_modes()
-            rows = self.bus.sync_read([ct.GOAL_POSITION], JOINT_IDS.values())
+            found, missing = bus.identify()
+            if not found:
+                raise BusError(bus.explain_silence())
+            bus.refuse_foreign(found)
+            lost = {i: "no answer" for i in missing}
+            lost.update({s.dxl_id: s.error_text for s in found if s.hardware_error})
+            self._check_drive_modes(skip=lost)
+            self._refuse_if_load_bearing_lost(lost, "`hw park` cannot fold the arm")
+            rows = bus.sync_read([ct.GOAL_POSITION], self._answering(lost))
             self._goal = {i: r[ct.GOAL_POSITION] for i, r in rows.items()}
-            self.park()
-        finally:
-            self.bus.close(torque_off=True)
+        except BaseException:
+            bus.close(torque_off=False)
+            raise
+        self.park(skip=lost)
+        left = f" ({describe(bus, lost)} left alone: {_why(lost)})" if lost else ""
+        return f"parked at the sleep pose on {bus.port_name}; torque off{left}"
 
-    def _park(self) -> None:
-        config, bus = self.config, self.bus
-        torque = {i: bus.read(i, ct.TORQUE_ENABLE) for i in self.arm_ids}
-        for i in self.arm_ids:
-            if not torque[i]:  # powered where it is, not wherever its old goal was
-                here = ct.to_signed(bus.read(i, ct.PRESENT_POSITION), 4)
-                bus.write(i, ct.GOAL_POSITION, here)
+    def _refuse_if_load_bearing_lost(self, lost: dict[int, str], what: str) -> None:
+        """With the shoulder or the elbow limp, the others hold where they are (and say so)."""
+        bearing = [i for i in lost if self.bus.ids.get(i) in LOAD_BEARING]
+        if bearing:
+            hold(self.bus, self._answering(lost), self._pwm_gripper_id)
+            raise BackendError(
+                f"with {describe(self.bus, bearing)} limp ({_why(lost, bearing)}) {what}, so "
+                "every other powered joint holds where it is: support the arm, then `swingctl "
+                "hw torque-off --yes` (`swingctl hw reboot` clears a hardware error)"
+            )
+
+    def _park(self, skip: Collection[int]) -> None:
+        config, bus, cal = self.config, self.bus, self.calibration
+        ids = [i for i in self.arm_ids if i not in skip]
+        torque = bus.sync_read([ct.TORQUE_ENABLE], ids)
+        for i in ids:
+            if not torque[i][ct.TORQUE_ENABLE]:  # powered where it is, not at an old goal
+                bus.write(i, ct.GOAL_POSITION, ct.to_signed(bus.read(i, ct.PRESENT_POSITION), 4))
                 bus.write(i, ct.TORQUE_ENABLE, 1)
-        self._set_profile(config.park_speed_rad_s, config.park_accel_rad_s2)
-        cal = self.calibration
+        if self.pwm_gripper and self.gripper_id not in skip:
+            hold(bus, [self.gripper_id], self.gripper_id)  # at most a holding grip on the way
         sleep = {JOINT_IDS[n]: cal.joint(n).to_tick(q) for n, q in SLEEP_POSE.items()}
+        sleep = {i: t for i, t in sleep.items() if i in ids}
+        # the profile in the units each servo reads it in: a time-based one (the Interbotix
+        # API leaves bit 2 set) takes Profile Velocity as milliseconds
+        rows = bus.sync_read([ct.DRIVE_MODE], ids)
+        where = bus.sync_read([ct.PRESENT_POSITION], ids)
+        velocity, accel = {}, {}
+        for i in ids:
+            time_based = bool(rows[i][ct.DRIVE_MODE] & ct.DRIVE_TIME_PROFILE)
+            far = abs(sleep[i] - where[i][ct.PRESENT_POSITION]) * ct.RAD_PER_TICK
+            velocity[i], accel[i] = profile_units(
+                time_based, far, config.park_speed_rad_s, config.park_accel_rad_s2
+            )
+        bus.sync_write(ct.PROFILE_ACCELERATION, accel)
+        bus.sync_write(ct.PROFILE_VELOCITY, velocity)
+        self._profile = None  # the next streamed move writes its own
         bus.sync_write(ct.GOAL_POSITION, sleep)
         self._goal.update(sleep)
+        # a sync write has no status: a goal the servo refused (past its position limits) is
+        # seen only by reading it back
+        goals = bus.sync_read([ct.GOAL_POSITION], ids)
+        refused = [i for i in ids if goals[i][ct.GOAL_POSITION] != sleep[i]]
+        if refused:
+            raise ParkError(
+                f"{describe(bus, refused)} refused the sleep pose's goal (outside its position "
+                "limits?)"
+            )
         log.info("parking: to the sleep pose at %.2f rad/s", config.park_speed_rad_s)
         self._wait_arrival(sleep, timeout_s=config.park_timeout_s, settled=True)
 
-    def _safe_stop(self, exc: BaseException) -> str:
-        """After a fault: park, unless a servo is faulty or gone (then torque off at once).
-        Returns what was done, for the error's line."""
-        with _sigint_held():  # a second Ctrl-C must not turn a park into a drop
-            return self._stop(exc)
-
     def _stop(self, exc: BaseException) -> str:
+        """After a fault (or at close): the rule of `safety.py`. Returns what was done, for
+        the error's line."""
         bus = self.bus
         if not bus.is_open:
-            return "torque off"
-        at_once = isinstance(exc, BusLostError | ServoFaultError)
-        if not at_once:
-            try:  # is the bus whole and every servo well? (a transient error, a camera...)
-                gone = bus.silent(JOINT_IDS.values())
-                at_once = bool(gone) or bool(bus.hardware_errors())
-            except BaseException:
-                at_once = True
-        if not at_once:
+            return self.last_stop or "the bus was already closed"
+        with signals_held():  # a second signal must not turn a park into a drop
             try:
-                self.park()
-                self.last_stop = "parked at the sleep pose, then torque off"
+                lost = lost_servos(bus, list(JOINT_IDS.values()))
+            except PortLostError:
+                bus.close(torque_off=False)
+                self._healthy = False
+                self.last_stop = (
+                    "the adapter is gone: every servo holds its last goal; reconnect it, then "
+                    "`swingctl hw park`"
+                )
                 return self.last_stop
-            except BaseException as park_exc:  # torque off regardless of why parking failed
-                log.error("could not park the arm: %s", park_exc)
-        failed = bus.close(torque_off=True)
-        self._healthy = False
-        self.last_stop = f"torque off failed on IDs {failed}" if failed else "torque off at once"
-        return self.last_stop
+            except BusError:  # a noisy bus: the park's own reads will tell
+                lost = {}
+            for i in lost:  # (b): the servo that faulted (its firmware has, already)
+                with contextlib.suppress(BusError):
+                    bus.write(i, ct.TORQUE_ENABLE, 0)
+            said = f"torque off on {describe(bus, lost)} alone ({_why(lost)}); " if lost else ""
+            try:
+                self._refuse_if_load_bearing_lost(lost, "a park would swing the arm down")
+            except BackendError as held:
+                bus.close(torque_off=False)
+                self._healthy = False
+                self.last_stop = f"{said}{held}"
+                return self.last_stop
+            try:
+                self.park(skip=lost)
+                self.last_stop = f"{said}parked at the sleep pose, then torque off"
+            except ParkError as park_exc:
+                self.last_stop = f"{said}{park_exc}"
+            return self.last_stop
 
     @contextlib.contextmanager
     def _guarded(self, what: str) -> Iterator[None]:
@@ -382,24 +527,28 @@ class HardwareBackend(Backend):
             yield
         except LimitError:
             raise  # refused before anything was sent: the rig is as it was, keep it powered
-        except KeyboardInterrupt as exc:
-            self._safe_stop(exc)
+        except (KeyboardInterrupt, StopSignal) as exc:  # Ctrl-C, SIGTERM, SIGHUP
+            self._stop(exc)
             self._closed = True
             raise
         except Exception as exc:
-            note = f" ({self._safe_stop(exc)})"
+            note = f" ({self._stop(exc)})"
             self._closed = True
             if isinstance(exc, BackendError):
                 raise type(exc)(f"{exc}{note}") from exc
             raise BackendError(f"{what}: {exc}{note}") from exc
 
     def _disconnect(self) -> None:
-        if self._healthy and self.config.sleep_on_close:
-            self._safe_stop(RuntimeError("close"))
-        else:
-            failed = self.bus.close(torque_off=True)
-            if failed:
-                log.error("torque could not be disabled on IDs %s", failed)
+        if self.bus.is_open:
+            if self._healthy and self.config.sleep_on_close:
+                stopped = self._stop(RuntimeError("close"))
+                if not stopped.startswith("parked"):
+                    log.error("closing: %s", stopped)
+            else:  # never torque off a raised arm: it stays holding for `hw park`
+                hold(self.bus, list(JOINT_IDS.values()), self._pwm_gripper_id)
+                self.bus.close(torque_off=False)
+                log.warning("the arm is left holding where it is: `swingctl hw park` folds it")
+        restore_signals(self._signals)
         self._close_cameras()
 
     def _close_cameras(self) -> None:
@@ -427,6 +576,7 @@ class HardwareBackend(Backend):
             arm_effort_limits=limits,
             gripper_range=(self._gripper_lo, self._gripper_hi),
             gripper_pwm=self.pwm_gripper,
+            temperature_limits=self._temperature_limits,
         )
 
     def _run(
@@ -459,27 +609,41 @@ class HardwareBackend(Backend):
     ) -> None:
         """Wait until the arm joints are near their last goals (the servos lag the ramp, and
         a P-controlled joint settles a little below its goal under gravity); `settled`: and
-        have stopped (a park ends at rest before torque goes off)."""
+        have stopped (a park ends at rest before torque goes off), and a joint that stops
+        short of its goal for STUCK_S is named at once rather than at the timeout."""
         tol = round(self.config.arrival_tolerance_rad / ct.RAD_PER_TICK)
-        deadline = time.monotonic() + timeout_s
+        start = time.monotonic()
+        deadline = start + timeout_s
         regs = [ct.PRESENT_VELOCITY, ct.PRESENT_POSITION]
+        ids = list(targets)
+        moved: dict[int, tuple[float, int]] = {}  # ID -> (when, where) it last moved
         while True:
-            rows = self.bus.sync_read(regs, JOINT_IDS.values())
-            if self.bus.alerts:  # a servo faulted on the way: its torque is already off
-                ids = sorted(self.bus.alerts)
-                raise ServoFaultError(f"servo IDs {ids} report a hardware error while moving")
+            rows = self.bus.sync_read(regs, ids)
+            if faulted := sorted(self.bus.alerts & set(ids)):  # faulted on the way
+                raise ServoFaultError(f"servo IDs {faulted} report a hardware error while moving")
+            now = time.monotonic()
             present = {i: r[ct.PRESENT_POSITION] for i, r in rows.items()}
-            near = all(abs(present[i] - t) <= tol for i, t in targets.items())
+            off = {i: present[i] - t for i, t in targets.items() if abs(present[i] - t) > tol}
             still = not settled or all(abs(rows[i][ct.PRESENT_VELOCITY]) <= 1 for i in targets)
-            if near and still:
+            if not off and still:
                 return
-            if time.monotonic() > deadline:
-                late = {
-                    self.bus.ids[i]: present[i] - t
-                    for i, t in targets.items()
-                    if abs(present[i] - t) > tol
-                }
-                raise BackendError(f"the arm did not reach its goal: {late} ticks off")
+            for i in ids:
+                if i not in moved or abs(present[i] - moved[i][1]) > STUCK_TICKS:
+                    moved[i] = (now, present[i])
+            stuck = [i for i in off if settled and now - moved[i][0] > STUCK_S]
+            if stuck or now > deadline:
+                which = stuck or list(off)
+                said = ", ".join(
+                    f"{self.bus.ids[i]} (ID {i}) {math.degrees(off[i] * ct.RAD_PER_TICK):+.1f} "
+                    f"deg from its goal"
+                    for i in which
+                )
+                verb = "is stuck" if stuck else f"did not arrive within {timeout_s:g} s"
+                raise (
+                    ParkError(f"the arm {verb}: {said}")
+                    if settled
+                    else BackendError(f"the arm did not reach its goal: {said}")
+                )
             time.sleep(0.005)
 
     def _move_joints(self, joints: dict[str, float], width_m: float | None = None) -> Execution:
@@ -737,21 +901,13 @@ class HardwareBackend(Backend):
             return dropped
 
 
-@contextlib.contextmanager
-def _sigint_held() -> Iterator[None]:
-    """Ctrl-C while the arm parks is held back (and logged): a second Ctrl-C must not leave
-    an arm with no brakes half way down. Only the main thread can take signals."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    held: list[int] = []
-    old = signal.signal(signal.SIGINT, lambda *_: held.append(1))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old if old is not None else signal.SIG_DFL)
-        if held:
-            log.warning("Ctrl-C held back while the arm parked")
+def _why(lost: dict[int, str], ids: Collection[int] | None = None) -> str:
+    """What happened to the servos `ids` of `lost`: 'overload error', 'no answer'..."""
+    return ", ".join(sorted({lost[i] for i in (lost if ids is None else ids)}))
+
+
+def _eeprom_change(reg: ct.Register, have: int, want: int) -> str:
+    return f"{ct.register_name(reg)} {have} -> {want}"
 
 
 def _concat(a: Execution, b: Execution) -> Execution:

@@ -44,6 +44,10 @@ class BusLostError(BusError):
     """The adapter is gone, or a servo no longer answers: nothing can be commanded safely."""
 
 
+class PortLostError(BusLostError):
+    """The adapter itself is gone (unplugged, its tty dead): no servo can be told anything."""
+
+
 class ServoFaultError(BusError):
     """A servo reports a Hardware Error Status (its firmware has already dropped torque)."""
 
@@ -267,7 +271,8 @@ class DynamixelBus:
             try:
                 value, result, error = fn()
             except PORT_ERRORS as exc:
-                raise BusLostError(f"{what}: {self.port_name} failed (unplugged?): {exc}") from None
+                lost = f"{what}: {self.port_name} failed (unplugged?): {exc}"
+                raise PortLostError(lost) from None
             except (IndexError, ValueError):
                 # the SDK indexes past a short packet: a late reply to an earlier request
                 value, result, error = None, dxl.COMM_RX_CORRUPT, 0
@@ -310,8 +315,11 @@ class DynamixelBus:
         return self._retry(lambda: self._ph.ping(self._port, dxl_id), "ping", dxl_id)
 
     def try_ping(self, dxl_id: int) -> int | None:
+        """The model number, or None if the servo does not answer (a dead adapter raises)."""
         try:
             return self.ping(dxl_id)
+        except PortLostError:
+            raise
         except BusError:
             return None
 
@@ -508,6 +516,17 @@ class DynamixelBus:
         if missing:
             names = ", ".join(f"ID {i} ({self.ids[i]})" for i in missing)
             raise BusError(f"servo {names} did not answer on {self.where}")
+        self.refuse_foreign(found)
+        for info in found:
+            if info.hardware_error:
+                raise BusError(
+                    f"servo ID {info.dxl_id} ({info.name}) on {self.port_name} reports a "
+                    f"hardware error: {info.error_text} (power-cycle or reboot it)"
+                )
+        return found
+
+    def refuse_foreign(self, found: Iterable[ServoInfo]) -> None:
+        """One line naming every servo of another model than the arm expects."""
         wrong = [
             f"ID {s.dxl_id} ({s.name}) is a {s.model} ({s.model_number}), expected "
             f"{ct.model_name(self.expected_models[s.dxl_id])} ({self.expected_models[s.dxl_id]})"
@@ -520,13 +539,6 @@ class DynamixelBus:
                 f"on {self.port_name} the servos are not the arm the recipe expects{which}: "
                 + "; ".join(wrong)
             )
-        for info in found:
-            if info.hardware_error:
-                raise BusError(
-                    f"servo ID {info.dxl_id} ({info.name}) on {self.port_name} reports a "
-                    f"hardware error: {info.error_text} (power-cycle or reboot it)"
-                )
-        return found
 
     def explain_silence(self) -> str:
         """Nothing answered: say so, and say at which rate the servos do answer, if any."""

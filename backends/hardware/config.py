@@ -77,8 +77,11 @@ class HardwareConfig:
     # arm joints (XM430): Current Limit register, and a collision when a joint draws more
     arm_current_limit_a: float = Field(default=1.5, gt=0)
     arm_load_limit: float = Field(default=0.9, gt=0, le=1.0)  # XL430 joints: Present Load
-    # stock arm: the XL430 gripper in PWM mode; its PWM Limit (fraction of full voltage)
-    gripper_pwm_limit: float = Field(default=0.5, gt=0, le=1.0)
+    # stock arm: the XL430 gripper in PWM mode; its PWM Limit (fraction of full voltage). The
+    # backend refuses more than Interbotix's gripper_pressure_upper_limit (350 of 885): what
+    # it grips with for seconds without an overload error (a recipe is not refused for it,
+    # so that datasets whose stored recipes said 0.5 still open)
+    gripper_pwm_limit: float = Field(default=0.39, gt=0, le=1.0)
     settle_s: float = Field(default=0.3, ge=0)  # after a grasp, before the object hangs at rest
     prepare_timeout_s: float = Field(default=30.0, gt=0)  # waiting for the recycle box
     # a joint this far behind its goal for `following_samples` samples is blocked: stop

@@ -22,20 +22,26 @@ FIRMWARE_VERSION = Register(6, 1)
 ID = Register(7, 1)
 BAUD_RATE = Register(8, 1)
 RETURN_DELAY_TIME = Register(9, 1)  # 2 us units; factory 250 (500 us), Interbotix/LeRobot 0
-DRIVE_MODE = Register(10, 1)  # bit 0 reverse, bit 2 time-based profile
+DRIVE_MODE = Register(10, 1)  # bit 0 reverse, bit 2 time-based profile, bit 3 torque on by goal
 OPERATING_MODE = Register(11, 1)
+HOMING_OFFSET = Register(20, 4)  # ticks added to every position read; Interbotix's zero: 0
+TEMPERATURE_LIMIT = Register(31, 1)  # deg C; factory 80: over it, an overheating error
 PWM_LIMIT = Register(36, 2)
 VELOCITY_LIMIT = Register(44, 4)  # 0.229 rpm units
 MAX_POSITION_LIMIT = Register(48, 4)
 MIN_POSITION_LIMIT = Register(52, 4)
 CURRENT_LIMIT = Register(38, 2)
+SHUTDOWN = Register(63, 1)  # the Hardware Error Status bits that drop torque; factory 0x34
 TORQUE_ENABLE = Register(64, 1)
 HARDWARE_ERROR_STATUS = Register(70, 1)
 POSITION_I_GAIN = Register(82, 2)  # factory 0: a P(D)-controlled joint sags under load
+BUS_WATCHDOG = Register(98, 1)  # 20 ms units, 0 off; a watchdog error refuses goals until 0
 GOAL_PWM = Register(100, 2)  # 0.113 % units
 GOAL_CURRENT = Register(102, 2)  # XM430 only
-PROFILE_ACCELERATION = Register(108, 4)  # 214.577 rev/min^2 units (velocity-based profile)
-PROFILE_VELOCITY = Register(112, 4)  # 0.229 rpm units; 0 = as fast as it can
+# velocity-based profile: 214.577 rev/min^2 units; time-based: the acceleration time, ms
+PROFILE_ACCELERATION = Register(108, 4)
+# velocity-based profile: 0.229 rpm units; time-based: the whole move's time, ms; 0 = at once
+PROFILE_VELOCITY = Register(112, 4)
 GOAL_POSITION = Register(116, 4)
 PRESENT_PWM = Register(124, 2)
 PRESENT_CURRENT = Register(126, 2)  # XM430; on an XL430 this address is Present Load
@@ -107,6 +113,13 @@ def has_current(model_number: int) -> bool:
 # Drive Mode bits
 DRIVE_REVERSE = 0x01  # CW is positive: the position reads mirrored
 DRIVE_TIME_PROFILE = 0x04  # profiles in ms, not in velocity/acceleration units
+DRIVE_TORQUE_ON_BY_GOAL = 0x08  # a goal written with torque off turns torque on (firmware 46+)
+
+# Shutdown's factory bits: overheating, electrical shock, overload (e-Manual). Input voltage
+# (bit 0) is left out on purpose: a supply dip under a fast swing would drop the arm
+FACTORY_SHUTDOWN = 0x34
+FACTORY_TEMPERATURE_LIMIT_C = 80
+MAX_PROFILE_MS = 32767  # the time-based profile's longest move
 
 # Status packet error byte: bit 7 is the alert (a Hardware Error Status is set)
 ERROR_ALERT = 0x80
@@ -171,3 +184,11 @@ def to_signed(value: int, size: int) -> int:
 
 def to_unsigned(value: int, size: int) -> int:
     return value & ((1 << (8 * size)) - 1)
+
+
+def register_name(reg: Register) -> str:
+    """'Drive Mode' for DRIVE_MODE, as the e-Manual names it."""
+    for name, value in globals().items():
+        if value == reg and isinstance(value, Register) and name != "PRESENT_LOAD":
+            return name.replace("_", " ").title().replace("Pwm", "PWM")
+    return f"address {reg.address}"

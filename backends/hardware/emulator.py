@@ -98,7 +98,14 @@ class EmulatedServo:
       mounted the other way round moves mirrored until it is set.
     - Position limits (48/52) refuse a goal only in position mode (3): modes 4, 5 and 16
       ignore them, as the e-Manual says.
-    - Profile Velocity (112) and Profile Acceleration (108) shape every move.
+    - Profile Velocity (112) and Profile Acceleration (108) shape every move: as a speed and
+      an acceleration, or, under Drive Mode bit 2 (time-based, as the Interbotix Python API
+      leaves it), as the move's time and its acceleration time in ms, from the goal's write.
+    - Drive Mode bit 3: a goal written with torque off turns torque on. Homing Offset (20)
+      shifts every position read. Shutdown (63) says which hardware errors drop torque;
+      Temperature Limit (31) is where the heating winding raises an overheating error.
+    - `blocked_at`: a tick the shaft cannot pass (a joint blocked by the object, a cable, a
+      hand); pushing against it, the servo draws its current limit.
     - With Position I Gain 0 (factory) and torque on, a loaded joint settles `sag_ticks`
       past its goal, downward (gravity): a goal taken from the present position sags on.
     - An XL430-W250 has no Current Limit, Goal Current or current-based mode; address 126
@@ -112,7 +119,9 @@ class EmulatedServo:
     max_speed_tick_s: float = 3000.0  # ~ 44 rpm, the XM430-W350's no-load speed at 12 V
     obstacle_tick: float | None = None  # where an object stops closing (current-based/PWM)
     voltage_dv: int = 120
-    temperature_c: int = 31
+    temperature_c: float = 31.0
+    heating_c_per_s: float = 0.0  # while powered: a winding that heats (a stalled joint)
+    blocked_at: float | None = None  # a tick the shaft cannot pass (set it with `block`)
     return_delay: int = 250  # factory: 500 us
     drive_mode: int = 0
     mounted_reversed: bool = False  # Drive Mode 1 makes positive ticks positive joint angles
@@ -122,8 +131,12 @@ class EmulatedServo:
     silent: bool = False
     min_seen: float = float("inf")  # the extremes the shaft reached (a limit never crossed)
     max_seen: float = float("-inf")
+    peak_speed_tick_s: float = 0.0  # the fastest the shaft turned (a fold at full speed shows)
     _velocity: float = 0.0  # ticks/s, for the acceleration profile
     _last_update: float = field(default_factory=time.monotonic)
+    _move: tuple[float, float] = (0.0, 0.0)  # (time.monotonic(), tick) of the last goal write
+    _pushing: bool = False  # against `blocked_at`
+    _block_side: float = 1.0  # the side of `blocked_at` the shaft is on
 
     def __post_init__(self) -> None:
         self.poke(ct.MODEL_NUMBER, self.model_number)
@@ -139,6 +152,8 @@ class EmulatedServo:
         self.poke(ct.VELOCITY_LIMIT, 200 if self.has_current else 265)
         self.poke(ct.MAX_POSITION_LIMIT, 4095)
         self.poke(ct.MIN_POSITION_LIMIT, 0)
+        self.poke(ct.TEMPERATURE_LIMIT, ct.FACTORY_TEMPERATURE_LIMIT_C)
+        self.poke(ct.SHUTDOWN, ct.FACTORY_SHUTDOWN)
         self.table[13] = 2  # protocol type
         self.table[68] = 2  # status return level: answer everything
         self.poke(ct.GOAL_POSITION, int(self.position))
@@ -155,6 +170,10 @@ class EmulatedServo:
     @property
     def reversed(self) -> bool:
         return bool(self.table[ct.DRIVE_MODE.address] & ct.DRIVE_REVERSE)
+
+    @property
+    def time_profile(self) -> bool:
+        return bool(self.table[ct.DRIVE_MODE.address] & ct.DRIVE_TIME_PROFILE)
 
     @property
     def joint_sign(self) -> int:
@@ -185,15 +204,54 @@ class EmulatedServo:
         if self.mode == ct.MODE_PWM:
             self._pwm_step(dt)
         else:
-            self._position_step(dt)
+            self._position_step(dt, now)
+            self._stop_at_block()
         self.min_seen = min(self.min_seen, self.position)
         self.max_seen = max(self.max_seen, self.position)
+        self.peak_speed_tick_s = max(self.peak_speed_tick_s, abs(self._velocity))
+        self._heat(dt)
         self._refresh_present(self._velocity)
 
-    def _position_step(self, dt: float) -> None:
+    def _heat(self, dt: float) -> None:
+        """The winding warms while powered; at Temperature Limit the firmware flags an
+        overheating error, and drops torque if Shutdown has that bit."""
+        self.temperature_c += self.heating_c_per_s * dt
+        if self.temperature_c >= self.peek(ct.TEMPERATURE_LIMIT):
+            self.raise_error(1 << 2)
+
+    def raise_error(self, bits: int) -> None:
+        """A hardware error as the firmware flags it: Hardware Error Status (so every status
+        packet carries the alert bit), and torque off if Shutdown has one of its bits."""
+        self.poke(ct.HARDWARE_ERROR_STATUS, self.peek(ct.HARDWARE_ERROR_STATUS) | bits)
+        if bits & self.peek(ct.SHUTDOWN):
+            self.table[ct.TORQUE_ENABLE.address] = 0
+            self._velocity = 0.0
+
+    def block(self, tick: float | None) -> None:
+        """Something stops the shaft at `tick` (None: freed), on the side it is on now."""
+        self.update()
+        self.blocked_at = tick
+        self._block_side = 1.0 if tick is None or self.position >= tick else -1.0
+
+    def _stop_at_block(self) -> None:
+        """The shaft stops where something blocks it, and pushes there with its current limit
+        while its goal lies beyond."""
+        b, side = self.blocked_at, self._block_side
+        self._pushing = False
+        if b is None:
+            return
+        if (self.position - b) * side < 0:
+            self.position, self._velocity = b, 0.0
+        goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
+        self._pushing = self.position == b and (goal - b) * side < 0
+
+    def _position_step(self, dt: float, now: float) -> None:
         goal: float = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
         if self.sag_ticks and self.peek(ct.POSITION_I_GAIN) == 0:
             goal += self.joint_sign * self.sag_ticks  # gravity wins the last few ticks
+        if self.time_profile:
+            self._timed_step(dt, now, goal)
+            return
         speed = self.max_speed_tick_s
         profile = self.peek(ct.PROFILE_VELOCITY)
         if profile:
@@ -213,6 +271,30 @@ class EmulatedServo:
             step = max(-speed * dt, min(speed * dt, error))
             v = step / dt
         self._velocity = v
+        self.position += step
+
+    def _timed_step(self, dt: float, now: float, goal: float) -> None:
+        """Time-based profile: the move from where the goal was written takes Profile Velocity
+        ms, with Profile Acceleration ms (at most half of it) to speed up and to slow down; 0
+        is as fast as the motor turns. The motor's own top speed still caps it."""
+        total = self.peek(ct.PROFILE_VELOCITY) / 1000.0
+        t0, start = self._move
+        t = now - t0
+        if total <= 0 or t >= total:
+            target = goal
+        else:
+            ramp = min(self.peek(ct.PROFILE_ACCELERATION) / 1000.0, total / 2)
+            peak = 1.0 / (total - ramp)  # of the distance, per second
+            if t < ramp:
+                s = 0.5 * peak / ramp * t * t
+            elif t < total - ramp:
+                s = peak * (t - ramp / 2)
+            else:
+                s = 1.0 - 0.5 * peak / ramp * (total - t) ** 2 if ramp else 1.0
+            target = start + s * (goal - start)
+        cap = self.max_speed_tick_s * dt
+        step = max(-cap, min(cap, target - self.position))
+        self._velocity = step / dt
         self.position += step
 
     def _pwm_step(self, dt: float) -> None:
@@ -258,7 +340,10 @@ class EmulatedServo:
         current = 0
         if self.torque:
             current = round(velocity_tick_s / 100.0) + self.extra_current  # to move, to push
-            if self.pressing and self.mode == ct.MODE_PWM:
+            if self._pushing and self.has_current:
+                goal = ct.to_signed(self.peek(ct.GOAL_POSITION), 4)
+                current = round(math.copysign(self.peek(ct.CURRENT_LIMIT), goal - self.position))
+            elif self.pressing and self.mode == ct.MODE_PWM:
                 pwm = abs(ct.to_signed(self.peek(ct.GOAL_PWM), 2))
                 current = -round(1000 * pwm / ct.MAX_PWM_UNITS)  # Present Load, 0.1 %
             elif self.pressing:
@@ -266,7 +351,7 @@ class EmulatedServo:
                 current = -limit  # pressing in the closing direction
         self.poke(ct.PRESENT_CURRENT, current)
         self.poke(ct.PRESENT_INPUT_VOLTAGE, self.voltage_dv)
-        self.poke(ct.PRESENT_TEMPERATURE, self.temperature_c)
+        self.poke(ct.PRESENT_TEMPERATURE, round(self.temperature_c))
 
     # -- instructions --
     def _absent(self, address: int, end: int) -> bool:
@@ -299,6 +384,12 @@ class EmulatedServo:
             # the same shaft, read the other way round
             self.position = float(ct.TICKS_PER_REV) - self.position
             self.poke(ct.GOAL_POSITION, round(self.position))
+        offset = ct.HOMING_OFFSET
+        if address < offset.address + offset.size and end > offset.address:
+            old_offset = ct.to_signed(int.from_bytes(before[20:24], "little"), 4)
+            shift = ct.to_signed(self.peek(offset), 4) - old_offset
+            self.position += shift  # the same shaft, read from another zero
+            self.poke(ct.GOAL_POSITION, round(self.position))
         if address <= ct.TORQUE_ENABLE.address < end:
             if self.table[ct.TORQUE_ENABLE.address] > 1:
                 self.table[:] = before
@@ -317,6 +408,10 @@ class EmulatedServo:
             if self.mode == ct.MODE_POSITION and not lo <= goal <= hi:
                 self.table[:] = before
                 return p.ERR_DATA_LIMIT
+            self._move = (time.monotonic(), self.position)  # a time-based move starts here
+            by_goal = self.table[ct.DRIVE_MODE.address] & ct.DRIVE_TORQUE_ON_BY_GOAL
+            if by_goal and not self.torque and not self.peek(ct.HARDWARE_ERROR_STATUS):
+                self.table[ct.TORQUE_ENABLE.address] = 1
         return 0
 
     def reboot(self) -> None:
@@ -393,11 +488,42 @@ class ServoBusEmulator:
             self._late.append(p.build_status(dxl_id, 0, data))
 
     def set_hardware_error(self, dxl_id: int, bits: int) -> None:
+        """The firmware flags `bits` (and drops torque if Shutdown has one: factory overload,
+        overheating and electrical shock do)."""
         with self._lock:
             servo = self.servos[dxl_id]
             servo.update()
-            servo.poke(ct.HARDWARE_ERROR_STATUS, bits)
-            servo.table[ct.TORQUE_ENABLE.address] = 0  # shutdown: the firmware drops torque
+            was = servo.torque
+            servo.raise_error(bits)
+            if was and not servo.torque:
+                self.events.append((time.monotonic(), dxl_id, "torque off", round(servo.position)))
+
+    def block(self, dxl_id: int, tick: float | None) -> None:
+        """Something stops servo `dxl_id`'s shaft at `tick` (None: it is freed)."""
+        with self._lock:
+            self.servos[dxl_id].block(tick)
+
+    def hold_at(self, ticks: dict[int, int]) -> None:
+        """Servos left powered at these ticks, holding them (an arm left up by a killed run)."""
+        with self._lock:
+            for i, tick in ticks.items():
+                servo = self.servos[i]
+                servo.update()
+                servo.position = float(tick)
+                servo.poke(ct.GOAL_POSITION, tick)
+                servo.table[ct.TORQUE_ENABLE.address] = 1
+
+    def after_seconds(self, seconds: float, action: Callable[[], None]) -> None:
+        """Run `action` (under the emulator's lock) `seconds` from now: a servo that faults
+        after a while, whatever the host is doing."""
+
+        def fire() -> None:
+            with self._lock:
+                action()
+
+        timer = threading.Timer(seconds, fire)
+        timer.daemon = True
+        timer.start()
 
     def after_packets(self, n: int, action: Callable[[], None]) -> None:
         """Run `action` once the emulator has seen `n` more instruction packets."""

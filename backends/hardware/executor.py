@@ -93,7 +93,9 @@ class Guards:
     arm draws current long before it lags far. `gripper_range`: the gripper's calibrated
     ticks, which no goal may leave (its servo ignores position limits in modes 5 and 16).
     `gripper_pwm`: the stock XL430 gripper in PWM mode: its goals are Goal PWM, worked out
-    each sample from where it is (close at the force's PWM, open, or rest at its goal).
+    each sample from where it is: proportional to the width's error, capped by the force's
+    PWM (`gripper_pwm_goal`). `temperature_limits`: servo ID -> deg C at which the run stops
+    (and so parks), read every `temperature_every` samples.
     """
 
     max_following_error_ticks: int = 230
@@ -101,22 +103,34 @@ class Guards:
     arm_effort_limits: dict[int, int] | None = None
     gripper_range: tuple[int, int] | None = None
     gripper_pwm: bool = False
-    pwm_deadband_ticks: int = 15
+    # Goal PWM units per tick of width error. An XL430 at full PWM (885) turns ~4000 ticks/s,
+    # so 8 units/tick closes ~36 % of the error per 10 ms sample: a first-order lag of about
+    # three samples, and no sample's step larger than the error (no overshoot, no chatter)
+    pwm_per_tick: float = 8.0
+    temperature_limits: dict[int, int] | None = None
+    temperature_every: int = 50
 
 
 class GripperRangeError(BusError):
     """A gripper goal outside its calibrated range reached the executor (not sent)."""
 
 
+class OverheatError(BusError):
+    """A servo's winding is near its Temperature Limit: stop and park before its firmware
+    shuts it down (on the arm's shoulder, mid-air)."""
+
+
 def gripper_pwm_goal(goal: int, present: int, force_units: int, guards: Guards) -> int:
-    """Goal PWM for the stock gripper: close pressing with the force's PWM while the goal is
-    below it, open while above, nothing once there; never past the calibrated range."""
+    """Goal PWM for the stock gripper: proportional to how far it is from its goal, capped
+    at the force's PWM, so it closes on the handle pressing with that force and holds a
+    width it is given (the swing's loosened grip) instead of stopping anywhere in a
+    deadband; never driven past the calibrated range."""
     lo, hi = guards.gripper_range or (-(1 << 30), 1 << 30)
-    if goal < present - guards.pwm_deadband_ticks and present > lo:
-        return -abs(force_units)
-    if goal > present + guards.pwm_deadband_ticks and present < hi:
-        return abs(force_units)
-    return 0
+    cap = abs(force_units)
+    pwm = max(-cap, min(cap, round(guards.pwm_per_tick * (goal - present))))
+    if (pwm < 0 and present <= lo) or (pwm > 0 and present >= hi):
+        return 0
+    return pwm
 
 
 def run_plan(
@@ -146,6 +160,7 @@ def run_plan(
     behind = 0
     pushing: dict[int, int] = {}
     limits = guards.arm_effort_limits or {}
+    temperatures = {i: t for i, t in (guards.temperature_limits or {}).items() if i in ids}
     grip = plan.goal_ticks.get(gripper_id)
     if grip is not None and guards.gripper_range is not None and len(grip):
         lo, hi = guards.gripper_range
@@ -222,9 +237,25 @@ def run_plan(
         due = error_check_every and k % error_check_every == error_check_every - 1
         if due and bus.hardware_errors(ids):
             raise ServoFaultError(_stalled_message(bus, error, k))
+        if temperatures and k % guards.temperature_every == 0:  # at the start, then every few
+            _check_temperatures(bus, temperatures, k)
         if on_sample is not None:
             on_sample(k)
     return Execution(times, ticks, currents, TimingStats.from_times(times, plan.rate_hz))
+
+
+def _check_temperatures(bus: DynamixelBus, limits: dict[int, int], k: int) -> None:
+    rows = bus.sync_read([ct.PRESENT_TEMPERATURE], list(limits))
+    hot = {i: r[ct.PRESENT_TEMPERATURE] for i, r in rows.items() if r[ct.PRESENT_TEMPERATURE]
+           >= limits[i]}  # fmt: skip
+    if hot:
+        said = ", ".join(
+            f"servo ID {i} ({bus.ids.get(i, '?')}) at {c} deg C" for i, c in hot.items()
+        )
+        raise OverheatError(
+            f"{said} at sample {k}, within a margin of its Temperature Limit: stopped before "
+            "the firmware's overheating shutdown; let it cool"
+        )
 
 
 class CollisionError(BusError):

@@ -2,7 +2,8 @@
 
 `hw check` pings every servo of the ReactorX-150 and shows what it found (and what is
 missing), and times the bus and a control loop; `hw park` folds the arm to its sleep pose
-and turns torque off; `hw calibrate` records the robot's calibration (its zero checked at
+and turns torque off; `hw torque-off --yes` lets go at once; `hw reboot` clears hardware
+errors; `hw calibrate` records the robot's calibration (its zero checked at
 tick 2048, the joints' range of motion, the gripper's points);
 `hw track` runs the GelSight marker tracker over a video and saves the field.
 Bad input ends in one line on stderr and exit code 2 (a rig fault found by check: 1).
@@ -284,10 +285,50 @@ def park(
 ) -> None:
     """Hold torque, fold the arm slowly to its sleep pose, then turn torque off.
 
-    What every fault does before torque off; run it whenever the arm is left up (a killed
-    process leaves the servos holding). Ctrl-C while it moves is held back until it is down.
+    What every stop does before torque off; run it whenever the arm is left up (a killed
+    process leaves the servos holding). A joint that cannot arrive leaves every joint holding
+    where it is (exit 2, naming it); a faulted shoulder or elbow too. Ctrl-C, SIGTERM and
+    SIGHUP while it moves are held back until it is down.
     """
-    from swingctl.hw.check import park_arm
+    from swingctl.hw.stop import park_arm
 
     with _failing():
         print(park_arm(port, baud, latency_ms, servos, calibration, retries))
+
+
+@app.command("torque-off")
+def torque_off(
+    port: PortOpt,
+    baud: BaudOpt = 1_000_000,
+    latency_ms: LatencyOpt = None,
+    retries: RetriesOpt = 3,
+    yes: Annotated[
+        bool, typer.Option("--yes", help="I know the arm falls where it is: I support it")
+    ] = False,
+) -> None:
+    """Torque off on every servo at once, where it is: a raised arm falls. Refused without
+    --yes; `hw park` folds the arm first instead."""
+    from swingctl.hw.stop import torque_off as off
+
+    with _failing():
+        print(off(port, baud, latency_ms, retries, yes))
+
+
+@app.command()
+def reboot(
+    port: PortOpt,
+    baud: BaudOpt = 1_000_000,
+    latency_ms: LatencyOpt = None,
+    servos: ServosOpt = "paper",
+    retries: RetriesOpt = 3,
+    as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
+) -> None:
+    """Clear the hardware errors (overload, overheating...) of the servos that report one, with
+    the Reboot instruction; refused for a faulted servo that still holds torque."""
+    from swingctl.hw.stop import reboot as reboot_servos
+
+    with _failing():
+        summary = reboot_servos(port, baud, latency_ms, retries, servos)
+    _show(summary, as_json, lambda s: _summary_table(f"reboot on {port}", s))
+    if summary["still_faulted"]:
+        raise typer.Exit(1)

@@ -32,6 +32,7 @@ from backends.hardware.calibration import (
     GripperCalibration,
 )
 from swingctl.common.errors import UserError
+from swingctl.hw.stop import park_arm
 
 XM430_MAX_CURRENT_A = 1193 * ct.AMP_PER_CURRENT_UNIT  # the Current Limit register's maximum
 STOP_MARGIN_DEG = 5.0  # the limits stay this far inside the stops the operator found
@@ -126,7 +127,7 @@ def record_poses(
     servos: str = "paper",
     retries: int = 3,
 ) -> tuple[dict[str, int], dict[str, int], dict[str, int], float, int, float, int, list[str]]:
-    """The operator's four steps, torque off (and off again at the end, whatever happens):
+    """The operator's four steps, torque off (an arm found powered is parked first):
     the home ticks, the lowest and highest tick each joint reached, then the closed width
     (mm) and gripper tick, the open width and tick; and the joints whose Drive Mode was set."""
     bus = DynamixelBus(
@@ -138,9 +139,16 @@ def record_poses(
         expected_model=SERVO_MODELS[servos],
         arm=servos,
     )
+    parked = ""
     try:
         bus.open()
         bus.require_all()
+        if any(bus.read(i, ct.TORQUE_ENABLE) for i in JOINT_IDS.values()):
+            # an arm left powered may be up: torque off here would drop it, so it is folded
+            # first (a park that cannot arrive holds it and ends the calibration)
+            bus.close(torque_off=False)
+            parked = park_arm(port, baud, latency_ms, servos, None, retries) + ". "
+            bus.open()
         bus.set_torque(JOINT_IDS.values(), False)
         drive_set = set_drive_modes(bus, Calibration())
 
@@ -149,8 +157,9 @@ def record_poses(
             return {bus.ids[i]: ct.to_signed(r[ct.PRESENT_POSITION], 4) for i, r in rows.items()}
 
         ask(
-            "1/4 Torque is off. Hold the arm in its home pose (upper arm straight up, forearm "
-            "and gripper level, waist and wrist centred) and press Enter."
+            f"1/4 {parked[:1].upper()}{parked[1:]}Torque is off. Hold the arm in its home pose "
+            "(upper arm straight up, forearm and gripper level, waist and wrist centred) and "
+            "press Enter."
         )
         home = read_ticks()
         check_home(home)
@@ -178,7 +187,7 @@ def record_poses(
         )
         open_tick = read_ticks()[GRIPPER]
     finally:
-        bus.close(torque_off=True)
+        bus.close(torque_off=False)  # torque went off above, before the operator moved it
     return home, lows, highs, closed_mm, closed_tick, open_mm, open_tick, drive_set
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -190,34 +189,3 @@ def scan(
     if silence:
         raise UserError(silence)
     return BusScan(port, baud, found, missing, bus.ids, servos, timing, bus.latency_ms)
-
-
-def park_arm(
-    port: str,
-    baud: int,
-    latency_ms: float | None,
-    servos: str,
-    calibration: Path | None,
-    retries: int = 3,
-) -> str:
-    """`hw park`: the arm to its sleep pose at the slow park profile, then torque off."""
-    from backends.hardware.backend import HardwareBackend
-    from backends.hardware.calibration import CalibrationError
-    from backends.hardware.config import HardwareConfig
-
-    if servos not in ("paper", "stock"):
-        raise UserError(f'--servos must be "paper" or "stock", not {servos!r}')
-    try:
-        config = HardwareConfig(
-            port=port,
-            baudrate=baud,
-            latency_ms=latency_ms,
-            servos=servos,  # type: ignore[arg-type]  # checked above
-            calibration=str(calibration) if calibration else None,
-            retries=retries,
-        )
-        backend = HardwareBackend(config)
-    except CalibrationError as exc:
-        raise UserError(str(exc)) from None
-    backend.park_now()
-    return f"parked at the sleep pose on {port}; torque off"

@@ -192,30 +192,46 @@ def test_out_of_limit_command_is_refused_before_anything_moves(rig):
     assert backend.grasp(WIDTH, FORCE).in_hand
 
 
-def test_hardware_error_mid_trajectory_stops_with_torque_off(rig):
+def test_a_faulted_wrist_rotate_loses_torque_alone_and_the_rest_park(rig):
+    """Only the faulted servo has lost torque (its firmware dropped it): the others can still
+    fold the arm, so they park, and their torque goes off at the sleep pose."""
     backend, emu = rig
     backend.prepare(OBJ, 0)
     backend.grasp(WIDTH, FORCE)
-    emu.after_packets(80, lambda: emu.set_hardware_error(3, 1 << 5))
-    with pytest.raises(BackendError, match=r"servo ID 3 \(elbow\) .* overload error"):
+    emu.after_packets(80, lambda: emu.set_hardware_error(5, 1 << 5))
+    with pytest.raises(
+        BackendError,
+        match=r"servo ID 5 \(wrist_rotate\) .* overload error .*torque off on wrist_rotate "
+        r"\(ID 5\) alone \(overload error\); parked at the sleep pose, then torque off",
+    ):
         backend.execute(swing())
     assert all(v == 0 for v in emu.torque_enabled().values())
+    off = emu.torque_off_positions()
+    for name in ("shoulder", "elbow", "wrist_angle"):
+        i = JOINT_IDS[name]
+        sleep = Calibration().joint(name).to_tick(SLEEP_POSE[name])
+        assert abs(off[i] - sleep) <= emu.servos[i].sag_ticks + 3, (name, off[i], sleep)
     with pytest.raises(BackendError, match="closed"):
         backend.read_tactile()
 
 
-def test_daisy_chain_cut_mid_trajectory_turns_off_what_still_answers(rig):
+def test_daisy_chain_cut_mid_trajectory_parks_what_still_answers(rig):
     backend, emu = rig
     backend.prepare(OBJ, 0)
     emu.after_packets(80, lambda: emu.silence([4, 5, 6]))
     with pytest.raises(
         BackendError,
-        match=r"ID 4 \(wrist_angle\), ID 5 .*no answer.*"
-        r"torque off failed on IDs \[4, 5, 6\]",
+        match=r"ID 4 \(wrist_angle\), ID 5 .*no answer.*torque off on wrist_angle \(ID 4\), "
+        r"wrist_rotate \(ID 5\), gripper \(ID 6\) alone \(no answer\); parked",
     ):
         backend.execute(tilt())
     torque = emu.torque_enabled()
     assert [torque[i] for i in (1, 2, 3)] == [0, 0, 0]
+    off = emu.torque_off_positions()
+    for name in ("shoulder", "elbow"):
+        i = JOINT_IDS[name]
+        sleep = Calibration().joint(name).to_tick(SLEEP_POSE[name])
+        assert abs(off[i] - sleep) <= emu.servos[i].sag_ticks + 3
 
 
 def test_unplugged_adapter_mid_trajectory_is_a_backend_error(rig):

@@ -284,7 +284,8 @@ def test_factory_servos_are_configured_at_connect_and_a_mirrored_one_is_refused(
     assert r.returncode == 0, r.stderr + bus_state(emu)
     s = emu.servos
     assert {x.peek(ct.RETURN_DELAY_TIME) for x in s.values()} == {0}
-    assert {x.peek(ct.VELOCITY_LIMIT) for x in s.values()} == {ct.velocity_units(4.0)}
+    # headroom over the planner's 4.0 rad/s: a servo at its cap cannot make up a host stall
+    assert {x.peek(ct.VELOCITY_LIMIT) for x in s.values()} == {ct.velocity_units(4.0 * 1.25)}
     assert s[2].peek(ct.CURRENT_LIMIT) == round(1.5 / ct.AMP_PER_CURRENT_UNIT)
     assert [x.peek(ct.DRIVE_MODE) for x in s.values()] == [0, 1, 1, 1, 0, 0]
     assert s[4].peek(ct.PROFILE_ACCELERATION) > 0  # no move without a profile
@@ -311,7 +312,7 @@ def test_the_stock_arm_runs_with_its_xl430_gripper_in_pwm_mode(tmp_path, gelsigh
         assert swing["outcome"] == "ok"
         assert swing["final_angle_deg"] == pytest.approx(THETA_DEG, abs=1.0)
         s = emu.servos
-        assert s[6].mode == ct.MODE_PWM and s[6].peek(ct.PWM_LIMIT) == round(0.5 * 885)
+        assert s[6].mode == ct.MODE_PWM and s[6].peek(ct.PWM_LIMIT) == round(0.39 * 885)
         assert [s[i].mode for i in range(1, 6)] == [3, 3, 3, 3, 3]
         assert s[2].peek(ct.CURRENT_LIMIT) == round(1.5 / ct.AMP_PER_CURRENT_UNIT)
         assert emu.sync_writes[ct.GOAL_PWM.address] > 0  # the grip is a PWM, not a current
@@ -325,7 +326,7 @@ def test_the_stock_arm_runs_with_its_xl430_gripper_in_pwm_mode(tmp_path, gelsigh
         assert r.returncode == 0, r.stderr
         reset = json.loads(r.stdout)["stages"][-1]
         assert reset["closest_limit"].startswith("gripper PWM ")
-        assert reset["closest_limit"].endswith(" of 50%")
+        assert reset["closest_limit"].endswith(" of 39%")
 
         # calibrated as the stock arm it is; as the paper's, refused naming the servos
         cal_args = ["hw", "calibrate", "--port", emu.port, "--latency-ms", str(LATENCY_MS)]

@@ -101,15 +101,22 @@ def test_one_garbled_reply_during_the_stop_still_parks(backend):
     assert parked(emu)
 
 
-def test_a_servo_hardware_fault_turns_torque_off_at_once(backend):
+def test_a_faulted_elbow_loses_torque_alone_and_the_other_joints_hold(backend):
+    """The elbow carries the forearm: with it limp a park would swing the arm down, so the
+    healthy joints hold where they are (goal := present), powered, and the line says what to do."""
     rig, emu = backend
     rig.prepare(OBJ, 0)
     rig.grasp(WIDTH, FORCE)
     emu.after_packets(60, lambda: emu.set_hardware_error(3, 1 << 5))
-    with pytest.raises(BackendError, match=r"ID 3 \(elbow\).*overload.*torque off at once"):
+    with pytest.raises(BackendError, match=r"ID 3 \(elbow\).*overload.*holds where it is"):
         rig.execute(swing())
-    assert all(v == 0 for v in emu.torque_enabled().values())
-    assert not parked(emu)  # let go where it was: nothing can be commanded safely
+    assert emu.torque_enabled() == {1: 1, 2: 1, 3: 0, 4: 1, 5: 1, 6: 1}
+    assert not parked(emu)
+    time.sleep(0.2)
+    for i in (1, 2, 4, 5):  # holding: nothing moves, nothing pushes toward an old goal
+        servo = emu.servos[i]
+        servo.update()
+        assert abs(servo.position - servo.peek(ct.GOAL_POSITION)) <= servo.sag_ticks + 2
 
 
 def test_a_blocked_joint_drawing_current_stops_the_trajectory_and_parks(backend):
