@@ -15,6 +15,8 @@ import torch
 from torch import nn
 
 from backends.base import FIELD_COLS, FIELD_ROWS
+from stages.numerics import active as numerics_pinned
+from stages.numerics import native_lstm
 from stages.variants import (
     ANGLE_VARIANTS,
     FRICTIONS,
@@ -36,6 +38,29 @@ class Dims:
     predictor_hidden: int = 64
     head_hidden: int = 64
     dropout: float = 0.1
+
+
+class Dropout(nn.Module):
+    """nn.Dropout whose mask is drawn with torch.rand, under the numerics policy: torch's own
+    dropout draws it with `bernoulli_`, which PyTorch builds with MKL have taken from MKL's
+    random stream on Intel CPUs and from torch's generator elsewhere (a vendor test in
+    ATen's bernoulli kernel), so the same seed dropped other units on Intel and AMD. `rand`
+    reads torch's generator on every CPU. Under SWINGCTL_NUMERICS=native: F.dropout."""
+
+    def __init__(self, p: float) -> None:
+        super().__init__()
+        self.p = float(p)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return x
+        if not numerics_pinned():
+            return nn.functional.dropout(x, self.p, True)
+        keep = torch.rand(x.shape, dtype=x.dtype, device=x.device) >= self.p
+        return x * (keep.to(x.dtype) * (1.0 / (1.0 - self.p)))
+
+    def extra_repr(self) -> str:
+        return f"p={self.p}"
 
 
 def uses_tilt(variant: str) -> bool:
@@ -93,7 +118,8 @@ class ShakeEncoder(nn.Module):
         b, t = shake.shape[:2]
         # All frames of the batch through the CNN at once: one big conv beats T small ones.
         frames = torch.relu(self.cnn(shake.reshape(b * t, *shake.shape[2:]))).reshape(b, t, -1)
-        _, (h, c) = self.lstm(frames)  # zero initial state is nn.LSTM's default
+        with native_lstm():  # not oneDNN's RNN: its sums follow the CPU's cache (numerics.py)
+            _, (h, c) = self.lstm(frames)  # zero initial state is nn.LSTM's default
         return torch.cat([h[-1], c[-1]], dim=1)
 
 
@@ -114,7 +140,7 @@ class PhysicalEncoder(nn.Module):
         self.fusion = nn.Sequential(
             nn.Linear(width, dims.fusion_hidden),
             nn.ReLU(),
-            nn.Dropout(dims.dropout),
+            Dropout(dims.dropout),
             nn.Linear(dims.fusion_hidden, dims.fusion_dim),
         )
         self.out_dim = dims.fusion_dim
@@ -133,10 +159,10 @@ def mlp(in_dim: int, hidden: int, out_dim: int, dropout: float) -> nn.Sequential
     return nn.Sequential(
         nn.Linear(in_dim, hidden),
         nn.ReLU(),
-        nn.Dropout(dropout),
+        Dropout(dropout),
         nn.Linear(hidden, hidden),
         nn.ReLU(),
-        nn.Dropout(dropout),
+        Dropout(dropout),
         nn.Linear(hidden, out_dim),
     )
 

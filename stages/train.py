@@ -27,6 +27,8 @@ from stages.models import (
     uses_shake,
     uses_tilt,
 )
+from stages.numerics import active as numerics_pinned
+from stages.numerics import pinned, under_policy
 from stages.train_settings import TrainSettings
 from stages.variants import FRICTIONS, PROPERTIES
 
@@ -67,7 +69,8 @@ _default_threads: int | None = None
 
 
 def set_default_threads(n: int | None) -> None:
-    """The threads `fit` uses when it is given none (None: `auto_threads()`)."""
+    """The threads `fit` uses when it is given none (None: `auto_threads()`), where the
+    numerics policy is off (SWINGCTL_NUMERICS=native); under it, one (`stages.numerics`)."""
     global _default_threads
     _default_threads = n
 
@@ -301,8 +304,10 @@ def fit(
     `on_epoch(epoch, train_loss, val_loss)` runs after every epoch (epochs count from 1); it
     may raise (an Optuna pruner does) to abandon the run. `device`: "cpu" or "cuda" (default:
     `default_device()`); the weights are initialised on the CPU either way, so a seed starts
-    from the same model everywhere. `num_threads`: torch's CPU threads (default: the
-    cores, `auto_threads()`).
+    from the same model everywhere. `num_threads`: torch's CPU threads (default: one, the
+    numerics policy's, so that a seed trains the same bits on every machine; under
+    SWINGCTL_NUMERICS=native the cores, `auto_threads()`). The policy's runtime half
+    (`stages.numerics.pinned`: oneDNN and NNPACK off) holds around the whole fit.
 
     The data path is built once: every input normalised into one tensor on the device, each
     batch one gather by index; the shake CNN sees all frames of a batch at once.
@@ -314,8 +319,8 @@ def fit(
     stats = compute_stats(train)
     tr = {k: v.to(dev) for k, v in to_tensors(train, stats, variant).items()}
     va = {k: v.to(dev) for k, v in to_tensors(val, stats, variant).items()}
-    n_threads = num_threads or _default_threads or auto_threads()
-    with threads(n_threads), deterministic(settings.seed) as gen:
+    n_threads = num_threads or (None if numerics_pinned() else _default_threads or auto_threads())
+    with pinned(), threads(n_threads), deterministic(settings.seed) as gen:
         model = build_model(variant, settings.dims()).to(dev)
         opt = torch.optim.AdamW(
             model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay
@@ -370,6 +375,7 @@ def _cpu_state(model: nn.Module) -> dict[str, torch.Tensor]:
 # --- inference -------------------------------------------------------------------------------
 
 
+@under_policy
 @torch.no_grad()
 def embed(
     model: SwingNet | PropertyNet, t: dict[str, torch.Tensor], batch: int = 256
@@ -395,6 +401,7 @@ def angle_model(model: SwingNet | PropertyNet) -> SwingNet:
     return model
 
 
+@under_policy
 @torch.no_grad()
 def predict_angles(model: SwingNet, stats: Stats, a: Arrays) -> np.ndarray:
     """Final angles in degrees for every trial of `a` at its own width."""
@@ -406,6 +413,7 @@ def predict_angles(model: SwingNet, stats: Stats, a: Arrays) -> np.ndarray:
     return pred * stats.angle_std + stats.angle_mean
 
 
+@under_policy
 @torch.no_grad()
 def predict_widths(
     model: SwingNet,
@@ -437,6 +445,7 @@ def predict_widths(
     return pred * stats.angle_std + stats.angle_mean
 
 
+@under_policy
 @torch.no_grad()
 def predict_properties(
     model: PropertyNet, stats: Stats, a: Arrays
@@ -477,7 +486,7 @@ def fit_head(
     y = torch.from_numpy(props01(props, lo, hi).astype(np.float32))
     c = torch.from_numpy(friction.astype(np.int64))
     stats = Stats([], [], [], [], 0, 1, 0, 1, [], [], lo.tolist(), hi.tolist())
-    with deterministic(settings.seed), one_thread():
+    with deterministic(settings.seed), pinned(), one_thread():
         head = DisentangleHead(x.shape[1], settings.head_hidden)
         opt = torch.optim.AdamW(
             head.parameters(), lr=settings.head_lr, weight_decay=settings.weight_decay
@@ -492,6 +501,7 @@ def fit_head(
     return HeadModel(head, mean, std, stats)
 
 
+@under_policy
 @torch.no_grad()
 def predict_head(h: HeadModel, emb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x = torch.from_numpy(((emb - h.emb_mean) / h.emb_std).astype(np.float32))

@@ -3,7 +3,9 @@
 The command line, swingctl's version and git commit, the versions of the packages the numbers
 depend on, start and end time, the host, and the recordings written. Package versions come from
 the installed distributions' metadata (nothing is imported), the commit from `git` in the
-source tree swingctl runs from ("not a checkout" for an installed wheel).
+source tree swingctl runs from ("not a checkout" for an installed wheel). `numerics`: what a
+trained model's last bits depend on (`stages.numerics.describe`: the policy, the variables,
+the CPU, and where torch is loaded its build, the kernels it dispatches to and MKL's path).
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from functools import cache
 from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+from stages.numerics import describe as numerics
 
 META = "meta.json"
 # the distributions whose versions the numbers depend on (name in the record: distribution)
@@ -108,6 +112,7 @@ def make_meta(
         "started": started,
         "ended": now(),
         "recordings": [str(p) for p in recordings if p],
+        "numerics": numerics(),
         **extra,
     }
 

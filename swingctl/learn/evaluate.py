@@ -144,8 +144,9 @@ def _evaluate_split(
 ) -> tuple[list[dict[str, Any]], str | None]:
     """Fill `res` for one split; return its prediction rows and Fig. 6's file, if drawn.
     `other_seeds`: per variant, its runs of other training seeds: Table I's and II's points are
-    the mean over every seed and their intervals resample the seed (the rows and Fig. 6 are the
-    recipe's run's)."""
+    the mean over every seed and their intervals resample the seed (Fig. 6 is the recipe's
+    run's). The rows hold every seed's predictions (seed: the run's training seed; None for
+    the baselines), the seeds in ascending order, as the error matrix's rows are."""
     arrays = to_arrays(data)
     seed = int(data.manifest.get("recipe", {}).get("seed", 0))
     lo, hi = arrays.props.min(0), arrays.props.max(0)  # the paper's 0-1 scale: whole dataset
@@ -197,11 +198,18 @@ def _evaluate_split(
     }
     figure = None
     errors: dict[str, np.ndarray] = {}  # (K, N) per learned variant: one row per seed
+    seed_preds: dict[str, list[tuple[int, np.ndarray]]] = {}  # per variant: (seed, angles)
     for variant, (model, config) in runs.items():
-        seeds = [(model, config), *other_seeds.get(variant, [])]
+        seeds = sorted(
+            [(model, config), *other_seeds.get(variant, [])],
+            key=lambda mc: int(mc[1]["settings"]["seed"]),
+        )
         outputs = [_outputs(variant, m, c, train, test, lo, hi) for m, c in seeds]
         if outputs[0][0] is not None:
-            preds[variant] = outputs[0][0]
+            pairs = zip(seeds, outputs, strict=True)
+            seed_preds[variant] = [
+                (int(c["settings"]["seed"]), a) for (_, c), (a, _) in pairs if a is not None
+            ]
             errors[variant] = np.stack([np.abs(a - test.angle_deg) for a, _ in outputs])
             res.seed_mae[f"{split_name}/{variant}"] = {
                 str(c["settings"]["seed"]): float(e.mean())
@@ -223,20 +231,25 @@ def _evaluate_split(
         errors.setdefault(name, np.abs(p - test.angle_deg)[None])
     _resample(res, split_name, objects, errors, trials2)
     rows = []
-    for name, p in preds.items():
+    every: dict[str, list[tuple[int | None, np.ndarray]]] = {
+        name: [(None, p)] for name, p in preds.items()
+    }
+    for name in [*preds, *(v for v in errors if v not in preds)]:  # the baselines first
         t1[name] = float(errors[name].mean())  # over every seed: each seed's MAE, averaged
-        rows += [
-            {
-                "trial_id": int(data["trial_id"][split.test[i]]),
-                "object_id": str(objects[i]),
-                "variant": name,
-                "split": split_name,
-                "width_mm": float(test.width_mm[i]),
-                "final_angle_deg": float(test.angle_deg[i]),
-                "predicted_angle_deg": float(p[i]),
-            }
-            for i in range(len(test))
-        ]
+        for seed_of_run, p in seed_preds.get(name) or every[name]:
+            rows += [
+                {
+                    "trial_id": int(data["trial_id"][split.test[i]]),
+                    "object_id": str(objects[i]),
+                    "variant": name,
+                    "split": split_name,
+                    "seed": seed_of_run,
+                    "width_mm": float(test.width_mm[i]),
+                    "final_angle_deg": float(test.angle_deg[i]),
+                    "predicted_angle_deg": float(p[i]),
+                }
+                for i in range(len(test))
+            ]
     return rows, figure
 
 
@@ -346,11 +359,13 @@ def _predicted_curves(
     each of its explorations (test trials) gives: what the model expects of that object."""
     import torch
 
+    from stages.numerics import pinned
+
     grid = np.linspace(float(widths_mm.min()), float(widths_mm.max()), 60)
     w = torch.from_numpy(((grid - stats.width_mean) / stats.width_std).astype(np.float32))
     out = {}
     model.eval()
-    with torch.no_grad():
+    with torch.no_grad(), pinned():
         for name in sorted(set(objects.tolist())):
             e = torch.from_numpy(np.asarray(emb[objects == name], dtype=np.float32))
             per_trial = [
@@ -373,16 +388,20 @@ def _figure(model: Any, stats: Stats, test: Arrays, objects: np.ndarray, out: Pa
 
 
 def _write_predictions(path: Path, rows: list[dict[str, Any]]) -> None:
-    cols = [
-        "trial_id",
-        "object_id",
-        "variant",
-        "split",
-        "width_mm",
-        "final_angle_deg",
-        "predicted_angle_deg",
-    ]
-    table = pa.table({c: [r[c] for r in rows] for c in cols})
+    """One row per test trial, variant and training seed (`seed`: the run's; null for the
+    baselines, which have none): Table I's cell is the mean of |predicted - final| over a
+    variant's rows, and its interval resamples objects and seeds as the report's does."""
+    types = {
+        "trial_id": pa.int64(),
+        "object_id": pa.string(),
+        "variant": pa.string(),
+        "split": pa.string(),
+        "seed": pa.int64(),
+        "width_mm": pa.float64(),
+        "final_angle_deg": pa.float64(),
+        "predicted_angle_deg": pa.float64(),
+    }
+    table = pa.table({c: pa.array([r[c] for r in rows], type=t) for c, t in types.items()})
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     atomic_write_bytes(path, sink.getvalue().to_pybytes())

@@ -29,6 +29,7 @@ from pydantic import ValidationError
 
 from backends.base import FIELD_COLS, FIELD_ROWS
 from stages.models import PropertyNet, SwingNet, build_model
+from stages.numerics import policy_name
 from stages.train import FitResult, Stats, TrainSettings, predict_widths
 from stages.variants import VARIANTS
 from swingctl.common.errors import UserError
@@ -83,6 +84,7 @@ def make_config(
             "shake": [int(data.shake.shape[1]), FIELD_ROWS, FIELD_COLS, 2],
         },
         "split_sizes": split_sizes,
+        "numerics": numerics_policy(),
         "training": {
             "epochs": len(fit.history),
             "best_epoch": fit.best_epoch,
@@ -93,13 +95,21 @@ def make_config(
     }
 
 
-def identity(config: dict[str, Any]) -> tuple:
-    """What makes two runs the same run (timings aside): retraining it reproduces it."""
+def numerics_policy() -> str:
+    """The numerics policy a run is trained under (`stages.numerics`): its bits depend on it."""
+    return policy_name()
+
+
+def identity(config: dict[str, Any], *, numerics: bool = True) -> tuple:
+    """What makes two runs the same run (timings aside): retraining it reproduces it. A run
+    of another numerics policy (or of none: before it existed) trained other bits, so it is
+    not reused; `numerics=False`: the same run otherwise (retraining it in place is fine)."""
     return (
         config.get("variant"),
         config.get("split"),
         json.dumps(config.get("settings"), sort_keys=True),
         config.get("dataset", {}).get("fingerprint"),
+        config.get("numerics") if numerics else None,
     )
 
 
@@ -129,7 +139,7 @@ def check_target(run_dir: Path, config: dict[str, Any], force: bool) -> None:
         raise UserError(
             f"{run_dir} exists and is not this run; pass --force to replace it"
         ) from None
-    if identity(old) != identity(config):
+    if identity(old, numerics=False) != identity(config, numerics=False):
         raise UserError(
             f"{run_dir} holds a different run (variant {old.get('variant')}, split "
             f"{old.get('split')}); pass --force to replace it"

@@ -37,6 +37,7 @@ from swingctl.learn.runs import (
     dataset_info,
     identity,
     make_config,
+    numerics_policy,
     read_config,
     save_run,
 )
@@ -129,6 +130,7 @@ def train_run(
         "split": split.name,
         "dataset": fingerprint,
         "settings": settings.model_dump(mode="json"),
+        "numerics": numerics_policy(),
     }
     if run_dir is not None:
         check_target(run_dir, probe, force)  # refuse before spending the time
@@ -189,6 +191,7 @@ def _cached(
         "split": split,
         "settings": s.model_dump(mode="json"),
         "dataset": dataset_info(data),
+        "numerics": numerics_policy(),
     }
     if identity(old) != identity(probe):
         return None

@@ -172,22 +172,45 @@ def test_eval_writes_the_report(evaluated) -> None:
     assert "Resting on 2 unseen test objects" in md
 
 
-def test_eval_intervals_resample_the_predictions_files_objects(evaluated) -> None:
-    """Each Table I interval, recomputed from predictions.parquet: the same bootstrap over the
-    split's test objects (their trials together) gives the same interval, and holds the MAE."""
+def table1_from_predictions(preds: pd.DataFrame) -> dict[tuple[str, str], tuple]:
+    """Table I recomputed from predictions.parquet alone, per (variant, split): the cell (the
+    mean error over every seed's rows), its interval (the same bootstrap over the split's test
+    objects, their trials together, and the seeds, in ascending order), and each seed's MAE."""
     from swingctl.data.splits import SPLITS
     from swingctl.learn import intervals as iv
 
-    _, report, payload = evaluated
-    preds = pd.read_parquet(report / "predictions.parquet")
+    out = {}
     for (variant, split), g in preds.groupby(["variant", "split"]):
-        codes, n = iv.object_codes(g["object_id"].to_numpy())
-        errors = np.abs(g["predicted_angle_deg"] - g["final_angle_deg"]).to_numpy()
+        err = (g["predicted_angle_deg"] - g["final_angle_deg"]).abs()
+        g = g.assign(seed=g["seed"].fillna(-1).astype(int), err=err)
+        wide = g.pivot(index="seed", columns="trial_id", values="err").sort_index()
+        objects = g.drop_duplicates("trial_id").set_index("trial_id").loc[wide.columns]
+        codes, n = iv.object_codes(objects["object_id"].to_numpy())
         draws = iv.draw(n, stream=SPLITS.index(split))
-        got = iv.interval(iv.resampled_means(errors, codes, draws), n, iv.ERROR)
-        assert got is not None
-        assert payload["table1_intervals"][split][variant] == pytest.approx(list(got))
-        assert got[0] <= payload["table1"][split][variant] <= got[1]
+        got = iv.interval(iv.resampled_means(wide.to_numpy(), codes, draws), n, iv.ERROR)
+        per_seed = {int(k): float(row.mean()) for k, row in wide.iterrows()}
+        out[(variant, split)] = (float(g["err"].mean()), got, per_seed)
+    return out
+
+
+def assert_table1_recomputes(payload: dict, preds: pd.DataFrame) -> None:
+    cells = table1_from_predictions(preds)
+    assert {(v, s) for s, row in payload["table1"].items() for v in row} == set(cells)
+    for (variant, split), (point, interval, per_seed) in cells.items():
+        assert payload["table1"][split][variant] == pytest.approx(point)
+        assert interval is not None
+        assert payload["table1_intervals"][split][variant] == pytest.approx(list(interval))
+        assert interval[0] <= point <= interval[1]
+        by_seed = payload["seed_mae"].get(f"{split}/{variant}")
+        if by_seed is not None:  # the learned variants: each seed's own error
+            assert {int(k): v for k, v in by_seed.items()} == pytest.approx(per_seed)
+
+
+def test_eval_intervals_resample_the_predictions_files_objects(evaluated) -> None:
+    """Each Table I cell and interval, recomputed from predictions.parquet: the same bootstrap
+    over the split's test objects (their trials together) gives the same interval."""
+    _, report, payload = evaluated
+    assert_table1_recomputes(payload, pd.read_parquet(report / "predictions.parquet"))
 
 
 def test_eval_numbers_match_the_predictions_file(evaluated, small_dataset: Path) -> None:
@@ -288,6 +311,13 @@ def test_eval_averages_a_runs_training_seeds_and_leaves_out_a_stranger(
     assert payload["findings_basis"]["training_seeds"]["tilt"] == 2
     assert payload["findings_basis"]["training_seeds"]["none"] == 1
     assert any("tilt-unseen-ensemble: 1 run(s) trained with other" in n for n in payload["notes"])
+    # every seed's predictions are in predictions.parquet, and Table I recomputes from it
+    preds = pd.read_parquet(tmp_path / "rep" / "predictions.parquet")
+    tilt = preds[(preds.variant == "tilt") & (preds.split == "unseen")]
+    assert sorted(tilt["seed"].unique()) == [0, 1]
+    assert tilt.groupby("seed").size().nunique() == 1  # every test trial, once per seed
+    assert preds[preds.variant == "random"]["seed"].isna().all()  # a baseline has no seed
+    assert_table1_recomputes(payload, preds)
     # another seed list removes the member it no longer names: it would be read as one
     train_seeds(small_dataset, runs, {"tilt": (0,)}, settings=settings)
     assert sorted(p.name for p in members.iterdir()) == ["seed-0"]
