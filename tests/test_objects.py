@@ -69,3 +69,20 @@ def test_training_specs_are_every_object_but_the_unseen_test_ones(smoke_recipe) 
     unseen = set(smoke_recipe.splits.unseen_test_objects)
     assert unseen and not unseen & set(ids)
     assert ids == [s.object_id for s in smoke_recipe.object_specs() if s.object_id not in unseen]
+
+
+def test_an_unseen_test_object_named_twice_is_refused(home, tmp_path) -> None:
+    """Named twice, the recipe would run with one test object fewer than it says."""
+    text = (RECIPES / "smoke.toml").read_text()
+    twice = tmp_path / "twice.toml"
+    twice.write_text(
+        text.replace(
+            'unseen_test_objects = ["foam-14.5g@160mm"]',
+            'unseen_test_objects = ["foam-14.5g@160mm", "foam-14.5g@160mm"]',
+        )
+    )
+    assert twice.read_text() != text
+    r = run_cli(["objects", twice], home, timeout=60)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "names 'foam-14.5g@160mm' twice" in lines[0] and lines[0].startswith("swingctl: error:")

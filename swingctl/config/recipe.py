@@ -129,9 +129,13 @@ class Recipe(Settings):
     @model_validator(mode="after")
     def _splits(self) -> Recipe:
         ids = {s.object_id for s in self.objects.specs()}
+        named: set[str] = set()
         for x in self.splits.unseen_test_objects:
             if x not in ids:
                 raise ValueError(f"splits.unseen_test_objects names unknown object {x!r}")
+            if x in named:  # it would run with one test object fewer than written
+                raise ValueError(f"splits.unseen_test_objects names {x!r} twice")
+            named.add(x)
         return self
 
     def object_specs(self) -> list[ObjectSpec]:
