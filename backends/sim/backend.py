@@ -87,9 +87,21 @@ class SimConfig:
     # exactly as drawn on the nominal gel (the ideal objects)
     specimen_seed: int | None = None
     tolerances: Tolerances = field(default_factory=Tolerances)
+    # This rig's surfaces (the recipe's [sim.physics]): each material's friction against the
+    # gel and its contact's solref time constant on the nominal gel; a material left out keeps
+    # its catalogue value (backends.objects.MATERIALS). The objects' drawings (what pp is
+    # given) stay the catalogue's: these are what the rig really has.
+    material_mu: dict[str, float] = field(default_factory=dict)
+    material_timeconst_s: dict[str, float] = field(default_factory=dict)
+    gel_timeconst_s: float = rig.GEL_TIMECONST  # the gel's share of the contact's time constant
+    # the in-hand angle as a camera reports it: each sample shows the angle this long before
+    angle_latency_s: float = 0.0
 
     def specimen(self, spec: ObjectSpec) -> Specimen:
         """`spec` as this rig holds it."""
+        mu = self.material_mu.get(spec.material)
+        if mu is not None and mu != spec.mu:
+            spec = replace(spec, mu=mu)
         if self.specimen_seed is None:
             return specimens.nominal(spec)
         return specimens.specimen(spec, self.specimen_seed, self.tolerances)
@@ -252,7 +264,11 @@ class SimBackend(Backend):
         if spec.object_id not in self._models:
             self._specimens[spec.object_id] = self.config.specimen(spec)
             self._models[spec.object_id] = rig.compile_model(
-                self._specimens[spec.object_id], self.config.gains, self._gel_factor
+                self._specimens[spec.object_id],
+                self.config.gains,
+                self._gel_factor,
+                self.config.material_timeconst_s.get(spec.material),
+                self.config.gel_timeconst_s,
             )
         if self.model is not self._models[spec.object_id]:
             self.model = self._models[spec.object_id]
@@ -372,6 +388,9 @@ class SimBackend(Backend):
             tactile = self._fields(np.c_[states[:, :1], sensors], t0, traj.tactile_at)
         wrist_angle = qpos[:, self._q_wrist_angle]
         angles = np.unwrap(in_hand_angles(qpos[:, self._q_obj_quat], wrist_angle))
+        if self.config.angle_latency_s > 0:  # the camera's view lags the object
+            t = states[:, 0] - t0
+            angles = np.interp(t - self.config.angle_latency_s, t, angles)
         gel, rigid = self._q_grip
         return SimTrajectoryResult(
             time_s=states[:, 0] - t0,

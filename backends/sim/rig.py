@@ -69,23 +69,33 @@ def handle_friction(mu: float) -> tuple[float, float, float]:
 GEL_TIMECONST = 0.004
 
 
-def contact_timeconst(specimen: Specimen, gel_modulus_factor: float = 1.0) -> float:
+def contact_timeconst(
+    specimen: Specimen,
+    gel_modulus_factor: float = 1.0,
+    material_timeconst: float | None = None,
+    gel_timeconst: float = GEL_TIMECONST,
+) -> float:
     """The handle contact's solref time constant: the gel in series with the handle's coating.
 
     MuJoCo's contact stiffness goes as 1/timeconst^2, so compliances in series add as squared
     time constants. The gel's compliance goes as 1/E; a coating's (h/E per unit area) as its
     thickness. The nominal material's time constant fixes the nominal coating's share, so an
-    object as drawn on the nominal gel keeps the time constant measured before specimens."""
+    object as drawn on the nominal gel keeps the time constant measured before specimens.
+    `material_timeconst`, `gel_timeconst`: this rig's (the recipe's [sim.physics]; None: the
+    material's catalogue value)."""
     mat = specimen.material
-    gel_sq = GEL_TIMECONST**2 / gel_modulus_factor
-    coat_sq = (mat.solref_timeconst**2 - GEL_TIMECONST**2) * (
-        specimen.layer_thickness_m / mat.layer_thickness_m
-    )
+    nominal = mat.solref_timeconst if material_timeconst is None else material_timeconst
+    gel_sq = gel_timeconst**2 / gel_modulus_factor
+    coat_sq = (nominal**2 - gel_timeconst**2) * (specimen.layer_thickness_m / mat.layer_thickness_m)
     return math.sqrt(gel_sq + coat_sq)
 
 
 def build_xml(
-    specimen: Specimen, gains: ServoGains = ServoGains(), gel_modulus_factor: float = 1.0
+    specimen: Specimen,
+    gains: ServoGains = ServoGains(),
+    gel_modulus_factor: float = 1.0,
+    material_timeconst: float | None = None,
+    gel_timeconst: float = GEL_TIMECONST,
 ) -> str:
     """The rig's MJCF, with `specimen` seated at the pick-up pose (in-hand angle 0)."""
     spec = specimen.actual
@@ -93,7 +103,8 @@ def build_xml(
     hy = specimen.half_thickness_m
     px, py, pz = PAD_HALF
     g = gains
-    solref_handle = _v(contact_timeconst(specimen, gel_modulus_factor), 1.0)
+    timeconst = contact_timeconst(specimen, gel_modulus_factor, material_timeconst, gel_timeconst)
+    solref_handle = _v(timeconst, 1.0)
     return f"""
 <mujoco model="swingbot_rig">
   <compiler angle="radian" autolimits="true"/>
@@ -176,6 +187,12 @@ def build_xml(
 
 
 def compile_model(
-    specimen: Specimen, gains: ServoGains = ServoGains(), gel_modulus_factor: float = 1.0
+    specimen: Specimen,
+    gains: ServoGains = ServoGains(),
+    gel_modulus_factor: float = 1.0,
+    material_timeconst: float | None = None,
+    gel_timeconst: float = GEL_TIMECONST,
 ) -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_string(build_xml(specimen, gains, gel_modulus_factor))
+    return mujoco.MjModel.from_xml_string(
+        build_xml(specimen, gains, gel_modulus_factor, material_timeconst, gel_timeconst)
+    )

@@ -80,14 +80,69 @@ class Splits(Settings):
     unseen_test_objects: list[str] = Field(default_factory=list)
 
 
+class PhysicsSettings(Settings):
+    """The sim's physical parameters, what a lab fits to its rig (`swingctl sysid`). The
+    defaults are the sim's constants before this table existed (physics 7), so a recipe
+    without it collects the same data to the bit. Each key: its unit, and where its default
+    and its bounds come from (docs/physics.md, docs/sysid.md)."""
+
+    # Each material's sliding friction against the gel, as this rig's handles have it (-).
+    # Default: backends/objects.py's catalogue (foam 0.7, plastic 0.5, PTFE tape 0.3); bounds:
+    # the range of dry elastomer-on-solid friction (0.1 for PTFE to 1.5 for tacky silicone).
+    foam_mu: float = Field(0.7, ge=0.1, le=1.5)
+    plastic_mu: float = Field(0.5, ge=0.1, le=1.5)
+    tape_mu: float = Field(0.3, ge=0.1, le=1.5)
+    # The handle contact's MuJoCo solref time constant per material on the nominal gel (s;
+    # stiffness ~ 1/timeconst^2). Default: backends/objects.py (foam 8 ms, rigid 4 ms); bounds:
+    # 2 ms (two 1 ms steps, MuJoCo's stability floor) to 30 ms (a grip that sinks in visibly).
+    foam_timeconst_s: float = Field(0.008, ge=0.002, le=0.03)
+    plastic_timeconst_s: float = Field(0.004, ge=0.002, le=0.03)
+    tape_timeconst_s: float = Field(0.004, ge=0.002, le=0.03)
+    # The gel's share of every handle contact's time constant (s). Default:
+    # backends/sim/rig.py GEL_TIMECONST; bounds as above.
+    gel_timeconst_s: float = Field(0.004, ge=0.002, le=0.03)
+    # The gel model (backends/sim/gelsight.py GelSettings): the silicone's Young's modulus (Pa;
+    # soft silicone 0.15 MPa; bounds: GelSight elastomers, 0.05-0.5 MPa) and its first-order
+    # viscoelastic lag (s; 30 ms; bounds 5-100 ms).
+    gel_modulus_pa: float = Field(1.5e5, ge=5e4, le=5e5)
+    gel_lag_s: float = Field(0.03, ge=0.005, le=0.1)
+    # The servos (backends/sim/rig.py ServoGains): position gains of the wrist's slide (N/m,
+    # N s/m), of its rotation (N m/rad, N m s/rad) and of each pad (N/m, N s/m). Bounds: a
+    # quarter to four times the default (an XM430's P gain is set over that range).
+    wrist_z_kp: float = Field(6000.0, ge=1500.0, le=24000.0)
+    wrist_z_kv: float = Field(90.0, ge=22.5, le=360.0)
+    wrist_angle_kp: float = Field(40.0, ge=10.0, le=160.0)
+    wrist_angle_kv: float = Field(0.5, ge=0.125, le=2.0)
+    pad_kp: float = Field(4000.0, ge=1000.0, le=16000.0)
+    pad_kv: float = Field(6.0, ge=1.5, le=24.0)
+    # Trajectory errors, per trajectory (backends/sim/backend.py SimNoise; the paper's timing
+    # errors): the speed error's sd (relative), the gripper channel's lag sd (s), the wrist's
+    # gain error sd (relative), the wrist's slow tracking error sd (deg) and its correlation
+    # time (s). [sim] noise_scale multiplies the first four. Bounds: zero to 5x the default.
+    rate_error_sd: float = Field(0.02, ge=0.0, le=0.1)
+    gripper_lag_sd_s: float = Field(0.003, ge=0.0, le=0.015)
+    wrist_gain_error_sd: float = Field(0.02, ge=0.0, le=0.1)
+    servo_wander_sd_deg: float = Field(0.2, ge=0.0, le=1.0)
+    servo_wander_s: float = Field(0.05, ge=0.005, le=0.25)
+    # The in-hand angle camera's latency (s): each measured angle shows the object this long
+    # before. Default 0 (the sim reads the object's pose); bounds: 0-100 ms, a USB camera's
+    # exposure to delivery (docs/closed-loop.md measures the loop's tolerance over that range).
+    angle_latency_s: float = Field(0.0, ge=0.0, le=0.1)
+
+    def is_default(self) -> bool:
+        return self == PhysicsSettings()
+
+
 class SimSettings(Settings):
     """The simulated robot's imperfections. noise_scale multiplies every actuation noise;
     specimens: each object as a lab built it, within its tolerances (backends.sim.specimens),
-    fixed by the recipe's seed; false: every object exactly as drawn (the ideal objects)."""
+    fixed by the recipe's seed; false: every object exactly as drawn (the ideal objects);
+    physics: the rig's physical parameters (`PhysicsSettings`)."""
 
     noise_scale: float = Field(1.0, ge=0)
     render_frames: bool = False
     specimens: bool = True
+    physics: PhysicsSettings = Field(default_factory=PhysicsSettings)
 
 
 COLLECTION_FIELDS = {
@@ -164,6 +219,8 @@ class Recipe(Settings):
         setting with a default) never orphans a dataset."""
         data = self.model_dump(mode="json", include=COLLECTION_FIELDS)
         data["swing"].pop("feedback", None)  # the closed loop's sensor: deploy, not collection
+        if self.sim.physics.is_default():  # today's physics: the digest it had before the table
+            data["sim"].pop("physics", None)
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from backends.base import Backend
 from swingctl.common.errors import UserError
-from swingctl.config.recipe import Recipe
+from swingctl.config.recipe import PhysicsSettings, Recipe
 
 if TYPE_CHECKING:
     from backends.sim.backend import SimConfig
@@ -31,14 +31,48 @@ def backend_name(recipe: Recipe, given: str | None) -> str:
 def sim_config(
     recipe: Recipe, *, record_poses: bool = False, render_frames: bool = False
 ) -> SimConfig:
-    from backends.sim.backend import SimConfig, SimNoise  # MuJoCo: only for the sim
+    from backends.sim.backend import SimConfig  # MuJoCo: only for the sim
 
     return SimConfig(
-        noise=SimNoise().scaled(recipe.sim.noise_scale),
+        **physics_config(recipe.sim.physics, recipe.sim.noise_scale),
         render_frames=recipe.sim.render_frames or render_frames,
         record_poses=record_poses,
         specimen_seed=recipe.seed if recipe.sim.specimens else None,
     )
+
+
+def physics_config(p: PhysicsSettings, noise_scale: float = 1.0) -> dict[str, Any]:
+    """The [sim.physics] table as the sim's SimConfig fields (the backend knows no recipe)."""
+    from backends.sim.backend import SimNoise
+    from backends.sim.gelsight import GelSettings
+    from backends.sim.rig import ServoGains
+
+    return {
+        "noise": SimNoise(
+            rate_std=p.rate_error_sd,
+            gripper_lag_std_s=p.gripper_lag_sd_s,
+            amplitude_std=p.wrist_gain_error_sd,
+            servo_std_deg=p.servo_wander_sd_deg,
+            servo_noise_s=p.servo_wander_s,
+        ).scaled(noise_scale),
+        "gains": ServoGains(
+            wrist_z_kp=p.wrist_z_kp,
+            wrist_z_kv=p.wrist_z_kv,
+            wrist_angle_kp=p.wrist_angle_kp,
+            wrist_angle_kv=p.wrist_angle_kv,
+            pad_kp=p.pad_kp,
+            pad_kv=p.pad_kv,
+        ),
+        "gel": GelSettings(young_modulus_pa=p.gel_modulus_pa, lag_s=p.gel_lag_s),
+        "material_mu": {"foam": p.foam_mu, "plastic": p.plastic_mu, "tape": p.tape_mu},
+        "material_timeconst_s": {
+            "foam": p.foam_timeconst_s,
+            "plastic": p.plastic_timeconst_s,
+            "tape": p.tape_timeconst_s,
+        },
+        "gel_timeconst_s": p.gel_timeconst_s,
+        "angle_latency_s": p.angle_latency_s,
+    }
 
 
 def hardware_calibration(recipe: Recipe) -> Any:
