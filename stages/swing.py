@@ -79,6 +79,7 @@ class SwingResult:
     outcome: str  # "ok", or why not: "dropped"
     measured: TrajectoryResult
     feedback: FeedbackLog | None = None  # the closed loop's log, where one ran
+    command: Trajectory | None = None  # the trajectory the robot was told (the open loop's)
 
 
 def _profile(peak: float, reverse: float, s: SwingSettings) -> np.ndarray:
@@ -170,4 +171,4 @@ def run(
     log = loop.log if loop is not None else None
     if closed_loop_target_deg is not None and log is None:
         log = FeedbackLog(reason="sensor too slow: open loop")
-    return SwingResult(width_mm, final, outcome, measured, log)
+    return SwingResult(width_mm, final, outcome, measured, log, traj)

@@ -15,7 +15,15 @@ from typing import Protocol
 
 import numpy as np
 
-from backends.base import FIELD_COLS, FIELD_ROWS, Backend, ObjectSpec, TrajectoryResult, TrialState
+from backends.base import (
+    FIELD_COLS,
+    FIELD_ROWS,
+    Backend,
+    ObjectSpec,
+    Trajectory,
+    TrajectoryResult,
+    TrialState,
+)
 from stages import grasp, reset, shake, swing, tilt
 from stages.feedback import FeedbackLog
 
@@ -61,6 +69,8 @@ class TrialRecord:
     reached_box: bool | None = None  # None: the reset did not run
     stages: dict[str, TrajectoryResult] = field(default_factory=dict)
     feedback: FeedbackLog | None = None  # the closed loop's log, where the swing had one
+    # what the robot was told, per stage that keeps it (the swing: what a fit replays)
+    commands: dict[str, Trajectory] = field(default_factory=dict)
 
 
 WidthChoice = Callable[[Exploration], float]
@@ -94,6 +104,7 @@ def run(
     grip_w, force = g.width_mm / 1000.0, g.force_n
     backend.prepare(obj, seed)
     stages: dict[str, TrajectoryResult] = {}
+    commands: dict[str, Trajectory] = {}
     explored = empty_exploration(settings)
     width_mm = float("nan") if callable(width) else width
     final = float("nan")
@@ -116,6 +127,8 @@ def run(
         if explored.in_hand and "swing" in only:
             sw = swing.run(backend, settings.swing, width_mm, grip_w, force, closed_loop_target_deg)
             stages["swing"], log = sw.measured, sw.feedback
+            if sw.command is not None:
+                commands["swing"] = sw.command
             final, outcome = sw.final_angle_deg, sw.outcome
     reached = reset.run(backend) if "reset" in only else None
     return TrialRecord(
@@ -130,6 +143,7 @@ def run(
         reached_box=reached,
         stages=stages,
         feedback=log,
+        commands=commands,
     )
 
 

@@ -134,8 +134,8 @@ def test_dataset_info_numbers_match_a_hand_count(tiny_dataset, home):
     names = ["object_id", "friction", "width_mm", "final_angle_deg", "outcome"]
     t = pq.read_table(root / "shards", columns=names).to_pydict()
     assert info["trials"] == len(t["object_id"]) == 16
-    assert info["schema_version"] == dataset.SCHEMA_VERSION == 4
-    assert info["shard_schema_versions"] == [4]
+    assert info["schema_version"] == dataset.SCHEMA_VERSION == 5
+    assert info["shard_schema_versions"] == [5]
     assert info["outcomes"] == dict(Counter(t["outcome"]))
     assert {o: v["trials"] for o, v in info["objects"].items()} == dict(Counter(t["object_id"]))
     assert info["width_mm"] == [min(t["width_mm"]), max(t["width_mm"])]
@@ -158,6 +158,7 @@ def as_schema_2(src: Path, dst: Path) -> None:
     (dst / "README.md").unlink()
     for path in sorted((dst / "shards").glob("*.parquet")):
         t = pq.read_table(path).drop_columns(list(dataset.SPECIMEN_COLUMNS))  # came in schema 4
+        t = t.drop_columns(list(dataset.SWING_COLUMNS))  # came in schema 5
         for name in ("tilt", "shake"):
             values = dataset.tensor_numpy(t.column(name))
             t = t.set_column(
@@ -193,13 +194,13 @@ def test_a_schema_2_dataset_loads_as_it_is_migrates_and_is_migrated_on_resume(
     extra.update(trial_id=999, tilt=was.tilt[0], shake=was.shake[0])
     extra.update({name: float("nan") for name in dataset.SPECIMEN_COLUMNS})  # a new row has them
     dataset.write_shard(resumed, 999, [extra], shake_frames=65)
-    assert {dataset.shard_schema_version(p) for p in dataset.shard_files(resumed)} == {4}
+    assert {dataset.shard_schema_version(p) for p in dataset.shard_files(resumed)} == {5}
     assert len(dataset.load(resumed)) == 17
 
     res = run_cli(["dataset", "migrate", old, "--json"], home)
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["shards_rewritten"] == len(dataset.shard_files(old))
-    assert json.loads((old / "manifest.json").read_text())["schema_version"] == 4
+    assert json.loads((old / "manifest.json").read_text())["schema_version"] == 5
     migrated = dataset.load(old)
     assert np.array_equal(bits(migrated.tilt), bits(new.tilt))
     assert np.array_equal(bits(migrated.shake), bits(new.shake))

@@ -40,6 +40,10 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "steps": ("-", "simulation steps the trial took (0 on hardware)"),
     "tilt": ("marker pitches", "the marker displacement field (rows, cols, dx/dy) per tilt angle"),
     "shake": ("marker pitches", "the marker displacement field at each frame of the shake"),
+    "swing_time_s": ("s", "each swing control sample's time from its start (empty: no swing)"),
+    "swing_angle_deg": ("deg", "the in-hand angle at each swing sample, as measured"),
+    "swing_command": ("m, rad, m", "per swing sample, told: wrist z, wrist angle, gripper width"),
+    "swing_measured": ("m, rad, m", "per swing sample, measured: wrist z, angle, gripper width"),
 }  # fmt: skip
 
 
@@ -57,6 +61,11 @@ def _yaml_type(kind: pa.DataType, indent: str) -> list[str]:
         else:
             lines = [f"{indent}list: {_q(schema.hf_feature(inner)['dtype'])}"]
         return [*lines, f"{indent}length: {kind.list_size}"]
+    if pa.types.is_list(kind):
+        inner = kind.value_type
+        if pa.types.is_fixed_size_list(inner):
+            return [f"{indent}list:", *_yaml_type(inner, indent + "  ")]
+        return [f"{indent}list: {_q(schema.hf_feature(inner)['dtype'])}"]
     return [f"{indent}dtype: {_q(schema.hf_feature(kind)['dtype'])}"]
 
 

@@ -37,9 +37,13 @@ from swingctl.data.schema import (
     SCHEMA_VERSION,
     SHARDS,
     SPECIMEN_COLUMNS,
+    SWING_COLUMNS,
+    SWING_SERIES,
     TENSOR_COLUMNS,
     atomic_write_bytes,
     schema,
+    series_array,
+    series_numpy,
     shard_files,
     shard_path,
     shard_schema_version,
@@ -85,6 +89,25 @@ def trial_row(record: TrialRecord) -> dict[str, Any]:
         },
         "tilt": record.exploration.tilt,
         "shake": record.exploration.shake,
+        **swing_series(record),
+    }
+
+
+def swing_series(record: TrialRecord) -> dict[str, np.ndarray | None]:
+    """The swing's series (SWING_COLUMNS) of a trial; None where its swing did not run."""
+    measured, command = record.stages.get("swing"), record.commands.get("swing")
+    if measured is None or command is None:
+        return dict.fromkeys(SWING_COLUMNS)
+    n = min(len(measured.time_s), command.n_samples)
+    return {
+        "swing_time_s": measured.time_s[:n],
+        "swing_angle_deg": np.rad2deg(measured.object_angle[:n]),
+        "swing_command": np.stack(
+            [command.wrist_z, command.wrist_angle, command.gripper_width], axis=1
+        )[:n],
+        "swing_measured": np.stack(
+            [measured.wrist_z, measured.wrist_angle, measured.gripper_width], axis=1
+        )[:n],
     }
 
 
@@ -96,6 +119,9 @@ def write_shard(root: Path, chunk: int, rows: list[dict[str, Any]], shake_frames
     }
     for name in TENSOR_COLUMNS:
         cols[name] = tensor_array(np.stack([np.asarray(r[name], dtype=np.float32) for r in rows]))
+    for name, kind in SWING_COLUMNS.items():  # rows made before schema 5 have none: empty
+        width = None if name in SWING_SERIES else 3
+        cols[name] = series_array([r.get(name) for r in rows], width).cast(kind)
     if Path(root).resolve() not in _migrated:  # a resumed schema-2 dataset: its shards first,
         migrate(root)  # so that all of them share one schema
         _migrated.add(Path(root).resolve())
@@ -209,10 +235,35 @@ def read_table(root: Path, columns: list[str] | None = None) -> pa.Table:
     if columns is not None and "trial_id" not in columns:
         columns = ["trial_id", *columns]
     try:
-        tables = [upgrade_table(pq.read_table(f, columns=columns)) for f in files]
+        tables = [_read_shard(f, columns) for f in files]
         return pa.concat_tables(tables).sort_by("trial_id")
     except (OSError, pa.ArrowException) as exc:
         raise UserError(f"{root}: corrupt shard ({exc})") from None
+
+
+def read_swings(root: Path | str, columns: list[str] | None = None) -> dict[str, Any]:
+    """The swing's series of every trial (schema 5; empty in older shards) beside the scalar
+    `columns` (default: all), sorted by trial id: scalars as numpy arrays, each series as a
+    list of one float32 array per trial."""
+    names = list(SCALAR_COLUMNS) if columns is None else columns
+    table = read_table(Path(root), [*dict.fromkeys([*names, *SWING_COLUMNS])])
+    out: dict[str, Any] = {n: table.column(n).to_numpy() for n in names}
+    out.update({n: series_numpy(table.column(n)) for n in SWING_COLUMNS})
+    return out
+
+
+def _read_shard(path: Path, columns: list[str] | None) -> pa.Table:
+    """One shard in the current schema; a swing column an older shard lacks comes empty."""
+    if columns is None:
+        return upgrade_table(pq.read_table(path))
+    have = set(pq.read_schema(path).names)
+    table = upgrade_table(pq.read_table(path, columns=[c for c in columns if c in have]))
+    for name in columns:
+        if name not in have and name in SWING_COLUMNS:
+            width = None if name in SWING_SERIES else 3
+            empty = series_array([None] * len(table), width).cast(SWING_COLUMNS[name])
+            table = table.append_column(name, empty)
+    return table
 
 
 def load(root: Path | str, *, only_ok: bool = False) -> Dataset:

@@ -19,8 +19,9 @@ import pyarrow.parquet as pq
 from backends.base import FIELD_COLS, FIELD_ROWS
 from swingctl.common.errors import UserError
 
-SCHEMA_VERSION = 4  # 2: contact_mu; 3: tensors as nested fixed-size lists; 4: the specimen
-READABLE_VERSIONS = (2, 3, 4)  # older ones are read as they are and migrated on resume
+# 2: contact_mu; 3: tensors as nested fixed-size lists; 4: the specimen; 5: the swing's series
+SCHEMA_VERSION = 5
+READABLE_VERSIONS = (2, 3, 4, 5)  # older ones are read as they are and migrated on resume
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 MANIFEST = "manifest.json"
@@ -56,6 +57,18 @@ SCALAR_COLUMNS.update({name: pa.float64() for name in SPECIMEN_COLUMNS})
 
 
 TENSOR_COLUMNS = ("tilt", "shake")
+# The swing as a fit needs it (schema 5): one value per control sample of the swing, as many as
+# it had (empty where no swing ran, and in older shards). The command is what the robot was
+# told (the stage's trajectory), the measurement what its joints did; both (wrist_z m,
+# wrist_angle rad, gripper_width m). The angle is the in-hand angle as measured (sim: from the
+# object's pose; hardware: the angle camera).
+SWING_SERIES = ("swing_time_s", "swing_angle_deg")
+SWING_JOINTS = ("swing_command", "swing_measured")
+SWING_COLUMNS: dict[str, pa.DataType] = {
+    **{name: pa.list_(pa.float32()) for name in SWING_SERIES},
+    **{name: pa.list_(pa.list_(pa.float32(), 3)) for name in SWING_JOINTS},
+}
+JOINT_AXES = ("wrist_z_m", "wrist_angle_rad", "gripper_width_m")
 _HF_DTYPES = {pa.int64(): "int64", pa.string(): "string", pa.float64(): "float64"}
 
 
@@ -103,10 +116,41 @@ def tensor_numpy(column: pa.ChunkedArray | pa.Array) -> np.ndarray:
     return arr.to_numpy(zero_copy_only=False).reshape(n, *shape)
 
 
+def series_array(rows: list[np.ndarray | None], width: int | None = None) -> pa.ListArray:
+    """Per-row float32 series of any length (None: empty) as one list array; `width`: each
+    sample a fixed-size list of that many values ((S, width) per row)."""
+    arrs = [np.zeros((0,) if width is None else (0, width)) if r is None else r for r in rows]
+    lengths = np.array([len(a) for a in arrs], np.int32)
+    offsets = pa.array(np.concatenate([[0], np.cumsum(lengths)]).astype(np.int32))
+    flat = np.concatenate(
+        [np.asarray(a, np.float32).reshape(-1) for a in arrs] or [np.zeros(0, np.float32)]
+    )
+    values: pa.Array = pa.array(flat.astype(np.float32))
+    if width is not None:
+        values = pa.FixedSizeListArray.from_arrays(values, width)
+    return pa.ListArray.from_arrays(offsets, values)
+
+
+def series_numpy(column: pa.ChunkedArray | pa.Array) -> list[np.ndarray]:
+    """A series column as one float32 array per row ((S,) or (S, width))."""
+    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    out = []
+    for i in range(len(arr)):
+        item = arr[i].values
+        if pa.types.is_fixed_size_list(item.type):
+            width = item.type.list_size
+            out.append(item.flatten().to_numpy(zero_copy_only=False).reshape(-1, width))
+        else:
+            out.append(item.to_numpy(zero_copy_only=False))
+    return out
+
+
 def hf_feature(kind: pa.DataType) -> dict[str, Any]:
     """The Hugging Face `datasets` feature (its `Features.to_dict` form) of a column type."""
     if pa.types.is_fixed_size_list(kind):
         return {"feature": hf_feature(kind.value_type), "length": kind.list_size, "_type": "List"}
+    if pa.types.is_list(kind):
+        return {"feature": hf_feature(kind.value_type), "_type": "List"}
     if pa.types.is_float32(kind):
         return {"dtype": "float32", "_type": "Value"}
     return {"dtype": _HF_DTYPES[kind], "_type": "Value"}
@@ -117,6 +161,7 @@ def schema(shake_frames: int) -> pa.Schema:
     fields += [
         pa.field("tilt", tensor_type((3, FIELD_ROWS, FIELD_COLS, 2))),
         pa.field("shake", tensor_type((shake_frames, FIELD_ROWS, FIELD_COLS, 2))),
+        *(pa.field(name, kind) for name, kind in SWING_COLUMNS.items()),
     ]
     features = {f.name: hf_feature(f.type) for f in fields}
     meta = {
@@ -125,6 +170,7 @@ def schema(shake_frames: int) -> pa.Schema:
         "swingctl.shake_shape": json.dumps([shake_frames, FIELD_ROWS, FIELD_COLS, 2]),
         "swingctl.tilt_angles": "field at 0, 20 and 45 degrees",
         "swingctl.field_units": "marker pitches; last axis (dx, dy) on the gel",
+        "swingctl.swing_joint_axes": json.dumps(JOINT_AXES),
         # what `datasets.load_dataset("parquet", ...)` takes as the features
         "huggingface": json.dumps({"info": {"features": features}}),
     }
@@ -141,10 +187,14 @@ def shard_schema_version(path: Path) -> int:
 
 def upgrade_table(table: pa.Table) -> pa.Table:
     """A shard's table in the current schema: tensors as nested fixed-size lists, the specimen
-    columns NaN where an older shard has none."""
+    columns NaN and the swing's series empty where an older shard has none."""
     for name in SPECIMEN_COLUMNS:
         if name not in table.column_names and "tilt" in table.column_names:  # a whole shard
             table = table.append_column(name, pa.array(np.full(len(table), np.nan)))
+    for name, kind in SWING_COLUMNS.items():
+        if name not in table.column_names and "tilt" in table.column_names:
+            width = None if name in SWING_SERIES else 3
+            table = table.append_column(name, series_array([None] * len(table), width).cast(kind))
     for name in TENSOR_COLUMNS:
         if name in table.column_names and isinstance(
             table.schema.field(name).type, pa.FixedShapeTensorType
