@@ -5,6 +5,11 @@ model predicts the final angle for all of them in one batch. Two strategies:
 - `closest` (the paper's rule): the width whose prediction is closest to the target;
 - `confident`: the width minimising |prediction - target| + risk x (ensemble spread), which
   prefers widths whose outcome is both close to the target and predictable.
+Either one may first keep only the widths that keep the object: with a drop model
+(`stages.drop`) and `max_drop` below 1, the candidates whose P(drop) is below it. A target
+that no such width reaches within the tolerance is reported unreachable before the swing,
+with the nearest safe prediction; where no width at all is safe, the least risky one is
+swung. `max_drop = 1` is the paper's rule as it was.
 """
 
 from __future__ import annotations
@@ -31,6 +36,11 @@ class DeploySettings(Settings):
     strategy: Literal["closest", "confident"] = "closest"
     risk: float = Field(1.0, ge=0, description="weight of the ensemble spread (confident)")
     ensemble: int = Field(3, ge=1, le=32, description="models trained for the spread")
+    # one lost object in twenty swings is what a lab tolerates before it stops trusting the
+    # tool (decided before any drop model was fitted); 1: no width is refused (the paper's)
+    max_drop: float = Field(
+        0.05, gt=0, le=1, description="widths whose predicted P(drop) is not below this are out"
+    )
 
     @model_validator(mode="after")
     def _range(self) -> DeploySettings:
@@ -59,7 +69,13 @@ class Decision:
     predicted_angle_deg: float
     spread_deg: float
     index: int
-    reachable: bool  # False: no candidate's prediction comes within the tolerance of the target
+    reachable: bool  # False: no allowed candidate's prediction comes within the tolerance
+    drop_probability: float | None = None  # the chosen width's P(drop), with a drop model
+    safe_widths: int | None = None  # candidates under max_drop (None: no drop model used)
+
+
+def uses_drop_model(settings: DeploySettings) -> bool:
+    return settings.max_drop < 1.0
 
 
 def choose(
@@ -69,23 +85,33 @@ def choose(
     settings: DeploySettings,
     spread: np.ndarray | None = None,
     tolerance_deg: float = 15.0,
+    drop: np.ndarray | None = None,
 ) -> Decision:
-    """Pick a width. `predictions` (n,) is the mean; `spread` (n,) the ensemble std, if any."""
+    """Pick a width. `predictions` (n,) is the mean; `spread` (n,) the ensemble std, if any;
+    `drop` (n,) each width's P(drop), if the rule keeps the object (`max_drop` < 1)."""
     error = np.abs(predictions - target_deg)
     score = error
     if settings.strategy == "confident" and spread is not None:
         score = error + settings.risk * spread
-    i = int(np.argmin(score))
+    allowed = np.ones(len(widths), bool)
+    if drop is not None and uses_drop_model(settings):
+        allowed = drop < settings.max_drop
+        if not allowed.any():  # nothing is safe: the least risky width, reported as such
+            allowed = drop == drop.min()
+    i = int(np.flatnonzero(allowed)[np.argmin(score[allowed])])
     return Decision(
         width_mm=float(widths[i]),
         predicted_angle_deg=float(predictions[i]),
         spread_deg=float(spread[i]) if spread is not None else 0.0,
         index=i,
-        reachable=bool(error.min() <= tolerance_deg),
+        reachable=bool(error[allowed].min() <= tolerance_deg),
+        drop_probability=float(drop[i]) if drop is not None else None,
+        safe_widths=int((drop < settings.max_drop).sum()) if drop is not None else None,
     )
 
 
 PredictAngles = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray | None]]
+PredictDrops = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
 @dataclass
@@ -119,11 +145,13 @@ def run(
     target_deg: float,
     predictor: PredictAngles,
     closed_loop: bool = False,
+    drops: PredictDrops | None = None,
 ) -> SwingUp:
     """The trial (stages.trial) with the width chosen from its exploration: predict over the
     candidates in one batch, choose, swing. A failed grasp is a BackendError. `closed_loop`:
     the recipe's feedback loop stops the swing (stages.feedback); the width is then chosen for
-    the target plus its `overshoot_deg`, where the sensor is fast enough to act at all."""
+    the target plus its `overshoot_deg`, where the sensor is fast enough to act at all.
+    `drops`: each candidate's P(drop), for a rule that keeps the object (`max_drop` < 1)."""
     rng = np.random.default_rng([seed, 7])
     widths = candidate_widths(deploy_settings, settings.swing.width_range_mm, rng)
     chosen: list[tuple[np.ndarray, np.ndarray | None, Decision]] = []
@@ -134,7 +162,10 @@ def run(
 
     def decide(explored: Exploration) -> float:
         mean, spread = predictor(explored.tilt, explored.shake, widths)
-        decision = choose(widths, mean, aim, deploy_settings, spread)
+        risk = None
+        if drops is not None and uses_drop_model(deploy_settings):
+            risk = drops(explored.tilt, explored.shake, widths)
+        decision = choose(widths, mean, aim, deploy_settings, spread, drop=risk)
         chosen.append((mean, spread, decision))
         return decision.width_mm
 

@@ -105,10 +105,18 @@ def _table3(r, runs: Path, report: Path, recordings: Path | None, swing_trials: 
     """Table III: every method's swing-ups on the unseen objects, written to the report;
     its summary and the recording it wrote."""
     from swingctl.common.run_meta import write_meta
-    from swingctl.deploy.table3 import run_table3, summarise, table1_unseen, write_report
+    from swingctl.deploy.table3 import (
+        drop_calibration,
+        methods,
+        run_table3,
+        summarise,
+        table1_unseen,
+        write_report,
+    )
     from swingctl.record.recording import Recorder, fresh_path
 
-    n_swings = 3 * len(r.splits.unseen_test_objects) * 4 * swing_trials
+    n_methods = len(methods(runs, max_drop=r.deploy.max_drop))
+    n_swings = n_methods * len(r.splits.unseen_test_objects) * 4 * swing_trials
     task = bar.add_task("swing-up (Table III)", total=n_swings)
     swing_rec = Recorder(
         "eval-swing",
@@ -124,7 +132,7 @@ def _table3(r, runs: Path, report: Path, recordings: Path | None, swing_trials: 
             recorder=swing_rec,
             on_swing=lambda: bar.advance(task),
         )
-    table3 = summarise(rows, table1_unseen(report))
+    table3 = summarise(rows, table1_unseen(report), drop_calibration(r, runs), r.deploy.max_drop)
     write_report(report, rows, table3)
     write_meta(report, started, [swing_rec.path], runs=str(runs))
     return table3, swing_rec.path

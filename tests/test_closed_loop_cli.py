@@ -54,7 +54,7 @@ def test_eval_swing_puts_the_closed_loop_beside_the_open_loop_and_sweeps_latency
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
     methods = summary["methods"]
-    assert set(methods) == {"combined/closest", "combined/closed-loop"}
+    assert set(methods) == {"combined/closest", "combined/closest-safe", "combined/closed-loop"}
     assert methods["combined/closed-loop"]["swings"] == 4  # 1 unseen object x 4 targets
     assert "closed-loop <= half of combined/closest" in summary["checks"]
     study = json.loads((report / "latency.json").read_text())
@@ -123,7 +123,7 @@ def test_eval_swing_interrupted_then_resumed_gives_the_uninterrupted_table(
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr  # what an exit other than Ctrl-C's said
     done = len(journal.read_text().splitlines())
-    assert 3 <= done < 24
+    assert 3 <= done < 36
     again = run_cli(args(report), home)
     assert again.returncode == 2 and "--resume continues it" in again.stderr
     assert len(journal.read_text().splitlines()) == done  # nothing lost
@@ -134,5 +134,5 @@ def test_eval_swing_interrupted_then_resumed_gives_the_uninterrupted_table(
 
     a = pq.read_table(whole / "swings.parquet").to_pylist()
     b = pq.read_table(report / "swings.parquet").to_pylist()
-    assert len(a) == len(b) == 24  # 2 methods x 4 targets x 3 trials
+    assert len(a) == len(b) == 36  # 3 methods (the paper's, the safe one, closed) x 4 x 3
     assert [x["achieved_angle_deg"] for x in a] == [x["achieved_angle_deg"] for x in b]

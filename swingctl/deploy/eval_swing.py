@@ -21,7 +21,7 @@ from swingctl.record.recording import Recorder
 def swings(r: Recipe, runs: Path, trials: int, closed_loop: bool, sweep: int) -> int:
     """How many swings the evaluation will run (for the progress bar)."""
     per_method = len(r.splits.unseen_test_objects) * len(TARGETS_DEG) * trials
-    return per_method * (len(table3.methods(runs, closed_loop)) + sweep)
+    return per_method * (len(table3.methods(runs, closed_loop, r.deploy.max_drop)) + sweep)
 
 
 def evaluate(
@@ -46,7 +46,9 @@ def evaluate(
         r, runs, trials_per_target=trials, recorder=rec, on_swing=on_swing,
         closed_loop=closed_loop, journal=journal,
     )  # fmt: skip
-    summary = table3.summarise(rows, table3.table1_unseen(report))
+    summary = table3.summarise(
+        rows, table3.table1_unseen(report), table3.drop_calibration(r, runs), r.deploy.max_drop
+    )
     table3.write_report(report, rows, summary)
     if latencies_ms:
         open_loop = [row for row in rows if row["method"] == "combined/closest"]

@@ -22,6 +22,7 @@ from swingctl.common.errors import UserError
 from swingctl.config import recipe as recipes
 from swingctl.config.recipe import Recipe
 from swingctl.data.dataset import trial_row
+from swingctl.deploy import drop
 from swingctl.learn import runs as checkpoint
 from swingctl.record.recording import Recorder
 from swingctl.rig.pipeline import trial_seed
@@ -47,10 +48,12 @@ def check_target_angle(target_deg: float) -> None:
 
 @dataclass
 class Predictor:
-    """The models behind a decision: one run, or several (an ensemble)."""
+    """The models behind a decision: one run, or several (an ensemble), each with its folder
+    (where its drop model is kept)."""
 
     runs: list[tuple[Any, dict]]
     path: Path
+    dirs: list[Path]
 
     @property
     def variant(self) -> str:
@@ -66,12 +69,27 @@ class Predictor:
             return checkpoint.predict(model, config, tilt, shake, widths), None
         return checkpoint.predict_ensemble(self.runs, tilt, shake, widths)
 
+    def drop_probability(self, tilt: np.ndarray, shake: np.ndarray, widths: np.ndarray):
+        """P(drop) at each width: the members' drop models, averaged."""
+        return np.mean(
+            [
+                drop.drop_probability(model, config, d, tilt, shake, widths)
+                for (model, config), d in zip(self.runs, self.dirs, strict=True)
+            ],
+            axis=0,
+        )
+
+    @property
+    def members(self) -> list[tuple[Any, dict, Path]]:
+        return [(m, c, d) for (m, c), d in zip(self.runs, self.dirs, strict=True)]
+
 
 def load_predictor(path: Path, variant: str | None = None, device: str = "cpu") -> Predictor:
     """The run (or ensemble) at `path`, its models on `device` (checkpoints load on the CPU)."""
     if not path.exists():
         raise UserError(f"{path}: no such run folder")
     runs = checkpoint.load_ensemble(path)
+    dirs = checkpoint.member_dirs(path)
     for model, _ in runs:
         model.to(device)
     got = runs[0][1]["variant"]
@@ -79,7 +97,7 @@ def load_predictor(path: Path, variant: str | None = None, device: str = "cpu") 
         raise UserError(f"{path} holds a {got!r} model, not {variant!r}")
     if got not in TOUCH_VARIANTS:
         raise UserError(f"{path} holds a {got!r} model, which cannot choose a swing width")
-    return Predictor(runs, path)
+    return Predictor(runs, path, dirs)
 
 
 def recipe_of(predictor: Predictor, recipe_path: Path | None) -> Recipe:
@@ -110,8 +128,9 @@ def swing_up(
     if closed_loop:
         check_sensor(r, "--closed-loop")
     return deploy.run(
-        backend, r, settings or r.deploy, obj, seed, target_deg, predictor, closed_loop
-    )
+        backend, r, settings or r.deploy, obj, seed, target_deg, predictor, closed_loop,
+        drops=predictor.drop_probability,
+    )  # fmt: skip
 
 
 def result_dict(up: deploy.SwingUp, obj: ObjectSpec, strategy: str) -> dict[str, Any]:
@@ -128,6 +147,8 @@ def result_dict(up: deploy.SwingUp, obj: ObjectSpec, strategy: str) -> dict[str,
         "reachable": d.reachable,
         "outcome": up.outcome,
         "candidates": int(len(up.widths_mm)),
+        "drop_probability": None if d.drop_probability is None else round(d.drop_probability, 4),
+        "safe_widths": d.safe_widths,
     } | feedback_dict(up)
 
 
@@ -146,6 +167,7 @@ def feedback_dict(up: deploy.SwingUp) -> dict[str, Any]:
 
 BEYOND_MODEL = "beyond the model's predictions"
 BEYOND_DATA = "beyond what the training data reached"
+BEYOND_SAFE = "beyond the widths that keep the object"
 
 
 @functools.cache
@@ -191,6 +213,8 @@ def reach(up: deploy.SwingUp, obj: ObjectSpec, predictor: Predictor) -> dict[str
     out["training_range_of"] = of if span else None
     if up.decision.reachable:
         out["unreachable_because"] = None
+    elif up.decision.safe_widths is not None and _reached_unfiltered(up):
+        out["unreachable_because"] = BEYOND_SAFE
     elif span is not None and not span[0] <= up.target_deg <= span[1]:
         out["unreachable_because"] = BEYOND_DATA
     else:
@@ -198,9 +222,23 @@ def reach(up: deploy.SwingUp, obj: ObjectSpec, predictor: Predictor) -> dict[str
     return out
 
 
-def unreachable_message(target: float, obj: ObjectSpec, why: dict[str, Any]) -> str:
+def _reached_unfiltered(up: deploy.SwingUp, tolerance_deg: float = 15.0) -> bool:
+    """Some width, safe or not, is predicted within the tolerance of the target."""
+    return bool(np.abs(up.predictions_deg - up.target_deg).min() <= tolerance_deg)
+
+
+def unreachable_message(
+    target: float, obj: ObjectSpec, why: dict[str, Any], up: deploy.SwingUp | None = None
+) -> str:
     lo, hi = why["predicted_range_deg"]
     text = f"target {target:g} deg looks unreachable for {obj.object_id}: "
+    if why["unreachable_because"] == BEYOND_SAFE and up is not None:
+        d = up.decision
+        return text + (
+            f"no width whose predicted P(drop) is under the recipe's max_drop reaches it; the "
+            f"nearest safe prediction, {d.predicted_angle_deg:.0f} deg at {d.width_mm:.1f} mm "
+            f"(P(drop) {d.drop_probability:.2f}), is what it swings"
+        )
     if why["unreachable_because"] == BEYOND_DATA:
         a, b = why["training_range_deg"]
         return text + (
@@ -373,5 +411,5 @@ def run_swing(
     }
     with rec:
         log_swing(rec, up, 0)
-    warning = None if up.decision.reachable else unreachable_message(target, obj, why)
+    warning = None if up.decision.reachable else unreachable_message(target, obj, why, up)
     return result, warning

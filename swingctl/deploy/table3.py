@@ -1,6 +1,8 @@
 """Table III: swing-up on the unseen test objects, targets 45/90/135/180 deg, 5 trials each,
 for `combined` and for `none` (no exploration), with the paper's closest-prediction rule and,
-where an ensemble was trained, the `confident` strategy beside it."""
+where an ensemble was trained, the `confident` strategy beside it; and each of combined's
+rules again keeping only the widths its drop model says keep the object (`-safe`, the recipe's
+`[deploy] max_drop`), with the drop model's calibration on the unseen objects' trials."""
 
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from swingctl.common.errors import UserError
 from swingctl.common.journal import Journal
 from swingctl.config.recipe import Recipe
 from swingctl.data.dataset import atomic_write_bytes, write_json, write_rows
+from swingctl.deploy import drop
 from swingctl.deploy.swing_up import (
     BEYOND_DATA,
     BEYOND_MODEL,
@@ -40,18 +43,54 @@ RATIO_CHECK = "combined <= 1.3x its Table I unseen error"
 
 CLOSED_LOOP = "closed-loop"  # the method's strategy: the paper's width, then feedback
 CLOSED_CHECK = "closed-loop <= half of combined/closest"
+SAFE_CHECK = "closest-safe beats closest"  # over all swings, where a drop scores its target
 SUCCESS_WITHIN_DEG = 15.0  # a success: in hand and this close to the target (deploy's tolerance)
 TABLE3_STREAM = 2  # Table III's object resamples, apart from Table I's (streams 0 and 1)
 
 
-def methods(runs: Path, closed_loop: bool = False) -> list[tuple[str, str, Path]]:
+SAFE = "-safe"  # a rule that keeps the object: its widths first filtered by the drop model
+RULES = {
+    "closest": "the paper's: the width whose predicted angle is closest to the target",
+    "confident": "the width minimising |prediction - target| + risk x the ensemble's spread",
+    CLOSED_LOOP: "closest-safe's width, then the recipe's feedback loop re-tightens",
+}
+
+
+def rule_text(strategy: str, max_drop: float) -> str:
+    if strategy.endswith(SAFE):
+        base = strategy.removesuffix(SAFE)
+        return f"only the widths whose predicted P(drop) < {max_drop:g}, then {base}'s rule"
+    return RULES[strategy]
+
+
+def deploy_settings(r: Recipe, strategy: str) -> Any:
+    """The recipe's [deploy] with the method's rule: the drop model's threshold for the safe
+    rules and the closed loop (which swings the same safe set), none for the paper's."""
+    if strategy == CLOSED_LOOP:
+        return r.deploy.model_copy(update={"strategy": "closest"})
+    safe = strategy.endswith(SAFE)
+    return r.deploy.model_copy(
+        update={"strategy": strategy.removesuffix(SAFE), "max_drop": r.deploy.max_drop if safe
+                else 1.0}
+    )  # fmt: skip
+
+
+def methods(
+    runs: Path, closed_loop: bool = False, max_drop: float = 1.0
+) -> list[tuple[str, str, Path]]:
     """(label, strategy, run path) for every method whose models are in RUNS; with
-    `closed_loop`, the combined model's width with the recipe's feedback loop beside them."""
+    `closed_loop`, the combined model's width with the recipe's feedback loop beside them;
+    with `max_drop` under 1, combined's rules again with the drop model's safe widths."""
     found = [
         ("combined", "closest", runs / "combined-unseen"),
         ("none", "closest", runs / "none-unseen"),
         ("combined", "confident", runs / ENSEMBLE_DIR),
     ]
+    if max_drop < 1.0:
+        found += [
+            ("combined", "closest" + SAFE, runs / "combined-unseen"),
+            ("combined", "confident" + SAFE, runs / ENSEMBLE_DIR),
+        ]
     if closed_loop:
         found.append(("combined", CLOSED_LOOP, runs / "combined-unseen"))
     found = [m for m in found if m[2].exists()]
@@ -85,10 +124,10 @@ def run_table3(
     rows: list[dict[str, Any]] = []
     trial = 0
     with make_backend(r) as backend:
-        for label, strategy, path in found or methods(runs, closed_loop):
+        for label, strategy, path in found or methods(runs, closed_loop, r.deploy.max_drop):
             predictor = load_predictor(path)
             closed = strategy == CLOSED_LOOP
-            settings = r.deploy.model_copy(update={"strategy": "closest" if closed else strategy})
+            settings = deploy_settings(r, strategy)
             k = 0  # the same seeds for every method: they face the same objects and noise
             for obj in objects:
                 for target in targets:
@@ -155,13 +194,32 @@ def method_estimates(
     return out
 
 
+def drop_calibration(r: Recipe, runs: Path) -> dict[str, Any]:
+    """The combined model's drop model (and the ensemble's) on the collected trials of the
+    unseen test objects, which no drop model was fitted on: reliability and Brier score."""
+    out = {}
+    for name, path in (("combined", runs / "combined-unseen"), ("ensemble", runs / ENSEMBLE_DIR)):
+        if path.exists() and r.deploy.max_drop < 1.0:
+            predictor = load_predictor(path)
+            out[name] = drop.calibration(predictor.members, list(r.splits.unseen_test_objects))
+    return out
+
+
 def summarise(
-    rows: list[dict[str, Any]], table1_unseen: dict[str, float] | None = None
+    rows: list[dict[str, Any]],
+    table1_unseen: dict[str, float] | None = None,
+    calibration: dict[str, Any] | None = None,
+    max_drop: float = 1.0,
 ) -> dict[str, Any]:
     """Per method: its error over all swings (a drop scores the target), its success rate, its
     error over the swings that ended in hand (the paper's), each with a 95 % interval over the
-    unseen objects; per object and target; drops; and the checks, decided by their intervals."""
+    unseen objects; per object and target; drops; the rule it used; and the checks, decided by
+    their intervals; the drop model's `calibration` beside them."""
     out: dict[str, Any] = {"paper_mean_deg": PAPER_TABLE3_MEAN_DEG, "methods": {}}
+    out["rules"] = {
+        m: rule_text(m.split("/", 1)[1], max_drop) for m in dict.fromkeys(r["method"] for r in rows)
+    }
+    out["drop_calibration"] = calibration or {}
     names = np.unique(np.array([r["object_id"] for r in rows]).astype(str))
     n_objects = len(names)
     draws = iv.draw(n_objects, stream=TABLE3_STREAM)  # every method: the same resamples
@@ -223,6 +281,7 @@ def _checks(
         ("combined <= half of none", "ratio", "combined/closest", "none/closest", 0.5),
         (CLOSED_CHECK, "ratio", f"combined/{CLOSED_LOOP}", "combined/closest", 0.5),
         ("confident beats closest", "difference", "combined/confident", "combined/closest", 0.0),
+        (SAFE_CHECK, "difference", "combined/closest" + SAFE, "combined/closest", 0.0),
     ]
     if table1_unseen and "combined" in table1_unseen:
         wanted.insert(1, (RATIO_CHECK, "ratio", "combined/closest", table1_unseen["combined"], 1.3))
@@ -381,12 +440,37 @@ def markdown(summary: dict[str, Any]) -> str:
     lines += _reach_lines(summary, "per_object_reach", "object")
     lines += _reach_lines(summary, "per_target_reach", "target (deg)")
     lines += ["", f"Paper (combined, real robot): {summary['paper_mean_deg']} deg.", ""]
+    lines += ["", "## The rules", ""]
+    lines += [f"- {m}: {text}" for m, text in summary.get("rules", {}).items()]
+    lines += calibration_lines(summary.get("drop_calibration", {}))
     lines += ["", "## Checks (error over all swings, 95 % interval of the paired statistic)", ""]
     for k, v in summary["checks"].items():
         lines.append(f"- {k}: **{v}** ({summary.get('check_evidence', {}).get(k, '')})")
         if k in summary.get("why", {}):
             lines.append(f"  - why: {summary['why'][k]}")
     return "\n".join(lines) + "\n"
+
+
+def calibration_lines(calibration: dict[str, Any]) -> list[str]:
+    """The drop model's reliability on the unseen objects' collected trials, per model."""
+    lines: list[str] = []
+    for name, c in calibration.items():
+        if not c.get("trials"):
+            continue
+        lines += [
+            "",
+            f"## The drop model's calibration ({name}): {c['trials']} collected trials of the "
+            f"unseen objects, {c['drops']} dropped; Brier score {c['brier']:.3f} (the training "
+            f"drop rate alone: {c['brier_base_rate']:.3f})",
+            "",
+            md_row("predicted P(drop)", "trials", "mean prediction", "observed drop rate"),
+            "|---|---|---|---|",
+        ]
+        lines += [
+            md_row(b["bin"], str(b["trials"]), f"{b['predicted']:.3f}", f"{b['observed']:.3f}")
+            for b in c["bins"]
+        ]
+    return lines
 
 
 def write_report(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:

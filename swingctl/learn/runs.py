@@ -250,14 +250,22 @@ def predict_ensemble(
     return preds.mean(0), preds.std(0)
 
 
-def load_ensemble(path: Path | str, **expect: Any) -> list[tuple[SwingNet | PropertyNet, dict]]:
+def member_dirs(path: Path | str) -> list[Path]:
     """A run folder as a one-member ensemble, or every run folder directly inside `path`."""
     path = Path(path)
     if (path / CONFIG).is_file():
-        return [load_run(path, **expect)]
+        return [path]
     members = sorted(p for p in path.iterdir() if (p / CONFIG).is_file()) if path.is_dir() else []
     if not members:
         raise UserError(f"{path}: neither a run folder nor a folder of run folders")
+    return members
+
+
+def load_ensemble(path: Path | str, **expect: Any) -> list[tuple[SwingNet | PropertyNet, dict]]:
+    """A run folder as a one-member ensemble, or every run folder directly inside `path`."""
+    members = member_dirs(path)
+    if len(members) == 1 and members[0] == Path(path):
+        return [load_run(members[0], **expect)]
     runs = [load_run(p, **expect) for p in members]
     kinds = {(c["variant"], c["split"], c["dataset"].get("fingerprint")) for _, c in runs}
     if len(kinds) > 1:
