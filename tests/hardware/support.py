@@ -2,9 +2,11 @@
 
 from pathlib import Path
 
+import numpy as np
+
 from backends.hardware.bus import DynamixelBus
-from backends.hardware.calibration import JOINT_IDS
-from backends.hardware.emulator import ServoBusEmulator
+from backends.hardware.calibration import JOINT_IDS, Calibration
+from backends.hardware.emulator import ServoBusEmulator, rx150_servos
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data" / "gelsight-mini"
@@ -23,3 +25,24 @@ def open_bus(emu: ServoBusEmulator, **kw) -> DynamixelBus:
     bus = DynamixelBus(emu.port, JOINT_IDS, latency_ms=LATENCY_MS, **kw)
     bus.open()
     return bus
+
+
+def stock_gripper_held_error() -> np.ndarray:
+    """The stock arm's PWM gripper told to open from 35 to 47 mm and hold there (50 Hz): how
+    far (ticks) it is from 47 mm over the last 20 samples, 0.5 s after the step."""
+    from backends.base import Trajectory
+    from backends.hardware.backend import HardwareBackend
+    from tests.hardware.test_backend import config
+
+    with ServoBusEmulator(rx150_servos(servos="stock")) as emu:
+        rig = HardwareBackend(config(emu, servos="stock"))
+        rig.connect()
+        try:
+            n = 75
+            width = np.where(np.arange(n) < 25, 0.035, 0.047)
+            result = rig.execute(Trajectory(50.0, np.zeros(n), np.zeros(n), width, np.full(n, 8.0)))
+        finally:
+            rig.close()
+    g = Calibration().gripper
+    ticks_per_m = (g.open_tick - g.closed_tick) / (g.open_width_m - g.closed_width_m)
+    return np.abs(result.gripper_width[-20:] - 0.047) * ticks_per_m

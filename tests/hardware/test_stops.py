@@ -15,13 +15,12 @@ import signal
 import time
 from dataclasses import replace
 
-import numpy as np
 import pytest
 
 from backends.hardware import control_table as ct
 from backends.hardware.calibration import JOINT_IDS, Calibration
 from backends.hardware.emulator import ServoBusEmulator, rx150_servos
-from tests.hardware.support import LATENCY_MS, RETRIES
+from tests.hardware.support import LATENCY_MS, RETRIES, stock_gripper_held_error
 from tests.hardware.test_e2e_cli import (
     OBJECT,
     _with,
@@ -259,25 +258,10 @@ def test_connect_corrects_or_refuses_what_the_servo_would_really_do(rig):
 def test_the_stock_gripper_holds_the_width_it_is_given():
     """Item 6, the width: the swing loosens the grip to a chosen width and holds it there. The
     PWM gripper's Goal PWM is proportional to its width error (capped by the force's PWM), so
-    it settles on the width instead of stopping anywhere in a 15-tick deadband."""
-    from backends.base import Trajectory
-    from backends.hardware.backend import HardwareBackend
-    from tests.hardware.test_backend import config
-
-    with ServoBusEmulator(rx150_servos(servos="stock")) as emu:
-        rig = HardwareBackend(config(emu, servos="stock"))
-        rig.connect()
-        try:
-            n = 75
-            width = np.where(np.arange(n) < 25, 0.035, 0.047)
-            result = rig.execute(Trajectory(50.0, np.zeros(n), np.zeros(n), width, np.full(n, 8.0)))
-        finally:
-            rig.close()
-    g = Calibration().gripper
-    ticks_per_m = (g.open_tick - g.closed_tick) / (g.open_width_m - g.closed_width_m)
-    error = np.abs(result.gripper_width[-20:] - 0.047) * ticks_per_m  # 0.5 s after the step
-    print(f"held width error over the last 20 samples: mean {error.mean():.1f}, max "
-          f"{error.max():.1f} ticks")  # fmt: skip
+    it settles on the width instead of stopping anywhere in a 15-tick deadband (6-17 ticks off
+    on average that way: benchmarks/gripper_hold.py)."""
+    error = stock_gripper_held_error()
+    print(f"held width error: mean {error.mean():.1f}, max {error.max():.1f} ticks")
     assert error.max() <= 3, error
 
 
