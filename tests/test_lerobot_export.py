@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from conftest import ROOT, run_cli
+
+from tests.conftest import ROOT, run_cli
 
 LEROBOT_PY = ROOT / ".venv-lerobot" / "bin" / "python"
 F = 3 + 65  # frames per episode of the smoke recipe: 3 tilt fields, 65 shake frames
