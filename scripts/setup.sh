@@ -21,7 +21,7 @@ fi
 # setuptools warns that an editable install's source folders "may take precedence during
 # imports": here they are the packages, so the warning says nothing to whoever runs this
 PYTHONWARNINGS="ignore:Editable installation" \
-  .venv/bin/python -m pip install -q -c constraints.txt -e ".[dev,ray]"
+  .venv/bin/python -m pip install -q -c constraints.txt -e ".[dev,ray,sysid]"
 if [ "${1:-}" = "--services" ]; then
   bash scripts/services.sh
   wait "$lerobot_env" || { echo "scripts/lerobot-env.sh failed" >&2; exit 1; }

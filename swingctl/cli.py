@@ -16,7 +16,7 @@ from typer.core import TyperOption
 
 from swingctl import __version__
 from swingctl.commands import dataset as dataset_command
-from swingctl.commands import learn, objects, reproduce, rig, sweep, swing, view
+from swingctl.commands import learn, objects, reproduce, rig, sweep, swing, sysid, view
 from swingctl.common.console import error_line
 from swingctl.common.errors import UserError
 
@@ -51,6 +51,7 @@ swing.register(app)
 reproduce.register(app)
 objects.register(app)
 sweep.register(app)
+sysid.register(app)
 view.register(app)
 dataset_command.register(app)
 

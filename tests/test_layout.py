@@ -30,6 +30,7 @@ LAYERS = [
     "swingctl.rig",
     "swingctl.view",
     "swingctl.sweep",
+    "swingctl.sysid",
     "swingctl.deploy",
     "swingctl.reproduce",
     "swingctl.commands",
@@ -193,11 +194,11 @@ def _third_party(path: Path) -> set[str]:
     return found
 
 
-def test_optuna_is_imported_in_sweep_only() -> None:
+def test_optuna_is_imported_in_sweep_and_sysid_only() -> None:
     bad = [
         m
         for m, p in modules().items()
-        if "optuna" in _third_party(p) and not m.startswith("swingctl.sweep.")
+        if "optuna" in _third_party(p) and not m.startswith(("swingctl.sweep.", "swingctl.sysid."))
     ]
     assert not bad, bad
 

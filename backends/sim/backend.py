@@ -96,6 +96,10 @@ class SimConfig:
     gel_timeconst_s: float = rig.GEL_TIMECONST  # the gel's share of the contact's time constant
     # the in-hand angle as a camera reports it: each sample shows the angle this long before
     angle_latency_s: float = 0.0
+    # False: the trajectories read no marker field (zeros), drawing the marker noise all the
+    # same, so that every later draw of the trial and its motion stay bit-identical: a replay
+    # that needs only the motion (`swingctl sysid`) skips the gel model's cost
+    read_fields: bool = True
 
     def specimen(self, spec: ObjectSpec) -> Specimen:
         """`spec` as this rig holds it."""
@@ -384,7 +388,12 @@ class SimBackend(Backend):
         self.steps += n * nstep
         qpos = states[:, 1:]
         tactile = []
-        if len(traj.tactile_at):
+        if len(traj.tactile_at) and not self.config.read_fields:
+            shape = (len(traj.tactile_at), *self.markers.kernel_shape)
+            self.rng.normal(0.0, self.gel.noise, shape)  # the draws a read would take
+            reads = states[traj.tactile_at, 0] - t0
+            tactile = [TactileReading(np.zeros(shape[1:], np.float32), t) for t in reads]
+        elif len(traj.tactile_at):
             tactile = self._fields(np.c_[states[:, :1], sensors], t0, traj.tactile_at)
         wrist_angle = qpos[:, self._q_wrist_angle]
         angles = np.unwrap(in_hand_angles(qpos[:, self._q_obj_quat], wrist_angle))

@@ -85,6 +85,11 @@ class MarkerModel:
         self.state = np.zeros(3 * len(self.cells))  # the lagged cell loads
         self.time = 0.0
 
+    @property
+    def kernel_shape(self) -> tuple[int, int, int]:
+        """A field's shape: (H, W, 2)."""
+        return (FIELD_ROWS, FIELD_COLS, 2)
+
     def reset(self, time: float = 0.0) -> None:
         self.state[:] = 0.0
         self.time = time

@@ -1,3 +1,3 @@
 """Optuna over the model and the width sampling: the space, the objective, the study.
 
-The only package that imports optuna."""
+With swingctl.sysid (its CMA-ES), the only packages that import optuna."""

@@ -1,0 +1,56 @@
+"""The hardware path of `swingctl sysid` and `compare`: a dataset collected with the hardware
+backend on the servo emulator (the real GelSight Mini video, rendered ArUco angle frames)
+keeps its swing's series and goes through `compare` and a short `sysid` without error."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from swingctl.data import dataset
+from tests.hardware.test_e2e_cli import lab, swingctl
+
+
+@pytest.fixture
+def hw_rig(tmp_path, emulator, gelsight_data):
+    return lab(tmp_path, emulator, gelsight_data)
+
+
+def test_a_hardware_dataset_goes_through_compare_and_sysid(hw_rig, tmp_path):
+    recipe, _, cwd = hw_rig
+    data = tmp_path / "hw-data"
+    r = swingctl("collect", str(recipe), "--out", str(data), "--no-record", "--json", cwd=cwd,
+                 timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = dataset.read_swings(data)
+    swung = [i for i, o in enumerate(s["outcome"]) if o == "ok"]
+    assert swung, s["outcome"]
+    for i in swung:  # the angle camera's readings and the servos' joints, per control sample
+        t, angle = s["swing_time_s"][i], s["swing_angle_deg"][i]
+        assert len(t) > 10 and len(angle) == len(t) and np.all(np.diff(t) > 0)
+        assert s["swing_command"][i].shape == s["swing_measured"][i].shape == (len(t), 3)
+        assert np.isfinite(s["swing_measured"][i]).all()
+
+    res = swingctl("compare", str(data), "--recipe", str(recipe), "--json", cwd=cwd, timeout=300)
+    assert res.returncode == 0, res.stderr
+    gap = json.loads(res.stdout)
+    assert gap["trials"] == len(swung) and np.isfinite(gap["final_mae_deg"])
+
+    fit = tmp_path / "fit"
+    res = swingctl(
+        "sysid", str(data), "--recipe", str(recipe), "--out", str(fit),
+        "--params", "foam_mu,angle_latency_s,gel_modulus_pa", "--max-iters", "1",
+        "--gel-trials", "2", "--json", cwd=cwd, timeout=600,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    got = json.loads(res.stdout)
+    assert [p["name"] for p in got["parameters"]] == [
+        "foam_mu",
+        "angle_latency_s",
+        "gel_modulus_pa",
+    ]
+    assert np.isfinite(got["heldout_after"]["final_mae_deg"])
+    for name in ("fitted.toml", "report.md", "fit.json", "sysid.rrd"):
+        assert (fit / name).is_file(), name

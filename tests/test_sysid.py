@@ -1,0 +1,119 @@
+"""`swingctl sysid` and `compare`: a replay is faithful (a sim dataset replayed with its own
+seeds at its own physics is itself, to float32), bad input is one line, and the fit recovers a
+rig it does not know: [sim.physics] values drawn at random, a dataset collected with them, the
+fit from the defaults, the true values inside the 95 % intervals of the identifiable
+parameters, and the held-out final-angle error back at the repeat-noise floor."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+
+from swingctl.config.recipe import PhysicsSettings
+from tests.conftest import RECIPES, run_cli
+
+
+def recipe_text(trials: int, **physics: float) -> str:
+    text = (RECIPES / "smoke.toml").read_text()
+    text = text.replace("trials_per_object = 12", f"trials_per_object = {trials}")
+    if physics:
+        table = {**PhysicsSettings().model_dump(), **physics}
+        text += "\n[sim.physics]\n" + "".join(f"{k} = {v!r}\n" for k, v in table.items())
+    return text
+
+
+def test_a_replay_at_the_datasets_own_physics_and_seeds_is_the_dataset(tiny_dataset, home):
+    root, _ = tiny_dataset
+    res = run_cli(
+        ["compare", root, "--recipe", RECIPES / "smoke.toml", "--same-seeds", "--json"], home
+    )
+    assert res.returncode == 0, res.stderr
+    got = json.loads(res.stdout)
+    assert got["final_mae_deg"] == 0.0 and got["tactile_rmse"] == 0.0 and got["dropped"] == 0
+    assert got["angle_rmse_deg"] < 1e-4  # the stored series are float32
+    assert got["trials"] >= 12
+
+
+def test_bad_input_is_one_line(tiny_dataset, tmp_path, home):
+    root, _ = tiny_dataset
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "x").write_text("")
+    cases = [
+        (["sysid", root, "--recipe", RECIPES / "smoke.toml"], "needs --out"),
+        (["sysid", root, "--recipe", RECIPES / "smoke.toml", "--out", full], "not empty"),
+        (["sysid", root, "--recipe", RECIPES / "smoke.toml", "--out", tmp_path / "f",
+          "--params", "foam_mu,rate_error_sd"], "noise spread"),
+        (["sysid", root, "--recipe", RECIPES / "smoke.toml", "--out", tmp_path / "f",
+          "--heldout", "nope"], "does not hold"),
+        (["compare", tmp_path, "--recipe", RECIPES / "smoke.toml"], "not a swingctl dataset"),
+    ]  # fmt: skip
+    for args, says in cases:
+        res = run_cli(args, home)
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 2, (args, res.stderr)
+        assert len(lines) == 1 and lines[0].startswith("swingctl: error: ") and says in lines[0]
+
+
+FITTED = ("tape_mu", "angle_latency_s")
+HELDOUT = "tape-7.3g@115mm"
+
+
+def draw_rig(seed: int) -> dict[str, float]:
+    """A rig nobody here chose: the tape's friction 8-20 % off its default either way, the
+    angle camera 5-30 ms late (foam's friction, which the swing hardly shows, is left out:
+    docs/sysid.md)."""
+    rng = np.random.default_rng(seed)
+    return {
+        "tape_mu": round(0.3 * (1 + float(rng.choice([-1, 1]) * rng.uniform(0.08, 0.20))), 4),
+        "angle_latency_s": round(float(rng.uniform(0.005, 0.03)), 4),
+    }
+
+
+def tape_recipe(trials: int, **physics: float) -> str:
+    """Three tape objects (one held out): the smoke recipe's two and a light disk far down."""
+    text = recipe_text(trials, **physics).replace(
+        'materials = ["foam", "tape"]', 'materials = ["tape"]'
+    )
+    text = text.replace(
+        "disks = [[7.3, 115], [14.5, 160]]", "disks = [[7.3, 115], [14.5, 160], [3.7, 160]]"
+    )
+    return text.replace('unseen_test_objects = ["foam-14.5g@160mm"]', "unseen_test_objects = []")
+
+
+def test_sysid_recovers_a_rig_it_does_not_know(tmp_path, home):
+    truth = draw_rig(36)
+    rig_recipe = tmp_path / "rig.toml"
+    rig_recipe.write_text(tape_recipe(6, **truth))
+    start = tmp_path / "start.toml"
+    start.write_text(tape_recipe(6))
+    data = tmp_path / "rig-data"
+    res = run_cli(["collect", rig_recipe, "--out", data, "--no-record"], home)
+    assert res.returncode == 0, res.stderr
+    fit = tmp_path / "fit"
+    res = run_cli(
+        ["sysid", data, "--recipe", start, "--out", fit, "--params", ",".join(FITTED),
+         "--heldout", HELDOUT, "--max-iters", "4", "--json"], home, timeout=600
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    got = json.loads(res.stdout)
+    est = {p["name"]: p for p in got["parameters"]}
+    assert set(est) == set(FITTED)
+    assert all(est[n]["identifiable"] for n in FITTED)
+    for name in FITTED:
+        lo, hi = est[name]["interval95"]
+        assert lo <= truth[name] <= hi, (name, truth[name], est[name])
+    # the held-out object, before and after, against the floor: the true rig replayed
+    floor = run_cli(["compare", data, "--recipe", rig_recipe, "--heldout", HELDOUT, "--json"], home)
+    assert floor.returncode == 0, floor.stderr
+    floor_mae = json.loads(floor.stdout)["final_mae_deg"]
+    before, after = got["heldout_before"]["final_mae_deg"], got["heldout_after"]["final_mae_deg"]
+    assert after <= floor_mae * 1.25 + 1.0, (before, after, floor_mae)
+    assert after < before
+    fitted = tomllib.loads((fit / "fitted.toml").read_text())
+    assert fitted["sim"]["physics"]["tape_mu"] == est["tape_mu"]["estimate"]
+    report = (fit / "report.md").read_text()
+    assert "95 % interval" in report and "Identifiability" in report
+    assert (fit / "sysid.rrd").stat().st_size > 0
