@@ -117,3 +117,23 @@ def test_sysid_recovers_a_rig_it_does_not_know(tmp_path, home):
     report = (fit / "report.md").read_text()
     assert "95 % interval" in report and "Identifiability" in report
     assert (fit / "sysid.rrd").stat().st_size > 0
+
+
+def test_resume_continues_a_fit_and_refuses_other_inputs(tiny_dataset, tmp_path, home):
+    """A finished stage is read back, not fitted again (the same estimates), and a resume with
+    other --params is refused with one line."""
+    root, _ = tiny_dataset
+    fit = tmp_path / "fit"
+    args = ["sysid", root, "--recipe", RECIPES / "smoke.toml", "--out", fit,
+            "--params", "tape_mu", "--max-iters", "1", "--no-record", "--json"]  # fmt: skip
+    first = run_cli(args, home, timeout=600)
+    assert first.returncode == 0, first.stderr
+    state = json.loads((fit / ".sysid" / "state.json").read_text())
+    assert "mujoco_done" in state and "mujoco_x" in state
+    again = run_cli([*args, "--resume"], home, timeout=600)
+    assert again.returncode == 0, again.stderr
+    a, b = json.loads(first.stdout), json.loads(again.stdout)
+    assert a["parameters"] == b["parameters"]
+    assert b["seconds"]["mujoco"] < a["seconds"]["mujoco"]
+    other = run_cli([*args[:-6], "--params", "foam_mu", "--max-iters", "1", "--resume"], home)
+    assert other.returncode == 2 and "other inputs" in other.stderr, other.stderr

@@ -22,6 +22,7 @@ import io
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,9 +53,14 @@ STATE = "state.json"
 EvalHook = Callable[[str, int], None]  # (what, evaluations so far)
 
 
-def _soft(r: np.ndarray, sigma: float) -> np.ndarray:
+def _soft(r: np.ndarray, sigma: float, measured: np.ndarray | None = None) -> np.ndarray:
+    """r / sigma, saturating softly at CLIP_DEG; a replay with no value (it lost the object
+    before) counts as saturated, a sample the rig did not measure (an angle camera's gap) as 0."""
     c = CLIP_DEG / sigma
-    return c * np.tanh(np.nan_to_num(r / sigma, nan=c * 3) / c)
+    out = c * np.tanh(np.nan_to_num(r / sigma, nan=c * 3) / c)
+    if measured is not None:
+        out[~np.isfinite(measured)] = 0.0
+    return out
 
 
 def motion_clusters(trials: Trials) -> np.ndarray:
@@ -78,11 +84,14 @@ def motion_residual(rep: Replayed, trials: Trials) -> np.ndarray:
     that a series weighs as much as one final angle."""
     out = []
     for i in range(len(trials)):
-        out.append(_soft(np.array([rep.final_deg[i] - trials.final_deg[i]]), SIGMA_FINAL_DEG))
-        a = (rep.angle_deg[i] - trials.angle_deg[i])[::EVERY]
-        out.append(_soft(a, SIGMA_ANGLE_DEG) / math.sqrt(len(a)))
-        w = (rep.wrist_deg[i] - trials.wrist_deg[i])[::EVERY]
-        out.append(_soft(w, SIGMA_WRIST_DEG) / math.sqrt(len(w)))
+        final = np.array([trials.final_deg[i]])
+        out.append(_soft(rep.final_deg[i] - final, SIGMA_FINAL_DEG, final))
+        seen = trials.angle_deg[i][::EVERY]
+        a = rep.angle_deg[i][::EVERY] - seen
+        out.append(_soft(a, SIGMA_ANGLE_DEG, seen) / math.sqrt(len(a)))
+        joint = trials.wrist_deg[i][::EVERY]
+        w = rep.wrist_deg[i][::EVERY] - joint
+        out.append(_soft(w, SIGMA_WRIST_DEG, joint) / math.sqrt(len(w)))
     return np.concatenate(out).astype(np.float64)
 
 
@@ -109,7 +118,11 @@ class Residuals:
     dropped: int  # replays that lost an object the rig held
 
     def as_dict(self) -> dict[str, Any]:
-        return self.__dict__.copy()
+        """JSON-ready: a mean over nothing (every replay lost its object) is None."""
+        return {
+            k: None if isinstance(v, float) and not math.isfinite(v) else v
+            for k, v in self.__dict__.items()
+        }
 
 
 def residuals(
@@ -130,9 +143,13 @@ def residuals(
              (rep.shake - trials.shake).reshape(len(trials), -1)], axis=1
         )  # fmt: skip
         tactile = float(np.sqrt(np.mean(d.astype(np.float64) ** 2)))
+
+    def nanmean(x: np.ndarray) -> float:
+        return float(np.nanmean(x)) if np.isfinite(x).any() else math.nan
+
     out = Residuals(
-        final_mae_deg=float(np.nanmean(np.abs(err))),
-        angle_rmse_deg=float(np.sqrt(np.nanmean(angle**2))),
+        final_mae_deg=nanmean(np.abs(err)),
+        angle_rmse_deg=math.sqrt(nanmean(angle**2)),
         tactile_rmse=tactile,
         trials=len(trials),
         dropped=int((~rep.held).sum()),
@@ -237,7 +254,8 @@ def intervals(
     direction J'J cannot see (eigenvalue below 1e-10 of the largest) makes every parameter
     that loads on it unbounded, as calculate_intervals does."""
     sysid = _mujoco("sysid")
-    _, iid = sysid.calculate_intervals([r_star], jac)
+    with np.errstate(invalid="ignore", divide="ignore"):  # a zero Jacobian: unbounded, below
+        _, iid = sysid.calculate_intervals([r_star], jac)
     h = jac.T @ jac
     lam, vec = np.linalg.eigh(h)
     keep = lam > 1e-10 * max(lam.max(), 1e-300)
@@ -580,7 +598,9 @@ def _fit_gel(
         return tactile_residual(rep, train)
 
     x0 = {p.name: values[p.name] / p.scale for p in gel}
-    sampler = optuna.samplers.CmaEsSampler(x0=x0, sigma0=0.3, seed=0, n_startup_trials=0)
+    with warnings.catch_warnings():  # x0 and sigma0: deprecated in Optuna 4.9, still honoured
+        warnings.simplefilter("ignore", FutureWarning)
+        sampler = optuna.samplers.CmaEsSampler(x0=x0, sigma0=0.3, seed=0, n_startup_trials=0)
     study = optuna.create_study(
         study_name="gel",
         storage=journal.gel_storage,

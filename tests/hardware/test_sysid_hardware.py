@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from swingctl.data import dataset
-from tests.hardware.test_e2e_cli import lab, swingctl
+from tests.hardware.test_e2e_cli import OBJECT, lab, swingctl
 
 
 @pytest.fixture
@@ -21,8 +21,8 @@ def hw_rig(tmp_path, emulator, gelsight_data):
 def test_a_hardware_dataset_goes_through_compare_and_sysid(hw_rig, tmp_path):
     recipe, _, cwd = hw_rig
     data = tmp_path / "hw-data"
-    r = swingctl("collect", str(recipe), "--out", str(data), "--no-record", "--json", cwd=cwd,
-                 timeout=300)  # fmt: skip
+    r = swingctl("collect", str(recipe), "--objects", OBJECT, "--out", str(data), "--no-record",
+                 "--json", cwd=cwd, timeout=300)  # fmt: skip
     assert r.returncode == 0, r.stderr
     s = dataset.read_swings(data)
     swung = [i for i, o in enumerate(s["outcome"]) if o == "ok"]
@@ -36,7 +36,10 @@ def test_a_hardware_dataset_goes_through_compare_and_sysid(hw_rig, tmp_path):
     res = swingctl("compare", str(data), "--recipe", str(recipe), "--json", cwd=cwd, timeout=300)
     assert res.returncode == 0, res.stderr
     gap = json.loads(res.stdout)
-    assert gap["trials"] == len(swung) and np.isfinite(gap["final_mae_deg"])
+    assert gap["trials"] == len(swung)
+    # recipes/hardware.toml's widths are the real gripper's (a 32 mm grasp, 35-39.7 mm swings):
+    # the sim's 10 mm handle in its 30 mm stroke cannot be grasped at them, and compare says so
+    assert gap["dropped"] == len(swung) and gap["final_mae_deg"] is None
 
     fit = tmp_path / "fit"
     res = swingctl(
@@ -51,6 +54,7 @@ def test_a_hardware_dataset_goes_through_compare_and_sysid(hw_rig, tmp_path):
         "angle_latency_s",
         "gel_modulus_pa",
     ]
-    assert np.isfinite(got["heldout_after"]["final_mae_deg"])
+    assert got["heldout_after"]["dropped"] == len(swung)
+    assert not any(p["identifiable"] for p in got["parameters"])  # nothing to identify from
     for name in ("fitted.toml", "report.md", "fit.json", "sysid.rrd"):
         assert (fit / name).is_file(), name
