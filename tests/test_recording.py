@@ -350,8 +350,9 @@ def test_train_swing_and_eval_swing_recordings(
     assert "Predicted angle over width" in blueprint_text(files["swing"])
     table3 = read(files["eval-swing"])
     achieved = pq.read_table(tmp_path / "report" / "swings.parquet")["achieved_angle_deg"]
-    logged = [scalars(table3["/trial/final_angle"], k) for k in range(4)]  # 4 targets x 1
-    assert [len(v) for v in logged] == [1] * 4
+    # 4 targets x 1 swing, for combined's paper rule and its safe rule
+    logged = [scalars(table3["/trial/final_angle"], k) for k in range(len(achieved))]
+    assert len(achieved) == 8 and [len(v) for v in logged] == [1] * 8
     assert [v[0] for v in logged] == pytest.approx(achieved.to_pylist(), abs=1e-3)
 
 

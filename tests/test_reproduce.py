@@ -23,7 +23,13 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
     result = json.loads(res.stdout)
     assert not result["reused_dataset"]
     assert set(result["table1"]["unseen"]) >= {"none", "pp", "tilt", "shake", "combined"}
-    assert set(result["table3"]) == {"combined/closest", "none/closest", "combined/confident"}
+    assert set(result["table3"]) == {
+        "combined/closest",
+        "none/closest",
+        "combined/confident",
+        "combined/closest-safe",
+        "combined/confident-safe",
+    }
     for name in (
         "report.md",
         "report.json",
