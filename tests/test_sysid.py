@@ -111,7 +111,11 @@ def test_sysid_recovers_a_rig_it_does_not_know(tmp_path, home):
     floor_mae = json.loads(floor.stdout)["final_mae_deg"]
     before, after = got["heldout_before"]["final_mae_deg"], got["heldout_after"]["final_mae_deg"]
     assert after <= floor_mae * 1.25 + 1.0, (before, after, floor_mae)
-    assert after < before
+    # the final-angle MAE before need not be above the floor (a replay's own noise can fall
+    # nearer the rig's at the wrong physics: docs/sysid.md); the angle along the swing shows
+    # the wrong latency and friction plainly
+    rmse = got["heldout_before"]["angle_rmse_deg"], got["heldout_after"]["angle_rmse_deg"]
+    assert rmse[1] < 0.5 * rmse[0], rmse
     fitted = tomllib.loads((fit / "fitted.toml").read_text())
     assert fitted["sim"]["physics"]["tape_mu"] == est["tape_mu"]["estimate"]
     report = (fit / "report.md").read_text()
