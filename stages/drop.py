@@ -109,20 +109,37 @@ def _raw_features(z: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def _ridge_logistic(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
-    """Newton's method on the penalised log-likelihood (the bias unpenalised)."""
+    """Newton's method on the penalised log-likelihood (the bias unpenalised), each step
+    halved until the objective falls: with few drops the data are close to separable, where a
+    full Newton step can overshoot without bound."""
     n, f = x.shape
     design = np.concatenate([x, np.ones((n, 1))], axis=1)
     beta = np.zeros(f + 1)
     rate = np.clip(y.mean(), 1e-3, 1 - 1e-3)
     beta[-1] = np.log(rate / (1 - rate))
     penalty = np.diag([RIDGE] * f + [0.0])
+
+    def objective(b: np.ndarray) -> float:
+        logit = design @ b
+        return float(np.sum(np.logaddexp(0.0, logit) - y * logit) + 0.5 * b @ penalty @ b)
+
+    current = objective(beta)
     for _ in range(NEWTON_STEPS):
         p = 1.0 / (1.0 + np.exp(-(design @ beta)))
         grad = design.T @ (p - y) + penalty @ beta
         hess = (design * (p * (1 - p))[:, None]).T @ design + penalty + 1e-9 * np.eye(f + 1)
         step = np.linalg.solve(hess, grad)
-        beta -= step
-        if np.abs(step).max() < 1e-10:
+        for _ in range(40):  # backtracking: never a step that makes the fit worse
+            trial = beta - step
+            value = objective(trial)
+            if value <= current:
+                break
+            step = step / 2
+        else:
+            break
+        beta, done = trial, current - value < 1e-12 * max(1.0, abs(current))
+        current = value
+        if done:
             break
     return beta[:-1], float(beta[-1])
 

@@ -96,3 +96,15 @@ def test_eval_swing_puts_the_safe_rules_beside_the_papers_with_the_drop_models_c
     saved = json.loads((runs / "combined-unseen" / "drop.json").read_text())
     assert saved["variant"] == "combined" and saved["model"]["trials"] > 0
     assert "closest-safe beats closest" in json.loads(res.stdout)["checks"]
+
+
+def test_few_drops_close_to_separable_still_give_a_finite_fit() -> None:
+    """12 drops in 540 trials, all at the widest widths (as the quick recipe's training
+    objects have them): a full Newton step overshot here without bound (a bias of -1e11, every
+    P(drop) 0); the backtracking steps keep the fit finite and the widest widths risky."""
+    emb, width, _, _ = synthetic(540, 3)  # an embedding of two physical directions
+    dropped = width > np.sort(width)[-13]
+    model = fit_drop(emb, width, dropped)
+    assert abs(model.bias) < 100 and np.all(np.isfinite(model.coef))
+    p = model.probability(emb, width)
+    assert p[dropped].min() > 0.05 > np.median(p[~dropped])

@@ -24,6 +24,9 @@ from swingctl.data.dataset import Dataset, atomic_write_bytes, load
 from swingctl.learn.train import to_arrays
 
 DROP_FILE = "drop.json"
+# 2: Newton's steps backtrack (format 1's could diverge on few drops: a bias of -1e11, every
+# P(drop) 0); a file of another format is fitted again
+DROP_FORMAT = 2
 SWUNG = ("ok", "dropped")  # a trial whose swing ran: in hand at its end, or not
 
 
@@ -54,7 +57,7 @@ def drop_model(model: SwingNet, config: dict[str, Any], run_dir: Path) -> DropMo
     key = config["dataset"].get("fingerprint")
     if path.is_file():
         saved = json.loads(path.read_text())
-        if saved.get("fingerprint") == key:
+        if saved.get("fingerprint") == key and saved.get("format") == DROP_FORMAT:
             return DropModel.from_dict(saved["model"])
     data, unseen = _dataset(config, run_dir)
     train = np.isin(data["outcome"], SWUNG) & ~np.isin(data["object_id"], sorted(unseen))
@@ -65,7 +68,12 @@ def drop_model(model: SwingNet, config: dict[str, Any], run_dir: Path) -> DropMo
     fitted = fit_drop(
         _embedding(model, config, a), _width(config, a.width_mm), part["outcome"] == "dropped"
     )
-    payload = {"fingerprint": key, "variant": config["variant"], "model": fitted.to_dict()}
+    payload = {
+        "format": DROP_FORMAT,
+        "fingerprint": key,
+        "variant": config["variant"],
+        "model": fitted.to_dict(),
+    }
     with contextlib.suppress(OSError):  # a read-only run folder: fitted again next time
         atomic_write_bytes(path, json.dumps(payload).encode())
     return fitted
