@@ -141,3 +141,42 @@ def test_resume_continues_a_fit_and_refuses_other_inputs(tiny_dataset, tmp_path,
     assert b["seconds"]["mujoco"] < a["seconds"]["mujoco"]
     other = run_cli([*args[:-6], "--params", "foam_mu", "--max-iters", "1", "--resume"], home)
     assert other.returncode == 2 and "other inputs" in other.stderr, other.stderr
+
+
+def test_ctrl_c_stops_a_fit_and_resume_finishes_it(tiny_dataset, tmp_path, home):
+    """SIGINT during the least squares: exit 130, one line naming --resume, the journal kept;
+    `--resume` then finishes from the journaled iterate."""
+    import signal
+    import subprocess
+    import time
+
+    from tests.conftest import SWINGCTL, as_in_a_terminal, clean_env
+
+    root, _ = tiny_dataset
+    fit = tmp_path / "fit"
+    args = ["sysid", str(root), "--recipe", str(RECIPES / "smoke.toml"), "--out", str(fit),
+            "--params", "tape_mu,angle_latency_s", "--max-iters", "3", "--no-record",
+            "--json"]  # fmt: skip
+    proc = subprocess.Popen(
+        [*SWINGCTL, *args], env=clean_env(home), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, preexec_fn=as_in_a_terminal,
+    )  # fmt: skip
+    state = fit / ".sysid" / "state.json"
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and time.monotonic() < deadline:
+        if state.is_file() and "mujoco_x" in state.read_text():
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "--resume" in lines[0], err
+    assert "mujoco_x" in json.loads(state.read_text())
+    done = run_cli([*args, "--resume"], home, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert {p["name"] for p in json.loads(done.stdout)["parameters"]} == {
+        "tape_mu",
+        "angle_latency_s",
+    }
