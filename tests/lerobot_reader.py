@@ -28,6 +28,10 @@ def main(root: str, expected_path: str, episode: int) -> dict:
     assert ds.num_frames == int(exp["frames"]), (ds.num_frames, exp["frames"])
     shapes = {
         "observation.tactile": (torch.float32, (12, 14, 2)),
+        "observation.tactile_valid": (torch.bool, ()),
+        "observation.state": (torch.float32, (3,)),
+        "observation.object_angle": (torch.float32, ()),
+        "observation.state_valid": (torch.bool, ()),
         "action": (torch.float32, (4,)),
         "timestamp": (torch.float32, ()),
         "frame_index": (torch.int64, ()),
@@ -53,6 +57,9 @@ def main(root: str, expected_path: str, episode: int) -> dict:
     tactile = torch.stack(got["observation.tactile"]).numpy()
     assert np.array_equal(tactile, exp["tactile"]), "tactile differs"
     assert np.array_equal(torch.stack(got["action"]).numpy(), exp["action"]), "action differs"
+    for key in ("tactile_valid", "state", "object_angle", "state_valid"):  # the swing's frames
+        have = torch.stack(got[f"observation.{key}"]).numpy()
+        assert np.array_equal(have, exp[key]), f"{key} differs"
     assert np.array_equal(torch.stack(got["timestamp"]).numpy(), exp["timestamp"]), "timestamps"
     assert got["stage"] == [str(s) for s in exp["stage"]], "stages differ"
     assert [int(f) for f in got["frame_index"]] == list(range(len(tactile))), "frame_index"

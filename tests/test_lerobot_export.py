@@ -5,7 +5,9 @@ the episodes table, the stats' shapes and values, the tasks (read by pandas as L
 them), the frames equal to the dataset's fields bit for bit, bad input, atomicity and resume.
 With LeRobot (its own environment, .venv-lerobot from scripts/lerobot-env.sh): the export
 opened by `LeRobotDataset`, every frame read, one episode compared with the dataset, the stats
-recomputed by LeRobot's own functions (tests/lerobot_reader.py). That one skips without the
+recomputed by LeRobot's own functions (tests/lerobot_reader.py). Schema 5's swing: its control
+samples are frames after the exploration's, their state, angle and command the dataset's
+columns; a dataset without them exports with none. That one skips without the
 environment, and fails instead under SWINGCTL_REQUIRE_SERVICES=1 (CI).
 """
 
@@ -24,7 +26,8 @@ import pytest
 from tests.conftest import ROOT, run_cli
 
 LEROBOT_PY = ROOT / ".venv-lerobot" / "bin" / "python"
-F = 3 + 65  # frames per episode of the smoke recipe: 3 tilt fields, 65 shake frames
+F = 3 + 65  # exploration frames per episode of the smoke recipe: 3 tilt fields, 65 shake frames
+N_FEATURES = 11  # numeric features, each with 10 stats
 EPISODE_KEYS = ("trial_id", "width_mm", "final_angle_deg", "mass_kg", "actual_mass_kg")
 EPISODE_KEYS += ("object_id", "outcome")
 
@@ -43,6 +46,32 @@ def _source(ds: Path):
     from swingctl.data import dataset
 
     return dataset.load(ds)
+
+
+def _swings(ds: Path) -> dict:
+    """The explored trials' swing series (schema 5), in trial order, and each episode's
+    length (F + its swing's control samples)."""
+    from swingctl.data import dataset
+
+    s = dataset.read_swings(ds, ["trial_id", "outcome"])
+    keep = [i for i, o in enumerate(s["outcome"]) if o != "grasp_failed"]
+    out = {k: [s[k][i] for i in keep] for k in dataset.SWING_COLUMNS}
+    out["lengths"] = np.array([F + len(t) for t in out["swing_time_s"]])
+    return out
+
+
+def _expected_frames(src, sw: dict, e: int) -> dict[str, np.ndarray]:
+    """Episode e's frames as the export should write them, from the dataset's columns."""
+    s = len(sw["swing_time_s"][e])
+    zeros = np.zeros((s, 12, 14, 2), np.float32)
+    return {
+        "tactile": np.concatenate([src.tilt[e], src.shake[e], zeros]),
+        "tactile_valid": np.arange(F + s) < F,
+        "state": np.concatenate([np.zeros((F, 3), np.float32), sw["swing_measured"][e]]),
+        "object_angle": np.concatenate([np.zeros(F, np.float32), sw["swing_angle_deg"][e]]),
+        "state_valid": np.arange(F + s) >= F,
+        "stage": np.asarray(["tilt"] * 3 + ["shake"] * 65 + ["swing"] * s),
+    }
 
 
 def test_the_layout_and_info_json(exported) -> None:
@@ -64,7 +93,11 @@ def test_the_layout_and_info_json(exported) -> None:
     assert info["robot_type"] == "reactorx150_xm430-w350_mujoco-sim"
     assert info["swingctl"]["servos"]["gripper"] == "XM430-W350-T"
     assert info["total_episodes"] == len(src) == summary["episodes"]
-    assert info["total_frames"] == len(src) * F == summary["frames"]
+    sw = _swings(ds)
+    assert info["total_frames"] == sw["lengths"].sum() == summary["frames"]
+    assert summary["exploration_frames_per_episode"] == F
+    assert summary["episodes_with_swing"] == int((sw["lengths"] > F).sum()) >= 6
+    assert info["swingctl"]["swing_rate_hz"] == 200
     assert info["splits"] == {"train": f"0:{len(src)}"}
     assert info["data_path"] == "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
     assert info["video_path"] is None  # a swingctl dataset keeps no camera frames
@@ -75,6 +108,14 @@ def test_the_layout_and_info_json(exported) -> None:
         "names": ["marker_row", "marker_col", "displacement_xy"],
     }
     assert feats["action"]["shape"] == [4] and feats["action"]["dtype"] == "float32"
+    assert feats["observation.state"] == {
+        "dtype": "float32",
+        "shape": [3],
+        "names": ["wrist_z_m", "wrist_angle_rad", "gripper_width_m"],
+    }
+    assert feats["observation.object_angle"]["shape"] == [1]
+    for key in ("observation.tactile_valid", "observation.state_valid"):
+        assert feats[key] == {"dtype": "bool", "shape": [1], "names": None}
     assert feats["stage"]["dtype"] == "string"
     defaults = {"timestamp": "float32", "frame_index": "int64", "episode_index": "int64"}
     defaults |= {"index": "int64", "task_index": "int64"}
@@ -87,22 +128,42 @@ def test_the_layout_and_info_json(exported) -> None:
 
 def test_the_frames_are_the_datasets_fields_with_contiguous_indices(exported) -> None:
     ds, out, _ = exported
-    src = _source(ds)
+    src, sw = _source(ds), _swings(ds)
     data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet")
-    n = len(src)
-    assert data.num_rows == n * F
-    assert np.array_equal(data.column("index").to_numpy(), np.arange(n * F))
-    assert np.array_equal(data.column("episode_index").to_numpy(), np.repeat(np.arange(n), F))
-    assert np.array_equal(data.column("frame_index").to_numpy(), np.tile(np.arange(F), n))
+    n, lengths = len(src), sw["lengths"]
+    total = int(lengths.sum())
+    assert data.num_rows == total
+    assert lengths.min() >= F and lengths.max() > F  # the swing's frames follow
+    assert np.array_equal(data.column("index").to_numpy(), np.arange(total))
+    assert np.array_equal(data.column("episode_index").to_numpy(), np.repeat(np.arange(n), lengths))
+    frame_index = np.concatenate([np.arange(k) for k in lengths])
+    assert np.array_equal(data.column("frame_index").to_numpy(), frame_index)
     tactile = np.asarray(data.column("observation.tactile").to_pylist(), np.float32)
-    want = np.concatenate([src.tilt, src.shake], axis=1).reshape(n * F, 12, 14, 2)
-    assert tactile.dtype == np.float32 and np.array_equal(tactile, want)  # lossless
-    stage = data.column("stage").to_pylist()
-    assert stage[:F] == ["tilt"] * 3 + ["shake"] * 65
-    ts = data.column("timestamp").to_numpy()[:F]
-    assert ts.dtype == np.float32 and np.all(np.diff(ts) > 0)
-    assert np.allclose(np.diff(ts[3:]), 0.01, atol=1e-6)  # shake frames at 100 Hz
-    action = np.asarray(data.column("action").to_pylist())[:F]
+    state = np.asarray(data.column("observation.state").to_pylist(), np.float32)
+    action = np.asarray(data.column("action").to_pylist(), np.float32)
+    angle = data.column("observation.object_angle").to_numpy()
+    ts = data.column("timestamp").to_numpy()
+    stage = np.asarray(data.column("stage").to_pylist())
+    starts = np.concatenate([[0], np.cumsum(lengths)])
+    for e in range(n):
+        sl = slice(starts[e], starts[e + 1])
+        want = _expected_frames(src, sw, e)
+        assert tactile.dtype == np.float32 and np.array_equal(tactile[sl], want["tactile"])
+        assert np.array_equal(state[sl], want["state"]) and state.dtype == np.float32
+        assert np.array_equal(angle[sl], want["object_angle"])  # the dataset's, bit for bit
+        assert np.array_equal(stage[sl], want["stage"])
+        for key in ("tactile_valid", "state_valid"):
+            got = data.column(f"observation.{key}").to_numpy(zero_copy_only=False)[sl]
+            assert np.array_equal(got, want[key]), key
+        assert np.array_equal(action[sl][F:, :3], sw["swing_command"][e])  # what it was told
+        assert np.all(action[sl][F:, 3] == action[sl][0, 3])  # the grasp's force throughout
+        t = ts[sl]
+        assert t.dtype == np.float32 and np.all(np.diff(t) > 0), e
+        assert np.allclose(np.diff(t[3:F]), 0.01, atol=1e-6)  # shake frames at 100 Hz
+        if lengths[e] > F:
+            assert np.allclose(np.diff(t[F:]), 1 / 200, rtol=0.05)  # the swing's own rate
+            off = t[F:] - sw["swing_time_s"][e]  # the swing's own times, shifted
+            assert np.allclose(off, off[0], atol=1e-5) and off[0] > t[F - 1] - 1e-5
     assert np.allclose(action[:3, 1], np.deg2rad([0.0, 20.0, 45.0]), atol=1e-6)  # tilt angles
     meta = json.loads(data.schema.metadata[b"huggingface"])["info"]["features"]
     assert meta["observation.tactile"]["_type"] == "Array3D"
@@ -112,11 +173,12 @@ def test_the_episodes_table_carries_the_trials(exported) -> None:
     ds, out, _ = exported
     src = _source(ds)
     eps = pq.read_table(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
-    n = len(src)
+    n, lengths = len(src), _swings(ds)["lengths"]
+    starts = np.concatenate([[0], np.cumsum(lengths)])
     assert eps.column("episode_index").to_pylist() == list(range(n))
-    assert eps.column("length").to_pylist() == [F] * n
-    assert eps.column("dataset_from_index").to_pylist() == [e * F for e in range(n)]
-    assert eps.column("dataset_to_index").to_pylist() == [(e + 1) * F for e in range(n)]
+    assert eps.column("length").to_pylist() == list(lengths)
+    assert eps.column("dataset_from_index").to_pylist() == list(starts[:-1])
+    assert eps.column("dataset_to_index").to_pylist() == list(starts[1:])
     assert set(eps.column("data/file_index").to_pylist()) == {0}
     for col in (*EPISODE_KEYS, "com_m", "actual_com_m", "moi_kgm2", "friction", "seed"):
         got, want = eps.column(col).to_numpy(zero_copy_only=False), src[col]
@@ -140,29 +202,37 @@ def test_the_tasks_read_as_lerobot_reads_them(exported) -> None:
 
 def test_the_stats_have_lerobots_shapes_and_the_datas_values(exported) -> None:
     ds, out, _ = exported
-    src = _source(ds)
+    src, sw = _source(ds), _swings(ds)
     st = json.loads((out / "meta" / "stats.json").read_text())
     defaults = ("timestamp", "frame_index", "episode_index", "index", "task_index")
-    assert set(st) == {"observation.tactile", "action", *defaults}  # no stats of strings
+    obs = ("tactile", "tactile_valid", "state", "object_angle", "state_valid")
+    assert set(st) == {*(f"observation.{k}" for k in obs), "action", *defaults}  # no strings
+    assert len(st) == N_FEATURES
     keys = {"min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"}
     for name, s in st.items():
         assert set(s) == keys, name
-    n = len(src)
-    field = np.concatenate([src.tilt, src.shake], axis=1).reshape(-1, 2)  # per (dx, dy)
+    n, lengths = len(src), sw["lengths"]
+    per_episode = [_expected_frames(src, sw, e) for e in range(n)]
+    field = np.concatenate([ep["tactile"].reshape(-1, 2) for ep in per_episode])  # (dx, dy)
     t = st["observation.tactile"]
     assert np.array_equal(t["min"], field.min(axis=0))
     assert np.array_equal(t["max"], field.max(axis=0))
     assert np.allclose(t["mean"], field.astype(np.float64).mean(axis=0), atol=1e-6)
     assert np.allclose(t["std"], field.astype(np.float64).std(axis=0), rtol=1e-3)
-    assert t["count"] == [n * F]
-    per_episode = np.concatenate([src.tilt, src.shake], axis=1).reshape(n, -1, 2)
+    assert t["count"] == [int(lengths.sum())]
     for q in ("q01", "q50", "q99"):  # LeRobot's: the count-weighted mean of each episode's
-        # histogram estimate (here equal counts), within a few bins of the exact quantiles
-        true = np.quantile(per_episode, int(q[1:]) / 100, axis=1).mean(axis=0)
+        # histogram estimate, within a few bins of the exact quantiles
+        each = [np.quantile(ep["tactile"].reshape(-1, 2), int(q[1:]) / 100, axis=0)
+                for ep in per_episode]  # fmt: skip
+        true = (np.stack(each) * lengths[:, None]).sum(axis=0) / lengths.sum()
         assert np.allclose(t[q], true, atol=2e-3), (q, t[q], true)
-    assert st["index"]["min"] == [0] and st["index"]["max"] == [n * F - 1]
+    measured = np.concatenate([m for m in sw["swing_measured"] if len(m)])
+    state = st["observation.state"]
+    assert np.array_equal(state["max"], np.maximum(measured.max(axis=0), 0))  # zeros elsewhere
+    assert np.isclose(st["observation.state_valid"]["mean"][0], 1 - n * F / lengths.sum())
+    assert st["index"]["min"] == [0] and st["index"]["max"] == [lengths.sum() - 1]
     assert np.array(st["action"]["mean"]).shape == (4,)
-    assert st["frame_index"]["max"] == [F - 1]
+    assert st["frame_index"]["max"] == [lengths.max() - 1]
 
 
 def test_bad_input_is_one_line_and_never_overwrites(tiny_dataset, tmp_path, home) -> None:
@@ -244,16 +314,17 @@ def test_the_export_opens_in_lerobot(exported, tmp_path) -> None:
     src = _source(ds)
     e = len(src) - 1  # the last episode: its offsets are the largest
     data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet")
+    sw = _swings(ds)
+    assert sw["lengths"][e] > F  # the tiny dataset's last trial swung: its frames are checked
     frames = data.filter(data.column("episode_index").to_numpy() == e)
     expected = tmp_path / "expected.npz"
     np.savez(
         expected,
         episodes=len(src),
-        frames=len(src) * F,
-        tactile=np.concatenate([src.tilt[e], src.shake[e]]),
+        frames=sw["lengths"].sum(),
         action=np.asarray(frames.column("action").to_pylist(), np.float32),
         timestamp=frames.column("timestamp").to_numpy(),
-        stage=np.asarray(["tilt"] * 3 + ["shake"] * 65),
+        **_expected_frames(src, sw, e),
         **{k: src[k][e] for k in EPISODE_KEYS},
     )
     home = tmp_path / "home"
@@ -270,8 +341,9 @@ def test_the_export_opens_in_lerobot(exported, tmp_path) -> None:
     assert res.returncode == 0, res.stderr[-3000:]
     got = json.loads(res.stdout.strip().splitlines()[-1])
     assert got["lerobot"] == "0.4.4"
-    assert got["episodes"] == len(src) and got["frames"] == len(src) * F and got["fps"] == 100
-    assert got["stats_checked"] == 7 * 10
+    assert got["episodes"] == len(src) and got["frames"] == sw["lengths"].sum()
+    assert got["fps"] == 100
+    assert got["stats_checked"] == N_FEATURES * 10
 
 
 def test_a_hardware_dataset_exports_the_same_way(tiny_dataset, tmp_path) -> None:
@@ -308,3 +380,25 @@ def test_a_hardware_dataset_exports_the_same_way(tiny_dataset, tmp_path) -> None
     data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet")
     tactile = np.asarray(data.column("observation.tactile").to_pylist(), np.float32)
     assert np.array_equal(tactile[:F], np.concatenate([src.tilt[0], src.shake[0]]))
+
+
+def test_a_dataset_without_swing_series_exports_its_exploration_only(tiny_dataset, tmp_path):
+    """Shards older than schema 5 (no swing columns): no swing frame, the features all there."""
+    from swingctl.data import dataset
+    from swingctl.export import lerobot
+
+    ds, _ = tiny_dataset
+    old = tmp_path / "old"
+    shutil.copytree(ds, old)
+    for path in dataset.shard_files(old):
+        t = pq.read_table(path).drop_columns(list(dataset.SWING_COLUMNS))
+        pq.write_table(t.replace_schema_metadata(
+            {**t.schema.metadata, b"swingctl.schema_version": b"4"}), path)  # fmt: skip
+    summary = lerobot.export(old, tmp_path / "out")
+    n = len(_source(ds))
+    assert summary["frames"] == n * F and summary["swing_frames"] == 0
+    data = pq.read_table(tmp_path / "out" / "data" / "chunk-000" / "file-000.parquet")
+    assert data.num_rows == n * F and "swing" not in set(data.column("stage").to_pylist())
+    assert data.column("observation.tactile_valid").to_numpy(zero_copy_only=False).all()
+    info = json.loads((tmp_path / "out" / "meta" / "info.json").read_text())
+    assert info["total_frames"] == n * F and "observation.state" in info["features"]

@@ -8,6 +8,11 @@ and shake trajectories (`stages.tilt.trajectory`, `stages.shake.trajectory`) are
 recipe alone (the same for every trial: exploration does not depend on the trial), and a field
 is read after the trajectory sample `tactile_at` names. Times count from the start of the
 tilt (the grasp before it lasts as long as the backend takes: the dataset does not say).
+
+Since schema 5 a trial also keeps its swing, one value per control sample (`swing_time_s`,
+`swing_angle_deg`, `swing_command`, `swing_measured`): those samples follow the exploration
+as frames of their own (`swing_frames`), at the swing's control rate, timed from the end of
+the shake's trajectory (the dataset keeps no gap between the two: none is assumed).
 """
 
 from __future__ import annotations
@@ -33,6 +38,9 @@ class FrameLayout:
     control_hz: float  # the trajectories' sample rate
     tilt_frames: int
     shake_frames: int
+    shake_end_s: float = 0.0  # the end of the shake's trajectory: the swing's time 0
+    force_n: float = 0.0  # the grasp's force: the swing's commanded force (the dataset omits it)
+    swing_hz: float | None = None  # the recipe's swing control rate (None: not readable)
 
 
 def layout(manifest: dict[str, Any], tilt_frames: int, shake_frames: int) -> FrameLayout:
@@ -68,6 +76,13 @@ def layout(manifest: dict[str, Any], tilt_frames: int, shake_frames: int) -> Fra
     times = np.concatenate([(tilt_at + 1) / t.rate_hz, shake_start + (shake_at + 1) / s.rate_hz])
     command = np.concatenate([_command(t, tilt_at), _command(s, shake_at)])
     per_frame = max(1, round(s.rate_hz / shake_s.frame_hz))
+    swing_hz: float | None
+    try:  # informative only: the swing's frames are timed by their stored times
+        from stages import swing
+
+        swing_hz = float(swing.SwingSettings.model_validate(recipe.get("swing", {})).rate_hz)
+    except ValidationError:
+        swing_hz = None
     return FrameLayout(
         stage=("tilt",) * len(tilt_at) + ("shake",) * len(shake_at),
         time_s=times,
@@ -76,6 +91,9 @@ def layout(manifest: dict[str, Any], tilt_frames: int, shake_frames: int) -> Fra
         control_hz=float(s.rate_hz),
         tilt_frames=len(tilt_at),
         shake_frames=len(shake_at),
+        shake_end_s=shake_start + len(s.wrist_angle) / s.rate_hz,
+        force_n=float(force),
+        swing_hz=swing_hz,
     )
 
 
@@ -89,3 +107,23 @@ def _command(traj: Any, at: np.ndarray) -> np.ndarray:
         ],
         axis=1,
     )
+
+
+def swing_frames(
+    at: FrameLayout,
+    time_s: np.ndarray,
+    angle_deg: np.ndarray,
+    command: np.ndarray,
+    measured: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """One trial's swing (its schema-5 series, S samples; S = 0 where no swing ran or the
+    shard predates them) as frames: time from the start of the tilt, the measured state
+    (S, 3), the in-hand angle (S,) in degrees, the command (S, 4) with the grasp's force."""
+    n = len(time_s)
+    force = np.full((n, 1), at.force_n, np.float32)
+    return {
+        "time_s": (at.shake_end_s + np.asarray(time_s, np.float64)).astype(np.float32),
+        "state": np.asarray(measured, np.float32).reshape(n, 3),
+        "angle_deg": np.asarray(angle_deg, np.float32).reshape(n),
+        "command": np.concatenate([np.asarray(command, np.float32).reshape(n, 3), force], 1),
+    }

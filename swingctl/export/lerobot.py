@@ -13,8 +13,13 @@ Layout of OUT (what `lerobot.datasets.lerobot_dataset.LeRobotDataset(repo_id, ro
     README.md               the dataset card: the mapping, then the source's card (card.py)
 
 One episode per trial that was explored (a `grasp_failed` trial read no field: it has no frame
-and is left out, and counted), its frames the tactile reads of its tilt then its shake
-(swingctl/export/frames.py). No `videos/`: a swingctl dataset keeps no camera frames.
+and is left out, and counted), its frames the tactile reads of its tilt then its shake, then
+(schema 5) one frame per control sample of its swing, with the measured state and the in-hand
+angle; the tactile feature of a swing frame is zeros, flagged by `observation.tactile_valid`,
+and the state of a tactile frame zeros, flagged by `observation.state_valid`
+(swingctl/export/frames.py). Episodes differ in length: a trial whose swing did not run, or a
+shard older than schema 5, has no swing frame. No `videos/`: a swingctl dataset keeps no
+camera frames.
 
 Atomic and resumable: everything is written into `.OUT.export-partial/` beside OUT, which is
 renamed to OUT when complete, so OUT is never half a dataset (and an existing OUT is replaced
@@ -40,6 +45,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from backends.base import FIELD_COLS, FIELD_ROWS
@@ -55,7 +61,7 @@ FILE_TARGET_BYTES = 64 * 1024**2  # a part's uncompressed frames: below LeRobot'
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 STATE = ".swingctl-export.json"  # in the partial folder only: what it is an export of
-EXPORTER_VERSION = 1  # bump when the files written change: a partial export of another is redone
+EXPORTER_VERSION = 2  # bump when the files written change: a partial export of another is redone
 
 ROBOT_TYPES = {  # the arm and its servos; the sim models them
     "hardware": "reactorx150_xm430-w350",
@@ -64,6 +70,11 @@ ROBOT_TYPES = {  # the arm and its servos; the sim models them
 SERVOS = ["waist", "shoulder", "elbow", "wrist_angle", "wrist_rotate", "gripper"]
 
 TACTILE = "observation.tactile"
+TACTILE_VALID = "observation.tactile_valid"
+OBS_STATE = "observation.state"
+OBJECT_ANGLE = "observation.object_angle"
+STATE_VALID = "observation.state_valid"
+STATE_NAMES = ["wrist_z_m", "wrist_angle_rad", "gripper_width_m"]  # schema.JOINT_AXES
 ACTION = "action"
 STAGE = "stage"
 DEFAULT_FEATURES: dict[str, dict[str, Any]] = {
@@ -83,13 +94,18 @@ STAGE_SEQUENCES = {  # outcome -> the stages the trial ran
 
 
 def features() -> dict[str, dict[str, Any]]:
-    """info.json's `features`: the tactile field, the command, the stage, LeRobot's defaults."""
+    """info.json's `features`: the tactile field, the measured state and in-hand angle (the
+    swing's), which of them a frame holds, the command, the stage, LeRobot's defaults."""
     return {
         TACTILE: {
             "dtype": "float32",
             "shape": [FIELD_ROWS, FIELD_COLS, 2],
             "names": ["marker_row", "marker_col", "displacement_xy"],
         },
+        TACTILE_VALID: {"dtype": "bool", "shape": [1], "names": None},
+        OBS_STATE: {"dtype": "float32", "shape": [3], "names": list(STATE_NAMES)},
+        OBJECT_ANGLE: {"dtype": "float32", "shape": [1], "names": ["object_angle_deg"]},
+        STATE_VALID: {"dtype": "bool", "shape": [1], "names": None},
         ACTION: {"dtype": "float32", "shape": [4], "names": list(frames.COMMAND_NAMES)},
         STAGE: {"dtype": "string", "shape": [1], "names": None},
         **DEFAULT_FEATURES,
@@ -107,12 +123,24 @@ def _frame_schema() -> pa.Schema:
     tactile = pa.list_(pa.list_(pa.list_(pa.float32())))  # datasets' Array3D storage
     hf = {
         TACTILE: {"shape": [FIELD_ROWS, FIELD_COLS, 2], "dtype": "float32", "_type": "Array3D"},
+        TACTILE_VALID: {"dtype": "bool", "_type": "Value"},
+        OBS_STATE: {
+            "feature": {"dtype": "float32", "_type": "Value"},
+            "length": 3,
+            "_type": "List",
+        },
+        OBJECT_ANGLE: {"dtype": "float32", "_type": "Value"},
+        STATE_VALID: {"dtype": "bool", "_type": "Value"},
         ACTION: {"feature": {"dtype": "float32", "_type": "Value"}, "length": 4, "_type": "List"},
         STAGE: {"dtype": "string", "_type": "Value"},
         **{k: {"dtype": v["dtype"], "_type": "Value"} for k, v in DEFAULT_FEATURES.items()},
     }
     fields = [
         pa.field(TACTILE, tactile),
+        pa.field(TACTILE_VALID, pa.bool_()),
+        pa.field(OBS_STATE, pa.list_(pa.float32(), 3)),
+        pa.field(OBJECT_ANGLE, pa.float32()),
+        pa.field(STATE_VALID, pa.bool_()),
         pa.field(ACTION, pa.list_(pa.float32(), 4)),
         pa.field(STAGE, pa.string()),
         pa.field("timestamp", pa.float32()),
@@ -130,6 +158,7 @@ class Plan:
     task_index: np.ndarray  # per episode
     layout: frames.FrameLayout
     episodes_per_file: int
+    swing_frames: np.ndarray  # per episode: its swing's control samples (0: none stored)
     skipped: dict[str, int] = field(default_factory=dict)  # outcome -> trials with no frame
 
     @property
@@ -137,8 +166,21 @@ class Plan:
         return self.scalars.num_rows
 
     @property
-    def frames_per_episode(self) -> int:
+    def exploration_frames(self) -> int:
         return len(self.layout.stage)
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return self.exploration_frames + self.swing_frames
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Each episode's first frame's `index` (and one past the last)."""
+        return np.concatenate([[0], np.cumsum(self.lengths)]).astype(np.int64)
+
+    @property
+    def total_frames(self) -> int:
+        return int(self.lengths.sum())
 
     @property
     def parts(self) -> int:
@@ -151,7 +193,11 @@ def plan(source: Path, episodes_per_file: int | None = None) -> Plan:
     if not files:
         raise UserError(f"{source}: the dataset holds no trials yet")
     present = set(pq.read_schema(files[0]).names)
-    table = dataset.read_table(source, columns=[c for c in EPISODE_COLUMNS if c in present])
+    swing_t = "swing_time_s"  # schema 5; read empty from older shards
+    table = dataset.read_table(
+        source, columns=[*(c for c in EPISODE_COLUMNS if c in present), swing_t]
+    )
+    swing_n = pc.list_value_length(table.column(swing_t)).to_numpy(zero_copy_only=False)
     for name in EPISODE_COLUMNS:  # an older schema's shards: no specimen columns (NaN)
         if name not in table.column_names:
             table = table.append_column(name, pa.array(np.full(table.num_rows, np.nan)))
@@ -164,6 +210,7 @@ def plan(source: Path, episodes_per_file: int | None = None) -> Plan:
     explored = outcome != "grasp_failed"
     skipped = {"grasp_failed": int((~explored).sum())} if (~explored).any() else {}
     scalars = table.filter(pa.array(explored))
+    swing_n = np.asarray(swing_n, np.int64)[explored]
     if scalars.num_rows == 0:
         raise UserError(f"{source}: no trial was explored (every grasp failed): nothing to export")
     tasks: list[str] = []
@@ -173,9 +220,10 @@ def plan(source: Path, episodes_per_file: int | None = None) -> Plan:
         if t not in tasks:
             tasks.append(t)
         index.append(tasks.index(t))
-    frame_bytes = FIELD_ROWS * FIELD_COLS * 2 * 4 + 4 * 4 + 4 + 8 * 4 + 8
-    per_file = episodes_per_file or max(1, FILE_TARGET_BYTES // (frame_bytes * len(at.stage)))
-    return Plan(scalars, tasks, np.asarray(index, np.int64), at, per_file, skipped)
+    frame_bytes = FIELD_ROWS * FIELD_COLS * 2 * 4 + 1 + 3 * 4 + 4 + 1 + 4 * 4 + 4 + 8 * 4 + 8
+    longest = len(at.stage) + int(swing_n.max(initial=0))
+    per_file = episodes_per_file or max(1, FILE_TARGET_BYTES // (frame_bytes * longest))
+    return Plan(scalars, tasks, np.asarray(index, np.int64), at, per_file, swing_n, skipped)
 
 
 def _fingerprint(source: Path, p: Plan) -> dict[str, Any]:
@@ -251,8 +299,10 @@ def export(
         "robot_type": _robot_type(manifest),
         "fps": p.layout.fps,
         "episodes": p.episodes,
-        "frames": p.episodes * p.frames_per_episode,
-        "frames_per_episode": p.frames_per_episode,
+        "frames": p.total_frames,
+        "exploration_frames_per_episode": p.exploration_frames,
+        "swing_frames": int(p.swing_frames.sum()),
+        "episodes_with_swing": int((p.swing_frames > 0).sum()),
         "tasks": len(p.tasks),
         "skipped_trials": p.skipped,
         "data_files": p.parts,
@@ -296,28 +346,55 @@ def _episodes_path(part: int) -> str:
     return EPISODES_PATH.format(**_chunk_file(part))
 
 
-def _tensors(source: Path, trial_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The tilt and shake tensors of these trials, in this order (each shard read once)."""
+def _tensors(source: Path, trial_ids: np.ndarray) -> dict[str, list[np.ndarray]]:
+    """The tilt and shake tensors and the swing's series of these trials, in this order (each
+    shard read once; a shard older than schema 5 gives empty series)."""
     want = {int(t): i for i, t in enumerate(trial_ids)}
-    tilt: list[np.ndarray | None] = [None] * len(want)
-    shake: list[np.ndarray | None] = [None] * len(want)
+    names = ("tilt", "shake", *schema.SWING_COLUMNS)
+    out: dict[str, list[Any]] = {k: [None] * len(want) for k in names}
     for path in schema.shard_files(source):
         ids = pq.read_table(path, columns=["trial_id"]).column(0).to_numpy()
         rows = [k for k, t in enumerate(ids) if int(t) in want]
         if not rows:
             continue
+        have = set(pq.read_schema(path).names)
+        cols = ["trial_id", "tilt", "shake", *(c for c in schema.SWING_COLUMNS if c in have)]
         try:
-            table = schema.upgrade_table(pq.read_table(path, columns=["trial_id", "tilt", "shake"]))
+            table = schema.upgrade_table(pq.read_table(path, columns=cols))
         except (OSError, pa.ArrowException) as exc:
             raise UserError(f"{path}: corrupt shard ({exc})") from None
         table = table.take(rows)
-        t_arr = schema.tensor_numpy(table.column("tilt"))
-        s_arr = schema.tensor_numpy(table.column("shake"))
+        got: dict[str, Any] = {k: schema.tensor_numpy(table.column(k)) for k in ("tilt", "shake")}
+        got |= {k: schema.series_numpy(table.column(k)) for k in schema.SWING_COLUMNS}
         for k, tid in enumerate(table.column("trial_id").to_pylist()):
-            tilt[want[tid]], shake[want[tid]] = t_arr[k], s_arr[k]
-    if any(x is None for x in tilt):
+            for name in names:
+                out[name][want[tid]] = got[name][k]
+    if any(x is None for x in out["tilt"]):
         raise UserError(f"{source}: a shard changed while it was exported")
-    return np.stack(tilt), np.stack(shake)  # type: ignore[arg-type]
+    return out
+
+
+def _episode_columns(
+    p: Plan, tilt: np.ndarray, shake: np.ndarray, sw: dict[str, np.ndarray], episode: int
+) -> dict[str, np.ndarray]:
+    """One episode's numeric frame columns: its exploration's frames, then its swing's."""
+    at, f = p.layout, p.exploration_frames
+    s = len(sw["time_s"])
+    grid = np.zeros((s, FIELD_ROWS, FIELD_COLS, 2), np.float32)
+    start = int(p.starts[episode])
+    return {
+        TACTILE: np.concatenate([tilt, shake, grid]).astype(np.float32),
+        TACTILE_VALID: np.arange(f + s) < f,
+        OBS_STATE: np.concatenate([np.zeros((f, 3), np.float32), sw["state"]]),
+        OBJECT_ANGLE: np.concatenate([np.zeros(f, np.float32), sw["angle_deg"]]),
+        STATE_VALID: np.arange(f + s) >= f,
+        ACTION: np.concatenate([at.command.astype(np.float32), sw["command"]]),
+        "timestamp": np.concatenate([at.time_s.astype(np.float32), sw["time_s"]]),
+        "frame_index": np.arange(f + s, dtype=np.int64),
+        "episode_index": np.full(f + s, episode, np.int64),
+        "index": np.arange(start, start + f + s, dtype=np.int64),
+        "task_index": np.full(f + s, p.task_index[episode], np.int64),
+    }
 
 
 def _write_part(source: Path, tmp: Path, p: Plan, part: int) -> int:
@@ -325,28 +402,28 @@ def _write_part(source: Path, tmp: Path, p: Plan, part: int) -> int:
     lo = part * p.episodes_per_file
     hi = min(p.episodes, lo + p.episodes_per_file)
     scal = p.scalars.slice(lo, hi - lo)
-    tilt, shake = _tensors(source, scal.column("trial_id").to_numpy())
-    at, feats = p.layout, features()
-    f = p.frames_per_episode
+    got = _tensors(source, scal.column("trial_id").to_numpy())
+    feats = features()
     n_ep = hi - lo
-    tactile = np.concatenate([tilt, shake], axis=1).astype(np.float32)  # (E, F, 12, 14, 2)
-    command = np.broadcast_to(at.command.astype(np.float32), (n_ep, f, 4))
-    stage = list(at.stage) * n_ep
-    ep = np.repeat(np.arange(lo, hi, dtype=np.int64), f)
-    cols: dict[str, np.ndarray] = {
-        TACTILE: tactile.reshape(n_ep * f, FIELD_ROWS, FIELD_COLS, 2),
-        ACTION: np.ascontiguousarray(command.reshape(n_ep * f, 4)),
-        "timestamp": np.tile(at.time_s.astype(np.float32), n_ep),
-        "frame_index": np.tile(np.arange(f, dtype=np.int64), n_ep),
-        "episode_index": ep,
-        "index": np.arange(lo * f, hi * f, dtype=np.int64),
-        "task_index": np.repeat(p.task_index[lo:hi], f),
-    }
+    episodes: list[dict[str, np.ndarray]] = []
+    for e in range(n_ep):
+        sw = frames.swing_frames(p.layout, *(got[k][e] for k in schema.SWING_COLUMNS))
+        if len(sw["time_s"]) != p.swing_frames[lo + e]:
+            raise UserError(f"{source}: a shard changed while it was exported")
+        episodes.append(_episode_columns(p, got["tilt"][e], got["shake"][e], sw, lo + e))
+    cols = {k: np.concatenate([ep[k] for ep in episodes]) for k in episodes[0]}
+    stage = [
+        name
+        for e in range(n_ep)
+        for name in (*p.layout.stage, *("swing",) * int(p.swing_frames[lo + e]))
+    ]
     sch = _frame_schema()
     arrays = {
         TACTILE: _nested_list(cols[TACTILE]),
+        OBS_STATE: schema.tensor_array(cols[OBS_STATE]),
         ACTION: schema.tensor_array(cols[ACTION]),
         STAGE: pa.array(stage, pa.string()),
+        **{k: pa.array(cols[k]) for k in (TACTILE_VALID, OBJECT_ANGLE, STATE_VALID)},
         **{k: pa.array(cols[k]) for k in DEFAULT_FEATURES},
     }
     table = pa.Table.from_arrays([arrays[fl.name] for fl in sch], schema=sch)
@@ -355,17 +432,15 @@ def _write_part(source: Path, tmp: Path, p: Plan, part: int) -> int:
     chunk = _chunk_file(part)
     scalar_rows = scal.to_pylist()
     for e in range(n_ep):
-        sl = slice(e * f, (e + 1) * f)
-        ep_cols = {k: v[sl] for k, v in cols.items()}
-        ep_stats = stats.episode_stats(ep_cols, feats)
+        ep_stats = stats.episode_stats(episodes[e], feats)
         row: dict[str, Any] = {
             "episode_index": lo + e,
             "tasks": [p.tasks[int(p.task_index[lo + e])]],
-            "length": f,
+            "length": int(p.lengths[lo + e]),
             "data/chunk_index": chunk["chunk_index"],
             "data/file_index": chunk["file_index"],
-            "dataset_from_index": (lo + e) * f,
-            "dataset_to_index": (lo + e + 1) * f,
+            "dataset_from_index": int(p.starts[lo + e]),
+            "dataset_to_index": int(p.starts[lo + e + 1]),
             "meta/episodes/chunk_index": chunk["chunk_index"],
             "meta/episodes/file_index": chunk["file_index"],
             **scalar_rows[e],
@@ -423,7 +498,7 @@ def _write_meta(source: Path, tmp: Path, manifest: dict[str, Any], p: Plan) -> N
         "codebase_version": CODEBASE_VERSION,
         "robot_type": _robot_type(manifest),
         "total_episodes": p.episodes,
-        "total_frames": p.episodes * p.frames_per_episode,
+        "total_frames": p.total_frames,
         "total_tasks": len(p.tasks),
         "chunks_size": CHUNKS_SIZE,
         "data_files_size_in_mb": DATA_FILES_SIZE_MB,
@@ -442,8 +517,15 @@ def _write_meta(source: Path, tmp: Path, manifest: dict[str, Any], p: Plan) -> N
             "servos": {name: "XM430-W350-T" for name in SERVOS},
             "tactile": "GelSight marker field, 12 x 14 markers, (dx, dy) in marker pitches",
             "control_rate_hz": p.layout.control_hz,
-            "frames": "tilt fields (one per tilt angle) then shake frames; times from the tilt",
-            "action": "the recipe's commanded trajectory at each frame (not measured)",
+            "swing_rate_hz": p.layout.swing_hz,
+            "frames": "tilt fields (one per tilt angle), shake frames, then (schema 5) one per "
+            "control sample of the swing; times from the tilt; fps is the shake's frame rate",
+            "action": "tilt and shake: the recipe's commanded trajectory at each frame (not "
+            "measured); swing: the command the dataset stores, the force the grasp's",
+            "state": "swing frames only: the measured wrist z, wrist angle, gripper width and "
+            "the in-hand angle (deg); zeros where observation.state_valid is false",
+            "tactile_valid": "observation.tactile is zeros where this is false (swing frames)",
+            "episodes_with_swing": int((p.swing_frames > 0).sum()),
             "skipped_trials": p.skipped,
         },
     }

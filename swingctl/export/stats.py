@@ -38,7 +38,9 @@ def _running_stats(batch: np.ndarray) -> Stats:
     mean += (batch_mean - mean) * (n / n)
     mean_sq += (batch_mean_sq - mean_sq) * (n / n)
     edges = [np.linspace(lo[i] - 1e-10, hi[i] + 1e-10, BINS + 1) for i in range(length)]
-    hists = [np.histogram(batch[:, i], bins=edges[i])[0].astype(np.float64) for i in range(length)]
+    # a bool feature is histogrammed as uint8, as numpy converts it for LeRobot (with a warning)
+    values = batch.astype(np.uint8) if batch.dtype == np.bool_ else batch
+    hists = [np.histogram(values[:, i], bins=edges[i])[0].astype(np.float64) for i in range(length)]
     variance = mean_sq - mean**2
     out: Stats = {
         "min": lo.copy(),
