@@ -65,8 +65,8 @@ def sysid_command(
         str | None,
         typer.Option(
             "--params",
-            help="\\[sim.physics] keys to fit, comma-separated (default: each material's mu, "
-            "wrist_angle_kp, angle_latency_s, gel_modulus_pa, gel_lag_s)",
+            help="\\[sim.physics] keys to fit, comma-separated (default: the plastic's and the "
+            "tape's mu where present, wrist_angle_kp, angle_latency_s, gel_modulus_pa, gel_lag_s)",
         ),
     ] = None,
     heldout: HeldoutOpt = None,

@@ -60,10 +60,18 @@ NOT_FITTED = (
 )
 
 
+# Materials whose friction the motion does not pin down: near its default the foam's swing
+# hardly moves with mu, and fits of it missed the truth in every draw (docs/sysid.md); it is
+# fitted only when asked for (--params foam_mu,...).
+NOT_BY_DEFAULT = ("foam",)
+
+
 def default_names(materials: list[str]) -> list[str]:
-    """The default fit: each present material's friction, the wrist rotation's servo gain,
-    the angle camera's latency; the gel's modulus and lag."""
-    mats = [f"{m}_mu" for m in ("foam", "plastic", "tape") if m in materials]
+    """The default fit: each present material's friction (but foam's), the wrist rotation's
+    servo gain, the angle camera's latency; the gel's modulus and lag."""
+    mats = [
+        f"{m}_mu" for m in ("foam", "plastic", "tape") if m in materials and m not in NOT_BY_DEFAULT
+    ]
     return [*mats, "wrist_angle_kp", "angle_latency_s", "gel_modulus_pa", "gel_lag_s"]
 
 
