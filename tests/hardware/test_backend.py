@@ -83,13 +83,14 @@ def swing(width_open: float = 0.045) -> Trajectory:
 def assert_follows(
     measured: np.ndarray, goal: np.ndarray, tol: float, time_s: np.ndarray, rate_hz: float
 ) -> None:
-    """Measured at sample k lies between the goals sent in the 3 periods before it (in the
+    """Measured at sample k lies between the goals sent in the 4 periods before it (in the
     time the loop really took: after a stall on a loaded host the late samples go out back
-    to back, and the servo is still on its way from an earlier one)."""
+    to back, and the servo is still on its way from an earlier one; with 3 periods, CI under
+    two CPU hogs measured 0.08 mm outside)."""
     worst = -np.inf
     for k in range(len(goal)):
-        first = int(np.searchsorted(time_s, time_s[k] - 3.0 / rate_hz, side="right")) - 1
-        window = goal[max(0, min(first, k - 3)) : k + 1]
+        first = int(np.searchsorted(time_s, time_s[k] - 4.0 / rate_hz, side="right")) - 1
+        window = goal[max(0, min(first, k - 4)) : k + 1]
         worst = max(worst, window.min() - tol - measured[k], measured[k] - window.max() - tol)
     assert worst <= 0, f"measured leaves the goals by {worst:.5f}"
 
@@ -140,7 +141,7 @@ def test_grasp_tilt_shake_swing_follow_the_commands(rig):
         assert r.timing.samples == n
         assert r.timing.period_mean_s == pytest.approx(np.diff(r.time_s).mean())
         # in motion, measured (read just after goal k is sent) lies between the goals
-        # k-3..k (k-2..k on an idle host; a busy one reads a period late), give or take a
+        # k-4..k (k-2..k on an idle host; a busy one reads a period or two late), give or take a
         # tick per joint and what a late read catches of joints in transit; a wrong sign,
         # offset or IK would be off by centimetres and tens of degrees
         assert_follows(r.wrist_z, traj.wrist_z, 0.006, r.time_s, traj.rate_hz)

@@ -15,7 +15,10 @@ from tests.hardware.test_e2e_cli import OBJECT, lab, swingctl
 
 @pytest.fixture
 def hw_rig(tmp_path, emulator, gelsight_data):
-    return lab(tmp_path, emulator, gelsight_data)
+    # the following-error guard has its own tests (test_safety); here a host stall on a
+    # loaded machine (CI at load 4.5: the wrist 103 ticks behind, over the 98 allowed) must
+    # not stop the collect whose dataset this test is about
+    return lab(tmp_path, emulator, gelsight_data, max_following_error_rad=0.4)
 
 
 def test_a_hardware_dataset_goes_through_compare_and_sysid(hw_rig, tmp_path):
