@@ -165,6 +165,7 @@ def reproduce(
     (the first of its training seeds)."""
     from swingctl.common.run_meta import write_meta
     from swingctl.learn.evaluate import evaluate
+    from swingctl.learn.family import family
 
     r = load_recipe(recipe, train_seed=train_seed)
     data_dir, runs, report = out / "dataset", out / "runs", out / "report"
@@ -199,6 +200,7 @@ def reproduce(
         "table3": {m: s["mean_error_deg"] for m, s in table3["methods"].items()},  # in hand only
         "table3_intervals": {m: table3_headline(s) for m, s in table3["methods"].items()},
         "table3_checks": table3["checks"],
+        "verdicts": family(payload.get("findings") or [], table3.get("check_tests", {})),
         "seconds": {k: round(v, 1) for k, v in timings.items()}
         | {"total": round(time.perf_counter() - t0, 1)},
         "report": str(report / "report.md"),

@@ -55,6 +55,7 @@ VERDICT_STYLE = {
     "fails": "red",
     "unresolved at this size": "yellow",
     "not tested": "dim",
+    "equivalent": "cyan",
 }
 
 
@@ -76,4 +77,26 @@ def findings_table(payload: dict[str, Any]) -> Table:
         style = VERDICT_STYLE.get(verdict, "")
         evidence = f["evidence"] + (f"; but {f['untrained']}" if f.get("untrained") else "")
         t.add_row(escape(f["claim"]), f"[{style}]{escape(verdict)}[/]", escape(evidence))
+    return t
+
+
+def verdicts_table(verdicts: list[dict[str, Any]]) -> Table:
+    """The family's verdicts (reproduce's `verdicts`): each claim raw (its own 95 % interval)
+    and adjusted (Holm's step-down over the family), and the rule that decided it."""
+    t = Table(
+        title=f"Verdicts: {len(verdicts)} claims, Holm-adjusted over the family",
+        title_justify="left",
+    )
+    for col in ("claim", "raw", "adjusted", "p (adjusted)", "decided by"):
+        t.add_column(col)
+    for v in verdicts:
+        p = "-" if v["p_adjusted"] is None else f"{v['p_adjusted']:.3g}"
+        cells = [VERDICT_STYLE.get(v[k], "") for k in ("raw", "adjusted")]
+        t.add_row(
+            escape(v["claim"]),
+            f"[{cells[0]}]{escape(v['raw'])}[/]",
+            f"[{cells[1]}]{escape(v['adjusted'])}[/]",
+            p,
+            escape(v["rule"]),
+        )
     return t

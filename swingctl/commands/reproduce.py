@@ -106,3 +106,5 @@ def print_findings(result: dict) -> None:
             + " (recipes/quick.toml is the smallest run that can)"
         )
     console.out.print(render.findings_table(result))
+    if result.get("verdicts"):
+        console.out.print(render.verdicts_table(result["verdicts"]))

@@ -235,7 +235,9 @@ def summarise(
             for name, e in estimates[method].items()
         }  # fmt: skip
     out["unseen_objects"] = n_objects
-    out["checks"], out["check_evidence"] = _checks(estimates, n_objects, table1_unseen)
+    out["checks"], out["check_evidence"], out["check_tests"] = _checks(
+        estimates, n_objects, table1_unseen
+    )
     if table1_unseen and "combined" in table1_unseen:
         out["table1_unseen_combined_deg"] = table1_unseen["combined"]
     ratio_failed = out["checks"].get(RATIO_CHECK) == iv.FAILS
@@ -269,9 +271,10 @@ def _method_summary(mine: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _checks(
     estimates: dict[str, dict[str, Any]], n_objects: int, table1_unseen: dict[str, float] | None
-) -> tuple[dict[str, str], dict[str, str]]:
+) -> tuple[dict[str, str], dict[str, str], dict[str, dict[str, Any]]]:
     """The checks on the error over all swings, each `holds`, `fails` or `unresolved at this
-    size` from the interval of its paired ratio or difference; and each one's numbers."""
+    size` from the interval of its paired ratio or difference; each one's numbers; and each
+    one's test, as the family's Holm step-down reads it (`swingctl.learn.family`)."""
 
     def stat(method: str) -> tuple[float, np.ndarray]:
         e = estimates[method]["error_all_deg"]
@@ -285,19 +288,21 @@ def _checks(
     ]
     if table1_unseen and "combined" in table1_unseen:
         wanted.insert(1, (RATIO_CHECK, "ratio", "combined/closest", table1_unseen["combined"], 1.3))
-    checks, evidence = {}, {}
+    checks, evidence, tests = {}, {}, {}
     for name, kind, a, b, line in wanted:
         if a not in estimates or (isinstance(b, str) and b not in estimates):
             continue
         (pa, sa) = stat(a)
         (pb, sb) = stat(b) if isinstance(b, str) else (float(b), np.full(len(sa), float(b)))
         est = iv.paired(kind, (pa, pb), (sa, sb), n_objects)
+        test = iv.Test.of(kind, est.point, iv.combine(kind, sa, sb), n_objects, line)
         checks[name] = iv.verdict(est, line)
+        tests[name] = test.as_dict()
         digits = "{:.2f}" if kind == "ratio" else "{:+.1f}"
         evidence[name] = (
             f"{digits.format(est.point)} {iv.fmt_interval(est.interval, digits)} (line {line:g})"
         )
-    return checks, evidence
+    return checks, evidence, tests
 
 
 def _mean_ok(rows: list[dict[str, Any]]) -> float:

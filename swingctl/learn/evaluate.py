@@ -143,10 +143,11 @@ def _evaluate_split(
     tick: Callable[[], None],
 ) -> tuple[list[dict[str, Any]], str | None]:
     """Fill `res` for one split; return its prediction rows and Fig. 6's file, if drawn.
-    `other_seeds`: per variant, its runs of other training seeds: Table I's and II's points are
-    the mean over every seed and their intervals resample the seed (Fig. 6 is the recipe's
-    run's). The rows hold every seed's predictions (seed: the run's training seed; None for
-    the baselines), the seeds in ascending order, as the error matrix's rows are."""
+    `other_seeds`: per variant, its runs of other training seeds: Table I's point is the error
+    of their ensemble (the mean of the seeds' predictions), Table II's the mean over the seeds,
+    and their intervals resample the seeds (Fig. 6 is the recipe's run's). The rows hold every
+    seed's predictions (seed: the run's training seed; None for the baselines), the seeds in
+    ascending order, as the prediction matrix's rows are."""
     arrays = to_arrays(data)
     seed = int(data.manifest.get("recipe", {}).get("seed", 0))
     lo, hi = arrays.props.min(0), arrays.props.max(0)  # the paper's 0-1 scale: whole dataset
@@ -197,7 +198,7 @@ def _evaluate_split(
         )
     }
     figure = None
-    errors: dict[str, np.ndarray] = {}  # (K, N) per learned variant: one row per seed
+    angles: dict[str, np.ndarray] = {}  # (K, N) predictions per learned variant: a row a seed
     seed_preds: dict[str, list[tuple[int, np.ndarray]]] = {}  # per variant: (seed, angles)
     for variant, (model, config) in runs.items():
         seeds = sorted(
@@ -210,10 +211,10 @@ def _evaluate_split(
             seed_preds[variant] = [
                 (int(c["settings"]["seed"]), a) for (_, c), (a, _) in pairs if a is not None
             ]
-            errors[variant] = np.stack([np.abs(a - test.angle_deg) for a, _ in outputs])
+            angles[variant] = np.stack([a for _, a in seed_preds[variant]])
             res.seed_mae[f"{split_name}/{variant}"] = {
-                str(c["settings"]["seed"]): float(e.mean())
-                for (_, c), e in zip(seeds, errors[variant], strict=True)
+                str(c["settings"]["seed"]): float(np.abs(a - test.angle_deg).mean())
+                for (_, c), a in zip(seeds, angles[variant], strict=True)
             }
             res.seed_val_mae[f"{split_name}/{variant}"] = {
                 str(c["settings"]["seed"]): c["training"]["val_mae_deg"]
@@ -228,14 +229,14 @@ def _evaluate_split(
         tick()
     t2.update({v: {c: float(x.mean()) for c, x in cols.items()} for v, cols in trials2.items()})
     for name, p in preds.items():
-        errors.setdefault(name, np.abs(p - test.angle_deg)[None])
-    _resample(res, split_name, objects, errors, trials2)
+        angles.setdefault(name, p[None])
+    _resample(res, split_name, objects, angles, test.angle_deg, trials2)
     rows = []
     every: dict[str, list[tuple[int | None, np.ndarray]]] = {
         name: [(None, p)] for name, p in preds.items()
     }
-    for name in [*preds, *(v for v in errors if v not in preds)]:  # the baselines first
-        t1[name] = float(errors[name].mean())  # over every seed: each seed's MAE, averaged
+    for name in [*preds, *(v for v in angles if v not in preds)]:  # the baselines first
+        t1[name] = float(intervals.ensemble_errors(angles[name], test.angle_deg).mean())
         for seed_of_run, p in seed_preds.get(name) or every[name]:
             rows += [
                 {
@@ -257,23 +258,26 @@ def _resample(
     res: report.Results,
     split_name: str,
     objects: np.ndarray,
-    errors: dict[str, np.ndarray],
+    angles: dict[str, np.ndarray],
+    truth: np.ndarray,
     trials2: dict[str, dict[str, np.ndarray]],
 ) -> None:
     """Table I's and II's statistics over bootstrap resamples of the split's test objects, the
-    same resamples for every variant (paired); a (K, N) error matrix also resamples its K
-    training seeds. The splits draw independently of each other (`stream`)."""
+    same resamples for every variant (paired); a variant's K seeds' predictions (K, N) are
+    also drawn with replacement and scored as their ensemble. The splits draw independently
+    of each other (`stream`)."""
     codes, n_objects = intervals.object_codes(objects)
     draws = intervals.draw(n_objects, stream=SPLITS.index(split_name))
     res.resamples[split_name] = {
-        name: intervals.resampled_means(e, codes, draws) for name, e in errors.items()
+        name: intervals.resampled_ensemble_means(a, truth, codes, draws)
+        for name, a in angles.items()
     }
     res.table2_resamples[split_name] = {
         model: {col: intervals.resampled_means(x, codes, draws) for col, x in cols.items()}
         for model, cols in trials2.items()
     }
     res.training_seeds.update(
-        {f"{split_name}/{name}": int(np.atleast_2d(e).shape[0]) for name, e in errors.items()}
+        {f"{split_name}/{name}": int(np.atleast_2d(a).shape[0]) for name, a in angles.items()}
     )
 
 
@@ -389,8 +393,9 @@ def _figure(model: Any, stats: Stats, test: Arrays, objects: np.ndarray, out: Pa
 
 def _write_predictions(path: Path, rows: list[dict[str, Any]]) -> None:
     """One row per test trial, variant and training seed (`seed`: the run's; null for the
-    baselines, which have none): Table I's cell is the mean of |predicted - final| over a
-    variant's rows, and its interval resamples objects and seeds as the report's does."""
+    baselines, which have none): Table I's cell is the mean over trials of |the mean of the
+    seeds' predictions - final|, and its interval resamples objects and seeds as the report's
+    does."""
     types = {
         "trial_id": pa.int64(),
         "object_id": pa.string(),

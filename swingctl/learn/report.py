@@ -193,6 +193,7 @@ class AngleClaim:
     statistic: str
     line: float
     why: Callable[[Results], str] | None = None
+    margin: float | None = None  # equivalent where the interval lies within line +- margin
 
     @property
     def kind(self) -> iv.Kind:
@@ -204,13 +205,22 @@ class AngleClaim:
         return a, b
 
 
+# Combined and pp (or an action alone) are equivalent where their difference lies within
+# this of zero: half the paper's combined-pp gain (18.5 - 12.9 = 5.6 deg unseen), so a gain
+# that small would not carry the paper's claim that touch beats the drawing (decided before
+# the decisive recipe's data existed: docs/preregistration.md).
+EQUIVALENCE_DEG = 2.8
+
 ANGLE_CLAIMS = (
     AngleClaim("Touch beats no touch: Combined's unseen error below None's", "combined - none", 0),
     AngleClaim("Combined unseen error is at most half of None's", "combined / none", 0.5),
     AngleClaim("Tilt unseen error is at most 0.75x None's", "tilt / none", 0.75, _why_tilt),
-    AngleClaim("Combined beats Tilt, unseen", "combined - tilt", 0),
-    AngleClaim("Combined beats Shake, unseen", "combined - shake", 0),
-    AngleClaim("Combined beats PP (nominal properties), unseen", "combined - pp", 0, _why_pp),
+    AngleClaim("Combined beats Tilt, unseen", "combined - tilt", 0, margin=EQUIVALENCE_DEG),
+    AngleClaim("Combined beats Shake, unseen", "combined - shake", 0, margin=EQUIVALENCE_DEG),
+    AngleClaim(
+        "Combined beats PP (nominal properties), unseen", "combined - pp", 0, _why_pp,
+        EQUIVALENCE_DEG,
+    ),
     AngleClaim(
         "Combined unseen error is within 1.5x the noise floor", "combined / noise-floor", 1.5,
         _why_floor,
@@ -279,8 +289,13 @@ def _finding(
     }
 
 
-def _part(name: str, est: iv.Estimate, line: float, verdict: str) -> dict[str, Any]:
-    return {"statistic": name, **est.as_dict(), "line": line, "verdict": verdict}
+def _part(name: str, est: iv.Estimate, line: float, test: iv.Test | None = None) -> dict[str, Any]:
+    """One statistic of a claim: its estimate, line and verdict, and the p values that
+    Holm's step-down over the family reads (`swingctl.learn.family`)."""
+    verdict = iv.verdict(est, line) if test is None else test.verdict()
+    return {"statistic": name, **est.as_dict(), "line": line, "verdict": verdict} | (
+        {} if test is None else test.as_dict()
+    )
 
 
 def _stated(name: str, est: iv.Estimate, line: float, digits: str, unit: str = "") -> str:
@@ -294,15 +309,20 @@ def _angle_finding(r: Results, c: AngleClaim) -> dict[str, Any]:
     a, b = c.rows
     if a not in u or b not in u:
         return _finding(c.text, iv.NOT_TESTED, f"needs {a} and {b}")
-    points, samples = (u[a], u[b]), (boot.get(a), boot.get(b))
-    if samples[0] is None or samples[1] is None:
+    points, sa, sb = (u[a], u[b]), boot.get(a), boot.get(b)
+    test = None
+    if sa is None or sb is None:
         est = iv.Estimate(float(iv.combine(c.kind, *points)), None)
     else:
-        est = iv.paired(c.kind, points, (samples[0], samples[1]), n_test_objects(r, "unseen"))
-    verdict = iv.verdict(est, c.line)
+        n = n_test_objects(r, "unseen")
+        est = iv.paired(c.kind, points, (sa, sb), n)
+        test = iv.Test.of(c.kind, est.point, iv.combine(c.kind, sa, sb), n, c.line, c.margin)
+    parts = [_part(c.statistic, est, c.line, test)]
+    verdict = parts[0]["verdict"]
     digits, unit = ("{:.2f}", "") if c.kind == "ratio" else ("{:+.1f}", " deg")
     evidence = _stated(c.statistic, est, c.line, digits, unit)
-    parts = [_part(c.statistic, est, c.line, verdict)]
+    if c.margin is not None:
+        evidence += f", equivalent within +-{c.margin:g}{unit}"
     untrained = _untrained(r, c.text, c.rows, evidence, parts)
     if untrained is not None:
         return untrained
@@ -310,16 +330,19 @@ def _angle_finding(r: Results, c: AngleClaim) -> dict[str, Any]:
     return _finding(c.text, verdict, evidence, why, parts)
 
 
-def _table2_estimate(r: Results, col: str) -> iv.Estimate | None:
-    """tilt - shake on one Table II column (unseen), paired over the resampled objects."""
+def _table2_estimate(r: Results, col: str) -> tuple[iv.Estimate, iv.Test | None] | None:
+    """tilt - shake on one Table II column (unseen), paired over the resampled objects, and
+    its test against zero."""
     t2, boot = r.table2.get("unseen", {}), r.table2_resamples.get("unseen", {})
     if "tilt" not in t2 or "shake" not in t2:
         return None
     points = (t2["tilt"][col], t2["shake"][col])
     samples = (boot.get("tilt", {}).get(col), boot.get("shake", {}).get(col))
     if samples[0] is None or samples[1] is None:
-        return iv.Estimate(points[0] - points[1], None)
-    return iv.paired("difference", points, (samples[0], samples[1]), n_test_objects(r, "unseen"))
+        return iv.Estimate(points[0] - points[1], None), None
+    n = n_test_objects(r, "unseen")
+    est = iv.paired("difference", points, (samples[0], samples[1]), n)
+    return est, iv.Test.of("difference", est.point, samples[0] - samples[1], n, 0.0)
 
 
 def _table2_findings(r: Results) -> list[dict[str, Any]]:
@@ -333,22 +356,22 @@ def _table2_findings(r: Results) -> list[dict[str, Any]]:
             _finding(fric_text, iv.NOT_TESTED, "needs tilt and shake"),
         ]
     parts = [
-        _part("tilt - shake, mass", mass, 0.0, iv.verdict(mass, 0.0)),
-        _part("tilt - shake, com", com, 0.0, iv.verdict(com, 0.0)),
+        _part("tilt - shake, mass", mass[0], 0.0, mass[1]),
+        _part("tilt - shake, com", com[0], 0.0, com[1]),
     ]
     mass_evidence = (
         "0-1 error, "
-        + _stated("tilt - shake, mass", mass, 0.0, "{:+.3f}")
+        + _stated("tilt - shake, mass", mass[0], 0.0, "{:+.3f}")
         + "; "
-        + _stated("com", com, 0.0, "{:+.3f}")
+        + _stated("com", com[0], 0.0, "{:+.3f}")
     )
-    fric = iv.verdict(acc, 0.0)  # tilt's accuracy below shake's
     t2 = r.table2["unseen"]
     fric_evidence = (
         f"accuracy shake {t2['shake']['friction_acc']:.1%}, tilt {t2['tilt']['friction_acc']:.1%}; "
-        + _stated("tilt - shake", acc, 0.0, "{:+.1%}")
+        + _stated("tilt - shake", acc[0], 0.0, "{:+.1%}")
     )
-    fric_parts = [_part("tilt - shake", acc, 0.0, fric)]
+    fric_parts = [_part("tilt - shake", acc[0], 0.0, acc[1])]  # tilt's accuracy below shake's
+    fric = fric_parts[0]["verdict"]
     mass_verdict = iv.all_of([p["verdict"] for p in parts])
     return [
         _untrained(r, mass_text, ("tilt", "shake"), mass_evidence, parts)
@@ -543,8 +566,8 @@ def markdown(r: Results, figure: str | None) -> str:
             for k, v in seeded.items()
         )
         lines += [
-            f"By training seed: {each}. Table I shows their mean; its interval also resamples "
-            "which seed trained the run.",
+            f"By training seed: {each}. Table I shows the error of their ensemble (the mean "
+            "of the seeds' predictions); its interval also resamples the seeds.",
             "",
         ]
     lines += [

@@ -150,7 +150,7 @@ def test_findings_say_holds_fails_or_unresolved_from_the_paired_intervals() -> N
         "Combined unseen error is at most half of None's": iv.HOLDS,
         "Tilt unseen error is at most 0.75x None's": iv.HOLDS,
         "Combined beats Tilt, unseen": iv.HOLDS,
-        "Combined beats Shake, unseen": iv.UNRESOLVED,
+        "Combined beats Shake, unseen": iv.EQUIVALENT,  # level: within the 2.8 deg margin
         "Combined beats PP (nominal properties), unseen": iv.FAILS,
         "Combined unseen error is within 1.5x the noise floor": iv.HOLDS,
         "Tilt beats shake on mass and centre of mass (unseen)": iv.NOT_TESTED,
@@ -230,3 +230,60 @@ def test_a_model_that_learned_nothing_beyond_the_width_decides_no_comparison() -
         "Touch beats no touch: Combined's unseen error below None's"
     ]
     assert touch["verdict"] == iv.HOLDS  # none is the baseline: never "learned nothing"
+
+
+def test_an_ensemble_resample_draws_its_seeds_with_replacement() -> None:
+    """Two seeds predict 10 and 20 for a truth of 14 on every trial: each alone errs 4 and 6,
+    their mean (15) errs 1. A resample draws two seeds with replacement: {0, 0} (4), {1, 1}
+    (6) a quarter each, {0, 1} (1) half the time."""
+    codes, n = iv.object_codes(OBJECTS)
+    preds = np.stack([np.full(len(OBJECTS), 10.0), np.full(len(OBJECTS), 20.0)])
+    truth = np.full(len(OBJECTS), 14.0)
+    assert iv.ensemble_errors(preds, truth).mean() == pytest.approx(1.0)
+    samples = iv.resampled_ensemble_means(preds, truth, codes, iv.draw(n))
+    assert set(np.round(samples, 9)) == {1.0, 4.0, 6.0}
+    assert np.mean(samples == 1.0) == pytest.approx(0.5, abs=0.05)
+    assert np.mean(samples == 4.0) == pytest.approx(0.25, abs=0.05)
+    # one seed: the plain resampled mean of its errors
+    one = iv.resampled_ensemble_means(preds[:1], truth, codes, iv.draw(n))
+    assert np.allclose(one, iv.resampled_means(np.abs(preds[0] - truth), codes, iv.draw(n)))
+
+
+def test_a_ratio_interval_is_taken_on_its_logarithm() -> None:
+    """Resampled ratios spread over 0.2-1.4 about 0.6 (skewed): the log interval stays above
+    zero and reaches farther up than down; the symmetric widening went below zero."""
+    rng = np.random.default_rng(5)
+    ratios = np.exp(rng.normal(np.log(0.6), 0.45, 2000))
+    lo, hi = iv.interval(ratios, 3, log=True) or (0.0, 0.0)
+    assert 0 < lo < 0.6 < hi and hi - 0.6 > 0.6 - lo
+    sym = iv.interval(ratios, 3)
+    assert sym is not None and sym[0] < 0
+
+
+def test_a_p_value_is_the_level_at_which_the_interval_reaches_the_line() -> None:
+    rng = np.random.default_rng(6)
+    for samples, log, line in (
+        (rng.normal(-2.0, 1.0, 2000), False, 0.0),
+        (rng.normal(3.0, 2.0, 2000), False, 0.5),
+        (np.exp(rng.normal(np.log(0.4), 0.3, 2000)), True, 0.5),
+    ):
+        p = iv.p_value(samples, 9, line, log=log)
+        assert p is not None and 0 < p < 1
+        lo, hi = iv.interval(samples, 9, level=1 - p, log=log) or (0.0, 0.0)
+        assert min(abs(lo - line), abs(hi - line)) < 1e-9  # touches the line there
+        wider = iv.interval(samples, 9, level=1 - p * 0.9, log=log)  # reaches past the line
+        assert wider is not None and wider[0] < line < wider[1]
+        narrower = iv.interval(samples, 9, level=1 - p * 1.1, log=log)  # stops short of it
+        assert narrower is not None and not (narrower[0] <= line <= narrower[1])
+
+
+def test_equivalence_needs_the_interval_inside_the_margin() -> None:
+    rng = np.random.default_rng(7)
+    near = rng.normal(0.3, 0.4, 2000)  # straddles 0, well inside +-2.8
+    wide = rng.normal(0.3, 3.0, 2000)  # straddles 0 and the margin
+    t = iv.Test.of("difference", 0.3, near, 9, 0.0, 2.8)
+    assert t.verdict() == iv.EQUIVALENT and t.p is not None and t.p > 0.05
+    assert iv.Test.of("difference", 0.3, wide, 9, 0.0, 2.8).verdict() == iv.UNRESOLVED
+    assert iv.Test.of("difference", 0.3, near, 9, 0.0).verdict() == iv.UNRESOLVED  # no margin
+    far = rng.normal(-5.0, 0.4, 2000)  # below the line: holds before it is "equivalent"
+    assert iv.Test.of("difference", -5.0, far, 9, 0.0, 2.8).verdict() == iv.HOLDS

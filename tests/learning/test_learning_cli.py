@@ -174,22 +174,28 @@ def test_eval_writes_the_report(evaluated) -> None:
 
 def table1_from_predictions(preds: pd.DataFrame) -> dict[tuple[str, str], tuple]:
     """Table I recomputed from predictions.parquet alone, per (variant, split): the cell (the
-    mean error over every seed's rows), its interval (the same bootstrap over the split's test
-    objects, their trials together, and the seeds, in ascending order), and each seed's MAE."""
+    error of the mean of the seeds' predictions), its interval (the same bootstrap over the
+    split's test objects, their trials together, and the seeds drawn with replacement, in
+    ascending order), and each seed's MAE."""
     from swingctl.data.splits import SPLITS
     from swingctl.learn import intervals as iv
 
     out = {}
     for (variant, split), g in preds.groupby(["variant", "split"]):
-        err = (g["predicted_angle_deg"] - g["final_angle_deg"]).abs()
-        g = g.assign(seed=g["seed"].fillna(-1).astype(int), err=err)
-        wide = g.pivot(index="seed", columns="trial_id", values="err").sort_index()
-        objects = g.drop_duplicates("trial_id").set_index("trial_id").loc[wide.columns]
-        codes, n = iv.object_codes(objects["object_id"].to_numpy())
+        g = g.assign(seed=g["seed"].fillna(-1).astype(int))
+        wide = g.pivot(index="seed", columns="trial_id", values="predicted_angle_deg")
+        wide = wide.sort_index()
+        trials = g.drop_duplicates("trial_id").set_index("trial_id").loc[wide.columns]
+        truth = trials["final_angle_deg"].to_numpy()
+        codes, n = iv.object_codes(trials["object_id"].to_numpy())
         draws = iv.draw(n, stream=SPLITS.index(split))
-        got = iv.interval(iv.resampled_means(wide.to_numpy(), codes, draws), n, iv.ERROR)
-        per_seed = {int(k): float(row.mean()) for k, row in wide.iterrows()}
-        out[(variant, split)] = (float(g["err"].mean()), got, per_seed)
+        samples = iv.resampled_ensemble_means(wide.to_numpy(), truth, codes, draws)
+        got = iv.interval(samples, n, iv.ERROR)
+        cell = float(np.abs(wide.to_numpy().mean(0) - truth).mean())
+        per_seed = {
+            int(k): float(np.abs(row.to_numpy() - truth).mean()) for k, row in wide.iterrows()
+        }
+        out[(variant, split)] = (cell, got, per_seed)
     return out
 
 
@@ -218,8 +224,9 @@ def test_eval_numbers_match_the_predictions_file(evaluated, small_dataset: Path)
     preds = pd.read_parquet(report / "predictions.parquet")
     assert {"trial_id", "variant", "split", "predicted_angle_deg"} <= set(preds.columns)
     for (variant, split), g in preds.groupby(["variant", "split"]):
+        ensemble = g.groupby("trial_id")[["predicted_angle_deg", "final_angle_deg"]].mean()
         assert payload["table1"][split][variant] == pytest.approx(
-            mae(g["predicted_angle_deg"].to_numpy(), g["final_angle_deg"].to_numpy())
+            mae(ensemble["predicted_angle_deg"].to_numpy(), ensemble["final_angle_deg"].to_numpy())
         )
     unseen = preds[(preds.split == "unseen") & (preds.variant == "none")]
     held = set(
@@ -307,7 +314,8 @@ def test_eval_averages_a_runs_training_seeds_and_leaves_out_a_stranger(
     assert set(by_seed) == {"0", "1"} and by_seed["0"] == pytest.approx(
         evaluated[2]["table1"]["unseen"]["tilt"]
     )  # seed 0 is the run itself
-    assert payload["table1"]["unseen"]["tilt"] == pytest.approx(sum(by_seed.values()) / 2)
+    # the ensemble's error: never above the mean of the seeds' (|mean| <= mean of |.|)
+    assert payload["table1"]["unseen"]["tilt"] <= sum(by_seed.values()) / 2 + 1e-9
     assert payload["findings_basis"]["training_seeds"]["tilt"] == 2
     assert payload["findings_basis"]["training_seeds"]["none"] == 1
     assert any("tilt-unseen-ensemble: 1 run(s) trained with other" in n for n in payload["notes"])
