@@ -129,3 +129,17 @@ def test_the_handles_thickness_moves_the_final_angle_as_much_as_the_width_does()
             SimBackend(SimConfig(quiet, specimen_seed=thin, tolerances=only_core)), width
         )
         assert up - base > 3.0 and base - down > 3.0, (width, down, base, up)
+
+
+def test_a_recipes_specimen_seed_builds_other_specimens_in_the_same_lab() -> None:
+    """[sim] specimen_seed: new specimens of the same objects; the gel stays the lab's (the
+    recipe's seed), and a recipe without it is built exactly as before."""
+    from swingctl.config.recipe import Recipe
+    from swingctl.rig.factory import sim_config
+
+    base = {"seed": 4, "objects": {"materials": ["foam"], "disks": [[7.3, 115]]}}
+    plain = sim_config(Recipe.model_validate(base))
+    other = sim_config(Recipe.model_validate(base | {"sim": {"specimen_seed": 9}}))
+    assert plain.specimen(FOAM) == specimens.specimen(FOAM, 4)
+    assert other.specimen(FOAM) == specimens.specimen(FOAM, 9) != plain.specimen(FOAM)
+    assert other.gel_modulus_factor == plain.gel_modulus_factor == specimens.gel_modulus_factor(4)

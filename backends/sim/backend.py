@@ -86,6 +86,9 @@ class SimConfig:
     # the lab whose specimens (and gel) the rig holds: the recipe's seed; None: every object
     # exactly as drawn on the nominal gel (the ideal objects)
     specimen_seed: int | None = None
+    # the lab's gel where its objects were built apart from it (the recipe's [sim]
+    # specimen_seed): None, the specimens' seed
+    gel_seed: int | None = None
     tolerances: Tolerances = field(default_factory=Tolerances)
     # This rig's surfaces (the recipe's [sim.physics]): each material's friction against the
     # gel and its contact's solref time constant on the nominal gel; a material left out keeps
@@ -115,7 +118,8 @@ class SimConfig:
         """This rig's gel: its modulus over the nominal one."""
         if self.specimen_seed is None:
             return 1.0
-        return specimens.gel_modulus_factor(self.specimen_seed, self.tolerances)
+        seed = self.specimen_seed if self.gel_seed is None else self.gel_seed
+        return specimens.gel_modulus_factor(seed, self.tolerances)
 
 
 FRAME_HW = (240, 280)  # px: 20 px per marker pitch both ways, the gel face's 21 x 18 mm

@@ -137,11 +137,15 @@ class SimSettings(Settings):
     """The simulated robot's imperfections. noise_scale multiplies every actuation noise;
     specimens: each object as a lab built it, within its tolerances (backends.sim.specimens),
     fixed by the recipe's seed; false: every object exactly as drawn (the ideal objects);
+    specimen_seed: builds the specimens from another seed than the recipe's, in the same lab
+    (its gel and its trials' noise stay the recipe seed's): a recipe whose test objects no
+    other recipe holds, or another set of specimens of the same objects (docs/results.md);
     physics: the rig's physical parameters (`PhysicsSettings`)."""
 
     noise_scale: float = Field(1.0, ge=0)
     render_frames: bool = False
     specimens: bool = True
+    specimen_seed: int | None = None
     physics: PhysicsSettings = Field(default_factory=PhysicsSettings)
 
 
@@ -168,6 +172,11 @@ class Recipe(Settings):
     # only which objects were held out: with one seed, another seed flipped a verdict
     # (docs/first-hour.md). Table I's unseen row is their mean.
     training_seeds: int = Field(2, ge=1, le=16)
+
+    @property
+    def specimen_seed(self) -> int:
+        """The seed that builds this recipe's specimens: [sim] specimen_seed, else its seed."""
+        return self.seed if self.sim.specimen_seed is None else self.sim.specimen_seed
     objects: ObjectSet
     splits: Splits = Field(default_factory=Splits)
     sim: SimSettings = Field(default_factory=SimSettings)

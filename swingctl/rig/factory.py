@@ -37,7 +37,8 @@ def sim_config(
         **physics_config(recipe.sim.physics, recipe.sim.noise_scale),
         render_frames=recipe.sim.render_frames or render_frames,
         record_poses=record_poses,
-        specimen_seed=recipe.seed if recipe.sim.specimens else None,
+        specimen_seed=recipe.specimen_seed if recipe.sim.specimens else None,
+        gel_seed=recipe.seed,
     )
 
 

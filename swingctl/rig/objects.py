@@ -51,6 +51,6 @@ def gel_line(recipe: Recipe) -> str:
         return "objects as drawn, nominal gel ([sim] specimens = false, or the real rig)"
     factor = sim_config(recipe).gel_modulus_factor
     return (
-        f"specimens of seed {recipe.seed} (nominal -> actual); "
+        f"specimens of seed {recipe.specimen_seed} (nominal -> actual); "
         f"the gel's modulus {factor:.3f} x nominal"
     )
