@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pandas as pd
+
 from tests.conftest import run_cli
 
 
@@ -42,6 +44,7 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
     # every learned variant's unseen run is trained with the recipe's 2 training seeds (and
     # combined with the ensemble's 2); seed 0 is the recipe's own run, copied, not trained again
     report_json = json.loads((out / "report" / "report.json").read_text())
+    preds = pd.read_parquet(out / "report" / "predictions.parquet")
     for variant in ("none", "pp", "tilt", "shake", "combined"):
         members = out / "runs" / f"{variant}-unseen-ensemble"
         assert sorted(p.name for p in members.iterdir()) == ["seed-0", "seed-1"], variant
@@ -50,11 +53,15 @@ def test_reproduce_runs_every_stage_and_reuses_the_dataset(tiny_recipe_file, tmp
             for d in (out / "runs" / f"{variant}-unseen", members / "seed-0", members / "seed-1")
         ]
         assert sha[0] == sha[1] != sha[2], variant
-        # Table I's unseen cell is the mean of its seeds' errors, each seed's own in the report
+        # Table I's unseen cell is the error of its seeds' ensemble (the mean of their
+        # predictions), each seed's own error in the report
         by_seed = report_json["seed_mae"][f"unseen/{variant}"]
         assert set(by_seed) == {"0", "1"} and by_seed["0"] != by_seed["1"], variant
-        mean = (by_seed["0"] + by_seed["1"]) / 2
-        assert abs(result["table1"]["unseen"][variant] - mean) < 1e-9, variant
+        rows = preds[(preds.variant == variant) & (preds.split == "unseen")]
+        ensemble = rows.groupby("trial_id")[["predicted_angle_deg", "final_angle_deg"]].mean()
+        error = (ensemble["predicted_angle_deg"] - ensemble["final_angle_deg"]).abs().mean()
+        assert abs(result["table1"]["unseen"][variant] - error) < 1e-9, variant
+        assert error <= (by_seed["0"] + by_seed["1"]) / 2 + 1e-9, variant
     assert set(report_json["seed_mae"]["seen/combined"]) == {"0"}  # the seen split: one seed
     assert "By training seed" in (out / "report" / "report.md").read_text()
     assert (out / "recordings" / "collect.rrd").is_file()
@@ -85,6 +92,10 @@ def check_intervals(result: dict) -> None:
     seeds = result["findings_basis"]["training_seeds"]
     assert seeds == {"none": 2, "pp": 2, "tilt": 2, "shake": 2, "combined": 2}
     assert {f["verdict"] for f in result["findings"]} == {"unresolved at this size"}
+    # the family: the 9 findings and Table III's 4 checks, raw and Holm-adjusted, undecided
+    verdicts = result["verdicts"]
+    assert len(verdicts) == 13 and sum(v["claim"].startswith("Table III") for v in verdicts) == 4
+    assert {(v["raw"], v["adjusted"]) for v in verdicts} == {("unresolved at this size",) * 2}
     assert all(f["holds"] is None for f in result["findings"])  # never a bare NO
     assert result["table1_intervals"]["unseen"]["combined"] is None
     seen = result["table1_intervals"]["seen"]  # the seen split tests every object: intervals
