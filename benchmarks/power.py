@@ -44,10 +44,10 @@ from swingctl.learn.report import ANGLE_CLAIMS, learned  # noqa: E402
 from swingctl.learn.train import load_dataset, to_arrays  # noqa: E402
 
 GRID = ROOT / "benchmarks" / "sister_grid_45.toml"
-NINE = (
-    "foam-9g@130mm,plastic-9g@130mm,foam-13g@175mm,plastic-13g@175mm,foam-5g@205mm,"
-    "plastic-5g@205mm,tape-9g@175mm,tape-13g@130mm,tape-5g@175mm"
-).split(",")
+NINE = [
+    "foam-9g@130mm", "plastic-9g@130mm", "foam-13g@175mm", "plastic-13g@175mm", "foam-5g@205mm",
+    "plastic-5g@205mm", "tape-9g@175mm", "tape-13g@130mm", "tape-5g@175mm",
+]  # fmt: skip
 POOL_SEEDS = tuple(range(900, 908))  # specimen seeds used nowhere else
 POOL_TRIALS = 40
 TRAIN = {"epochs": 30, "patience": 30, "batch_size": 32}  # the quick recipe's [train]
@@ -112,7 +112,7 @@ def train(dataset: str, pool: Path, pred: Path, variants: list[str], seeds: list
             run = fit(variant, train_arrays, val, h.settings.model_copy(update={"seed": seed}))
             angles = np.concatenate([predict_angles(run.model, run.stats, a) for _, _, a in parts])
             on_val = float(np.abs(predict_angles(run.model, run.stats, val) - val_truth).mean())
-            np.savez(out, angles=angles, val_mae=on_val, held=predict_angles(run.model, run.stats, h.test))
+            np.savez(out, angles=angles, val_mae=on_val)
             print(
                 f"{variant} seed {seed}: validation {on_val:.2f} deg, best epoch "
                 f"{run.best_epoch}, {time.perf_counter() - t0:.0f} s",
@@ -237,7 +237,8 @@ def main() -> None:
     if a.cmd == "collect":
         collect(a.pool)
     elif a.cmd == "train":
-        train(a.dataset, a.pool, a.pred, a.variants.split(","), [int(x) for x in a.seeds.split(",")])
+        seeds = [int(x) for x in a.seeds.split(",")]
+        train(a.dataset, a.pool, a.pred, a.variants.split(","), seeds)
     else:
         ints = [[int(x) for x in v.split(",")] for v in (a.k, a.n, a.t)]
         simulate(a.pred, a.reps, *ints, a.family)

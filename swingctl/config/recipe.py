@@ -170,13 +170,8 @@ class Recipe(Settings):
     # Every learned variant is trained on the unseen split with this many seeds ([train] seed
     # and the next ones), so that each finding's interval covers how training fell and not
     # only which objects were held out: with one seed, another seed flipped a verdict
-    # (docs/first-hour.md). Table I's unseen row is their mean.
+    # (docs/first-hour.md). Table I's unseen row is their ensemble's error.
     training_seeds: int = Field(2, ge=1, le=16)
-
-    @property
-    def specimen_seed(self) -> int:
-        """The seed that builds this recipe's specimens: [sim] specimen_seed, else its seed."""
-        return self.seed if self.sim.specimen_seed is None else self.sim.specimen_seed
     objects: ObjectSet
     splits: Splits = Field(default_factory=Splits)
     sim: SimSettings = Field(default_factory=SimSettings)
@@ -189,6 +184,11 @@ class Recipe(Settings):
     train: TrainSettings = Field(default_factory=TrainSettings)
     deploy: DeploySettings = Field(default_factory=DeploySettings)
     sweep: SweepSettings = Field(default_factory=SweepSettings)
+
+    @property
+    def specimen_seed(self) -> int:
+        """The seed that builds this recipe's specimens: [sim] specimen_seed, else its seed."""
+        return self.seed if self.sim.specimen_seed is None else self.sim.specimen_seed
 
     @model_validator(mode="after")
     def _splits(self) -> Recipe:
