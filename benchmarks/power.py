@@ -34,7 +34,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from dev_split import held_out  # noqa: E402
+from dev_split import first_trials, held_out  # noqa: E402
 
 from stages.train import fit, predict_angles  # noqa: E402
 from swingctl.learn import family as fam  # noqa: E402
@@ -120,14 +120,6 @@ def train(dataset: str, pool: Path, pred: Path, variants: list[str], seeds: list
             )
 
 
-def _first_trials(objects: np.ndarray, trial_id: np.ndarray, t: int) -> np.ndarray:
-    keep = np.zeros(len(objects), bool)
-    for o in np.unique(objects):
-        rows = np.flatnonzero(objects == o)
-        keep[rows[np.argsort(trial_id[rows])[:t]]] = True
-    return keep
-
-
 def simulate(pred: Path, reps: int, ks: list[int], ns: list[int], ts: list[int], m: int) -> None:
     pool = np.load(pred / "pool.npz")
     objects, trial_id, width, truth = (pool[k] for k in ("objects", "trial_id", "width", "truth"))
@@ -143,7 +135,7 @@ def simulate(pred: Path, reps: int, ks: list[int], ns: list[int], ts: list[int],
     rng = np.random.default_rng(35)
     results = []
     for t, k in itertools.product(ts, ks):
-        keep_t = _first_trials(objects, trial_id, t)
+        keep_t = first_trials(objects, trial_id, t)
         floor = np.full(len(objects), np.nan)
         floor[keep_t] = metrics.noise_floor(objects, width, truth, np.flatnonzero(keep_t))[1]
         subsets = list(itertools.combinations(range(len(angles["none"])), k))

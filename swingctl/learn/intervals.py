@@ -4,7 +4,7 @@ claim draws from one.
 What varies between two runs of the experiment is mostly which objects are held out and how
 training fell, not the trials' noise: the trials of one object share its physics, so they are
 resampled together (a resample draws whole objects, with replacement), and where several
-training seeds exist each resample also draws which seed's run it reads. Every variant of one
+training seeds exist each resample also draws them (see below). Every variant of one
 split uses the same draws, so the difference of two variants is paired, object for object.
 
 With few objects a percentile bootstrap is too narrow: it treats the objects' spread as known
