@@ -322,7 +322,7 @@ def _angle_finding(r: Results, c: AngleClaim) -> dict[str, Any]:
     digits, unit = ("{:.2f}", "") if c.kind == "ratio" else ("{:+.1f}", " deg")
     evidence = _stated(c.statistic, est, c.line, digits, unit)
     if c.margin is not None:
-        evidence += f", equivalent within +-{c.margin:g}{unit}"
+        evidence += f"; equivalence margin +-{c.margin:g}{unit}"
     untrained = _untrained(r, c.text, c.rows, evidence, parts)
     if untrained is not None:
         return untrained
