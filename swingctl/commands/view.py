@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import typer
+from rich.markup import escape
 
 from swingctl.common import console
 from swingctl.common.errors import UserError
@@ -57,7 +58,8 @@ def view_command(
     paths = viewer.recordings_in(path) if path.is_dir() else [path]
     if path.is_dir() and not paths:
         path, trials = viewer.dataset_recording(path, save, level)
-        console.err.print(f"recording of {trials} trials written to {path}")
+        # unwrapped: a path split over two lines cannot be pasted
+        console.err.print(escape(f"recording of {trials} trials written to {path}"), soft_wrap=True)
         paths = [path]
         if save is not None:
             return
