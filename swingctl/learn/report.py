@@ -516,7 +516,9 @@ def _findings_lines(r: Results) -> list[str]:
     lines = ["", "## Findings", "", f"Resting on {findings_basis(r)['text']}.", ""]
     lines.append(
         "A claim **holds** (or **fails**) where its interval lies wholly on its side of the "
-        "line (or wholly beyond it), and is **unresolved at this size** where it straddles it."
+        "line (or wholly beyond it), is **equivalent** where it has a margin and the interval "
+        "lies within it, and is **unresolved at this size** otherwise. `reproduce` decides "
+        "them again with Holm's correction over the run's family of claims."
     )
     lines.append("")
     for f in findings(r):
