@@ -84,7 +84,7 @@ def from_finding(f: dict[str, Any]) -> Claim | None:
     one fails (the smallest p among those pointing so)."""
     if f["verdict"] == iv.NOT_TESTED:
         return None
-    idle = [why.split(" ", 1)[0] for why in f.get("untrained", "").split("; ") if why]
+    idle = f.get("idle", [])
     blocked = f"learned nothing: {', '.join(idle)}" if idle else ""
     tests = [_test(p) for p in f["parts"]]
     if not tests or any(t is None for t in tests):

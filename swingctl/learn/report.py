@@ -266,9 +266,15 @@ def _untrained(
     r: Results, text: str, rows: tuple[str, ...], evidence: str, parts: list[dict]
 ) -> dict | None:
     """The claim's finding where one of its rows learned nothing: unresolved, whatever its
-    parts' intervals say (they are kept as measured); else None."""
-    why = "; ".join(w for w in (learned_nothing(r, row) for row in rows) if w)
-    return _finding(text, iv.UNRESOLVED, evidence, why, parts) | {"untrained": why} if why else None
+    parts' intervals say (they are kept as measured), with those rows (`idle`); else None."""
+    idle = {row: w for row in rows if (w := learned_nothing(r, row))}
+    if not idle:
+        return None
+    why = "; ".join(idle.values())
+    return _finding(text, iv.UNRESOLVED, evidence, why, parts) | {
+        "untrained": why,
+        "idle": list(idle),
+    }
 
 
 def n_test_objects(r: Results, split: str) -> int:
