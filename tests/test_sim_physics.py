@@ -101,3 +101,36 @@ def test_a_changed_value_changes_the_physics(tmp_path, home):
         actual.append(data["actual_mu"])
     assert np.allclose(actual[1] / actual[0], 0.24 / 0.3)
     assert not np.allclose(finals[0], finals[1], equal_nan=True)
+
+
+def test_a_rig_s_widths_run_at_the_sim_s_clearance(tmp_path, home):
+    """A rig whose pads stand 30 mm wider on its handle: its recipe's widths (each the smoke
+    recipe's + 30 mm) with width_offset_mm = 30 run the same trials as the smoke recipe (the
+    same angles and fields, to rounding), and the widths it reports are the rig's."""
+    text = (
+        (RECIPES / "smoke.toml")
+        .read_text()
+        .replace("[shake]\n", "[shake]\nloosen_width_mm = 39.2\n")
+    )
+    text += "\n[grasp]\nwidth_mm = 35.0\n\n[swing]\nwidth_range_mm = [35.0, 39.7]\n"
+    rig_recipe = tmp_path / "rig.toml"
+    rig_recipe.write_text(text + physics_table(width_offset_mm=30.0))
+    outs = []
+    for name, recipe in (("sim", RECIPES / "smoke.toml"), ("rig", rig_recipe)):
+        out = tmp_path / name
+        res = run_cli(
+            ["collect", recipe, "--out", out, "--no-record", "--trials-per-object", "3"], home
+        )
+        assert res.returncode == 0, res.stderr
+        outs.append(out)
+    sim, rig_ = (dataset.load(o) for o in outs)
+    assert np.allclose(rig_["width_mm"], sim["width_mm"] + 30.0, atol=1e-9)
+    assert np.ptp(sim["final_angle_deg"]) > 20  # trials that differ, each reproduced
+    assert np.allclose(rig_["final_angle_deg"], sim["final_angle_deg"], atol=1e-3)
+    assert np.allclose(rig_.tilt, sim.tilt, atol=1e-6) and np.allclose(
+        rig_.shake, sim.shake, atol=1e-6
+    )
+    a, b = (dataset.read_swings(o)["swing_measured"] for o in outs)
+    for ma, mb in zip(a, b, strict=True):  # the measured pad width, in the rig's terms
+        assert np.allclose(mb[:, 2], ma[:, 2] + 0.030, atol=1e-7)
+        assert np.allclose(mb[:, :2], ma[:, :2], atol=1e-7)

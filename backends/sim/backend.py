@@ -103,6 +103,10 @@ class SimConfig:
     # same, so that every later draw of the trial and its motion stay bit-identical: a replay
     # that needs only the motion (`swingctl sysid`) skips the gel model's cost
     read_fields: bool = True
+    # the rig's pads against the sim's (the recipe's [sim.physics] width_offset_mm): a width
+    # asked for (grasp, trajectories, feedback) runs at width - offset, a width measured is
+    # reported + offset, so that a rig's recipe keeps the clearance it has on its own handle
+    width_offset_m: float = 0.0
 
     def specimen(self, spec: ObjectSpec) -> Specimen:
         """`spec` as this rig holds it."""
@@ -367,6 +371,13 @@ class SimBackend(Backend):
 
     def execute(self, traj: Trajectory, feedback: Feedback | None = None) -> SimTrajectoryResult:
         self._require_open("execute a trajectory")
+        off = self.config.width_offset_m
+        if off:
+            traj = replace(traj, gripper_width=traj.gripper_width - off)
+        return self._execute(traj, feedback)
+
+    def _execute(self, traj: Trajectory, feedback: Feedback | None = None) -> SimTrajectoryResult:
+        """`traj` with the sim's own widths; the result's widths are the rig's."""
         m, d = self._sim()
         m.opt.timestep = rig.COARSE_TIMESTEP if traj.quasi_static else rig.TIMESTEP
         nstep = max(1, round(1.0 / (traj.rate_hz * m.opt.timestep)))
@@ -409,7 +420,7 @@ class SimBackend(Backend):
             time_s=states[:, 0] - t0,
             wrist_z=qpos[:, self._q_wrist_z].copy(),
             wrist_angle=wrist_angle.copy(),
-            gripper_width=qpos[:, gel] + qpos[:, rigid],
+            gripper_width=qpos[:, gel] + qpos[:, rigid] + self.config.width_offset_m,
             object_angle=angles,
             tactile=tactile,
             in_hand=self.object_in_hand(),
@@ -476,7 +487,8 @@ class SimBackend(Backend):
             tail = feedback.observe(i, now, sensor.step(now, lambda: capture(i)))
             rest = run.ctrl[i + 1 :, 2:4]
             if tail is not None and len(rest):
-                rest[:] = hold_last(tail, len(rest))[:, None] / 2
+                width = hold_last(tail, len(rest)) - self.config.width_offset_m
+                rest[:] = width[:, None] / 2
 
         return after
 
@@ -529,10 +541,12 @@ class SimBackend(Backend):
 
     def grasp(self, width_m: float, force_n: float) -> SimTrajectoryResult:
         self._require_open("grasp")
-        return self.execute(self._ramp(width_m, force_n, 0.08, 0.12))
+        width = width_m - self.config.width_offset_m
+        return self._execute(self._ramp(width, force_n, 0.08, 0.12))
 
     def release(self) -> SimTrajectoryResult:
-        return self.execute(self._ramp(OPEN_WIDTH, 5.0, 0.05, 0.0))
+        self._require_open("release")
+        return self._execute(self._ramp(OPEN_WIDTH, 5.0, 0.05, 0.0))
 
     def reset(self) -> bool:
         """Open the gripper and let the object fall into the recycle box."""

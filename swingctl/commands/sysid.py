@@ -173,6 +173,12 @@ def _residual_table(before: Any, after: Any | None) -> None:
     for label, k in rows.items():
         t.add_row(label, cell(before, k), *([cell(after, k)] if after is not None else []))
     console.out.print(t)
+    if before.trials and before.dropped == before.trials:
+        console.out.print(
+            "every replay lost the object: a rig's widths run in the sim at width - "
+            "\\[sim.physics] width_offset_mm (its handle across the pads minus the sim's 10 mm; "
+            "docs/sysid.md)"
+        )
 
 
 def compare_command(

@@ -128,6 +128,14 @@ class PhysicsSettings(Settings):
     # before. Default 0 (the sim reads the object's pose); bounds: 0-100 ms, a USB camera's
     # exposure to delivery (docs/closed-loop.md measures the loop's tolerance over that range).
     angle_latency_s: float = Field(0.0, ge=0.0, le=0.1)
+    # The rig's pads against the sim's (mm): how much wider the rig's pads stand than the
+    # sim's at the same squeeze of a handle. A width the recipe asks for runs in the sim at
+    # width - offset, and a width the sim measures is reported + offset, so a rig's recipe
+    # (its widths are its gripper's) replays at the clearance it has on its own handle.
+    # Default 0: a sim recipe's widths are the sim's. On a rig: its handle's thickness across
+    # its pads (calipers) minus the sim's 10 mm. Bounds: the RX150's stock pads span 30-74 mm
+    # and the sim's 0-30 mm, so a handle between them sits -20 to 70 mm off.
+    width_offset_mm: float = Field(0.0, ge=-20.0, le=70.0)
 
     def is_default(self) -> bool:
         return self == PhysicsSettings()

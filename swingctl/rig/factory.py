@@ -73,6 +73,7 @@ def physics_config(p: PhysicsSettings, noise_scale: float = 1.0) -> dict[str, An
         },
         "gel_timeconst_s": p.gel_timeconst_s,
         "angle_latency_s": p.angle_latency_s,
+        "width_offset_m": p.width_offset_mm / 1000,
     }
 
 

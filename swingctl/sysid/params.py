@@ -12,13 +12,15 @@ from typing import Literal
 from swingctl.common.errors import UserError
 from swingctl.config.recipe import PhysicsSettings
 
-Where = Literal["mujoco", "gel", "signal"]
+Where = Literal["mujoco", "gel", "signal", "geometry"]
 
 
 @dataclass(frozen=True)
 class FitParam:
     name: str  # the [sim.physics] key
-    where: Where  # the MuJoCo model, the gel's marker model, or the measurement (a signal)
+    # the MuJoCo model, the gel's marker model, the measurement (a signal), or the rig's
+    # geometry against the sim's (what the backend does to a width)
+    where: Where
     scale: float  # a typical size: the optimiser's coordinate is value / scale
 
     @property
@@ -48,6 +50,7 @@ PARAMS: dict[str, FitParam] = {
     "gel_modulus_pa": FitParam("gel_modulus_pa", "gel", 1.5e5),
     "gel_lag_s": FitParam("gel_lag_s", "gel", 0.03),
     "angle_latency_s": FitParam("angle_latency_s", "signal", 0.01),
+    "width_offset_mm": FitParam("width_offset_mm", "geometry", 1.0),
 }
 # Not fitted by a least-squares replay: the trajectory errors are the spread of a distribution
 # (each trial draws its own), not a value a trajectory shows; a replay draws its own errors.

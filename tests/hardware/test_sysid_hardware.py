@@ -5,6 +5,7 @@ keeps its swing's series and goes through `compare` and a short `sysid` without 
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -40,9 +41,11 @@ def test_a_hardware_dataset_goes_through_compare_and_sysid(hw_rig, tmp_path):
     assert res.returncode == 0, res.stderr
     gap = json.loads(res.stdout)
     assert gap["trials"] == len(swung)
-    # recipes/hardware.toml's widths are the real gripper's (a 32 mm grasp, 35-39.7 mm swings):
-    # the sim's 10 mm handle in its 30 mm stroke cannot be grasped at them, and compare says so
-    assert gap["dropped"] == len(swung) and gap["final_mae_deg"] is None
+    # recipes/hardware.toml's widths are the real gripper's (a 32 mm grasp, 35-39.7 mm swings)
+    # and its [sim.physics] width_offset_mm (30: a 40 mm handle) runs them in the sim at the
+    # same clearance to its 10 mm handle: every replay grasps and keeps the object
+    assert gap["dropped"] == 0, gap
+    assert math.isfinite(gap["final_mae_deg"]) and math.isfinite(gap["angle_rmse_deg"]), gap
 
     fit = tmp_path / "fit"
     res = swingctl(
@@ -57,7 +60,9 @@ def test_a_hardware_dataset_goes_through_compare_and_sysid(hw_rig, tmp_path):
         "angle_latency_s",
         "gel_modulus_pa",
     ]
-    assert got["heldout_after"]["dropped"] == len(swung)
-    assert not any(p["identifiable"] for p in got["parameters"])  # nothing to identify from
+    assert got["heldout_after"]["dropped"] == 0, got["heldout_after"]
+    for p in got["parameters"]:  # a finite estimate, an interval only where identifiable
+        assert math.isfinite(p["estimate"]), p
+        assert p["identifiable"] <= (p["interval95"] is not None), p
     for name in ("fitted.toml", "report.md", "fit.json", "sysid.rrd"):
         assert (fit / name).is_file(), name
