@@ -20,6 +20,9 @@ HeldoutOpt = Annotated[
     str | None,
     typer.Option("--heldout", help="Objects held out, comma-separated (default: every third)"),
 ]
+WorkersOpt = Annotated[
+    int, typer.Option("--workers", min=1, max=64, help="Replay processes (one per core)")
+]
 SameSeedsOpt = Annotated[
     bool,
     typer.Option(
@@ -78,6 +81,7 @@ def sysid_command(
         int, typer.Option("--gel-trials", min=2, help="CMA-ES evaluations of the gel model")
     ] = 24,
     same_seeds: SameSeedsOpt = False,
+    workers: WorkersOpt = 2,
     resume: Annotated[
         bool, typer.Option("--resume", help="Continue an interrupted fit in --out")
     ] = False,
@@ -88,7 +92,7 @@ def sysid_command(
     intervals and an identifiability check; writes FIT/fitted.toml, FIT/report.md, FIT/fit.json
     and FIT/sysid.rrd (measured against simulated angle, per held-out trial)."""
     if no_fit:
-        compare_command(data, recipe, heldout, same_seeds, json)
+        compare_command(data, recipe, heldout, same_seeds, workers, json)
         return
     if out is None:
         raise UserError("sysid needs --out FIT (or --no-fit for the residuals alone)")
@@ -119,6 +123,7 @@ def sysid_command(
                 resume=resume,
                 on_eval=on_eval,
                 inputs=key,
+                workers=workers,
             )
         except KeyboardInterrupt:
             console.error_line(f"interrupted; `--resume` continues the fit in {out}")
@@ -186,6 +191,7 @@ def compare_command(
     recipe: RecipeOpt,
     heldout: HeldoutOpt = None,
     same_seeds: SameSeedsOpt = False,
+    workers: WorkersOpt = 2,
     json: JsonOpt = False,
 ) -> None:
     r"""The residuals of the dataset's trials replayed at the recipe's \[sim.physics], without
@@ -193,12 +199,14 @@ def compare_command(
     import numpy as np
 
     from swingctl.sysid.fit import residuals, split_objects
+    from swingctl.sysid.replay import Processes
 
     r, trials, _ = _inputs(data, recipe)
     if heldout is not None:
         _, held = split_objects(list(trials.object_id), _heldout(heldout))
         trials = trials.take(np.flatnonzero(np.isin(trials.object_id, held)))
-    res, _ = residuals(r, r.sim.physics, trials, same_seeds=same_seeds)
+    with Processes(workers) as processes:
+        res, _ = residuals(r, r.sim.physics, trials, same_seeds=same_seeds, processes=processes)
     if json:
         console.print_json(res.as_dict())
         return

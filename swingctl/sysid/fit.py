@@ -34,7 +34,7 @@ from swingctl.common.errors import UserError
 from swingctl.config.recipe import PhysicsSettings, Recipe
 from swingctl.data.schema import write_json
 from swingctl.sysid.params import FitParam
-from swingctl.sysid.replay import Cache, Replayed, Trials, physics_at, replay
+from swingctl.sysid.replay import Cache, Processes, Replayed, Trials, physics_at, replay
 
 # Residual weights (deg): what a replay's noise leaves on each, so that no channel drowns
 # another. The final angle's repeat spread is 5.5 deg (docs/physics.md), the angle along the
@@ -132,8 +132,9 @@ def residuals(
     *,
     fields: bool = True,
     same_seeds: bool = False,
+    processes: Processes | None = None,
 ) -> tuple[Residuals, Replayed]:
-    rep = replay(recipe, physics, trials, fields=fields, same_seeds=same_seeds)
+    rep = replay(recipe, physics, trials, fields=fields, same_seeds=same_seeds, processes=processes)
     err = rep.final_deg - trials.final_deg
     angle = np.concatenate([a - b for a, b in zip(rep.angle_deg, trials.angle_deg, strict=True)])
     tactile = None
@@ -406,8 +407,29 @@ def fit(
     resume: bool = False,
     on_eval: EvalHook | None = None,
     inputs: dict[str, Any] | None = None,
+    workers: int = 1,
 ) -> FitResult:
-    """Fit `params` to `trials` from the recipe's [sim.physics]; journal into `out`/.sysid."""
+    """Fit `params` to `trials` from the recipe's [sim.physics]; journal into `out`/.sysid;
+    each replay on `workers` processes."""
+    with Processes(workers) as processes:
+        return _fit(recipe, trials, params, out, heldout, max_iters, gel_trials, same_seeds,
+                    resume, on_eval, inputs, processes)  # fmt: skip
+
+
+def _fit(
+    recipe: Recipe,
+    trials: Trials,
+    params: list[FitParam],
+    out: Path,
+    heldout: list[str] | None,
+    max_iters: int,
+    gel_trials: int,
+    same_seeds: bool,
+    resume: bool,
+    on_eval: EvalHook | None,
+    inputs: dict[str, Any] | None,
+    processes: Processes,
+) -> FitResult:
     sysid = _mujoco("sysid")
     start = recipe.sim.physics
     train_objs, held_objs = split_objects(list(trials.object_id), heldout)
@@ -453,7 +475,12 @@ def fit(
             rs = []
             for k in range(cols.shape[1]):
                 rep = replay(
-                    recipe, physics_of(cols[:, k]), train, same_seeds=same_seeds, cache=cache
+                    recipe,
+                    physics_of(cols[:, k]),
+                    train,
+                    same_seeds=same_seeds,
+                    cache=cache,
+                    processes=processes,
                 )
                 rs.append(motion_residual(rep, train))
                 counts["mujoco"] += 1
@@ -530,7 +557,7 @@ def fit(
     elif gel:
         estimates.update(
             _fit_gel(recipe, start, values, gel, train, gel_trials, same_seeds, journal, counts,
-                     on_eval, ident)
+                     on_eval, ident, processes)
         )  # fmt: skip
         for p in gel:
             values[p.name] = estimates[p.name].value
@@ -545,8 +572,8 @@ def fit(
     # --- held-out residuals, before and after ------------------------------------------------
     t0 = time.perf_counter()
     fitted = physics_at(start, values)
-    before, rep_before = residuals(recipe, start, held, same_seeds=same_seeds)
-    after, rep_after = residuals(recipe, fitted, held, same_seeds=same_seeds)
+    before, rep_before = residuals(recipe, start, held, same_seeds=same_seeds, processes=processes)
+    after, rep_after = residuals(recipe, fitted, held, same_seeds=same_seeds, processes=processes)
     counts["heldout"] = 2
     seconds["heldout"] = time.perf_counter() - t0
     return FitResult(
@@ -576,6 +603,7 @@ def _fit_gel(
     counts: dict[str, int],
     on_eval: EvalHook | None,
     ident: dict[str, Identifiability],
+    processes: Processes,
 ) -> dict[str, Estimate]:
     import optuna
 
@@ -590,7 +618,13 @@ def _fit_gel(
 
     def gel_residual(col: np.ndarray) -> np.ndarray:
         rep = replay(
-            recipe, physics_of(col), train, fields=True, motion=False, same_seeds=same_seeds
+            recipe,
+            physics_of(col),
+            train,
+            fields=True,
+            motion=False,
+            same_seeds=same_seeds,
+            processes=processes,
         )
         counts["gel"] += 1
         if on_eval is not None:

@@ -11,8 +11,12 @@ reproduces it bit for bit at its own physics (the check that a replay is faithfu
 from __future__ import annotations
 
 import hashlib
+import multiprocessing as mp
+import signal
 from dataclasses import dataclass, replace
+from multiprocessing.pool import Pool
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -168,6 +172,41 @@ def _observe(raw: _Raw, trials: Trials, latency_s: float) -> Replayed:
 Cache = dict[str, _Raw]
 
 
+class Processes:
+    """The replay's worker processes, started at the first replay that can use them and kept
+    for the fit (spawn, not fork: the parent may hold Rerun's threads). A replay splits its
+    trials into one contiguous chunk per worker; each trial's draws are its own seed's, so the
+    result is the same as one process's. Ctrl-C reaches the parent alone (the workers ignore
+    it), which terminates them."""
+
+    def __init__(self, workers: int = 1) -> None:
+        self.workers = workers
+        self._pool: Pool | None = None
+
+    def map(self, jobs: list[_Job]) -> list[_Raw]:
+        if self.workers <= 1 or len(jobs) <= 1:
+            return [_run(job) for job in jobs]
+        if self._pool is None:
+            self._pool = mp.get_context("spawn").Pool(self.workers, initializer=_ignore_sigint)
+        return self._pool.map(_run, jobs)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+    def __enter__(self) -> Processes:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def replay(
     recipe: Recipe,
     physics: PhysicsSettings,
@@ -177,6 +216,7 @@ def replay(
     motion: bool = True,
     same_seeds: bool = False,
     cache: Cache | None = None,
+    processes: Processes | None = None,
 ) -> Replayed:
     """Every trial of `trials` under `physics`: the motion (grasp to swing) and, with
     `fields`, the tactile fields (`motion` False: the exploration alone). The sim runs with
@@ -188,32 +228,67 @@ def replay(
     key = f"{fields}:{motion}:{same_seeds}:{sim_physics.model_dump_json()}"
     raw = None if cache is None else cache.get(key)
     if raw is None:
-        raw = _simulate(recipe, sim_physics, trials, fields, motion, same_seeds)
+        job = _Job(recipe, sim_physics, [], [], [], fields, motion, same_seeds)
+        raw = _simulate(job, trials, processes or Processes())
         if cache is not None:
             cache.clear()  # the last point only: a Jacobian's latency column reuses its base
             cache[key] = raw
     return _observe(raw, trials, latency)
 
 
-def _simulate(
-    recipe: Recipe,
-    physics: PhysicsSettings,
-    trials: Trials,
-    fields: bool,
-    motion: bool,
-    same_seeds: bool,
-) -> _Raw:
-    r = with_physics(recipe, physics)
-    config = replace(sim_config(r), read_fields=fields)
+def _simulate(job: _Job, trials: Trials, processes: Processes) -> _Raw:
+    """`trials` replayed as `job` says, in one contiguous chunk per worker, merged in order."""
+    n = max(1, min(processes.workers, len(trials)))
+    jobs = [
+        replace(
+            job,
+            object_id=[str(o) for o in trials.object_id[part]],
+            seed=[int(x) for x in trials.seed[part]],
+            width_mm=[float(w) for w in trials.width_mm[part]],
+        )
+        for part in np.array_split(np.arange(len(trials)), n)
+    ]
+    parts = processes.map(jobs)
+
+    def stacked(arrays: list[np.ndarray | None]) -> np.ndarray | None:
+        present = [a for a in arrays if a is not None]
+        return np.concatenate(present) if present else None
+
+    return _Raw(
+        time_s=[x for p in parts for x in p.time_s],
+        angle_deg=[x for p in parts for x in p.angle_deg],
+        wrist_deg=[x for p in parts for x in p.wrist_deg],
+        held=[x for p in parts for x in p.held],
+        tilt=stacked([p.tilt for p in parts]),
+        shake=stacked([p.shake for p in parts]),
+    )
+
+
+@dataclass
+class _Job:
+    """What a worker replays: trials by object, seed and width, under one physics."""
+
+    recipe: Recipe
+    physics: PhysicsSettings
+    object_id: list[str]
+    seed: list[int]
+    width_mm: list[float]
+    fields: bool
+    motion: bool
+    same_seeds: bool
+
+
+def _run(job: _Job) -> _Raw:
+    r = with_physics(job.recipe, job.physics)
+    config = replace(sim_config(r), read_fields=job.fields)
     raw = _Raw([], [], [], [], None, None)
     tilts, shakes = [], []
-    only = MOTION if motion else EXPLORATION
+    only = MOTION if job.motion else EXPLORATION
     with SimBackend(config) as backend:
-        for i in range(len(trials)):
-            seed = int(trials.seed[i]) if same_seeds else replay_seed(int(trials.seed[i]))
-            spec = r.object(str(trials.object_id[i]))
-            rec = trial.run(backend, r, spec, seed, float(trials.width_mm[i]), only=only)
-            if fields:
+        for oid, trial_seed, width in zip(job.object_id, job.seed, job.width_mm, strict=True):
+            seed = trial_seed if job.same_seeds else replay_seed(trial_seed)
+            rec = trial.run(backend, r, r.object(oid), seed, width, only=only)
+            if job.fields:
                 tilts.append(rec.exploration.tilt)
                 shakes.append(rec.exploration.shake)
             sw = rec.stages.get("swing")
