@@ -3,8 +3,7 @@
     python benchmarks/sysid_recovery.py [--draws 5] [--trials 8] [--params foam_mu,tape_mu,...]
 
 Each draw: [sim.physics] values drawn at random (seeded by the draw's number: each material's
-friction 8-20 % off its default either way, the angle camera 5-30 ms late, the pads' width
-offset up to 1.5 mm either way, and any other
+friction 8-20 % off its default either way, the angle camera 5-30 ms late, and any other
 --params key uniformly within +-25 % of its default, inside its bounds), `swingctl collect`
 of the smoke recipe's objects with them (--trials per object), `swingctl sysid` from the
 defaults with the tape 7.3 g object held out, and `swingctl compare` at the true values (the
@@ -44,8 +43,6 @@ def draw(seed: int, names: list[str]) -> dict[str, float]:
             v = getattr(d, n) * (1 + rng.choice([-1, 1]) * rng.uniform(0.08, 0.20))
         elif n == "angle_latency_s":
             v = rng.uniform(0.005, 0.03)
-        elif n == "width_offset_mm":  # calipers on the rig's handle: off by up to 1.5 mm
-            v = rng.uniform(-1.5, 1.5)
         else:
             v = getattr(d, n) * rng.uniform(0.75, 1.25)
         out[n] = round(float(min(max(v, lo), hi)), 6)

@@ -47,6 +47,8 @@ def test_bad_input_is_one_line(tiny_dataset, tmp_path, home):
         (["sysid", root, "--recipe", RECIPES / "smoke.toml", "--out", tmp_path / "f",
           "--params", "foam_mu,rate_error_sd"], "noise spread"),
         (["sysid", root, "--recipe", RECIPES / "smoke.toml", "--out", tmp_path / "f",
+          "--params", "width_offset_mm"], "measured on the rig"),
+        (["sysid", root, "--recipe", RECIPES / "smoke.toml", "--out", tmp_path / "f",
           "--heldout", "nope"], "does not hold"),
         (["compare", tmp_path, "--recipe", RECIPES / "smoke.toml"], "not a swingctl dataset"),
     ]  # fmt: skip

@@ -12,15 +12,13 @@ from typing import Literal
 from swingctl.common.errors import UserError
 from swingctl.config.recipe import PhysicsSettings
 
-Where = Literal["mujoco", "gel", "signal", "geometry"]
+Where = Literal["mujoco", "gel", "signal"]
 
 
 @dataclass(frozen=True)
 class FitParam:
     name: str  # the [sim.physics] key
-    # the MuJoCo model, the gel's marker model, the measurement (a signal), or the rig's
-    # geometry against the sim's (what the backend does to a width)
-    where: Where
+    where: Where  # the MuJoCo model, the gel's marker model, or the measurement (a signal)
     scale: float  # a typical size: the optimiser's coordinate is value / scale
 
     @property
@@ -50,7 +48,6 @@ PARAMS: dict[str, FitParam] = {
     "gel_modulus_pa": FitParam("gel_modulus_pa", "gel", 1.5e5),
     "gel_lag_s": FitParam("gel_lag_s", "gel", 0.03),
     "angle_latency_s": FitParam("angle_latency_s", "signal", 0.01),
-    "width_offset_mm": FitParam("width_offset_mm", "geometry", 1.0),
 }
 # Not fitted by a least-squares replay: the trajectory errors are the spread of a distribution
 # (each trial draws its own), not a value a trajectory shows; a replay draws its own errors.
@@ -61,6 +58,9 @@ NOT_FITTED = (
     "servo_wander_sd_deg",
     "servo_wander_s",
 )
+# Measured on the rig, not fitted: the pads' width offset (calipers on the handle). A fit of it
+# from 1.2 mm off stayed at its start, and 1.5 mm off dropped a whole object (docs/sysid.md).
+MEASURED = ("width_offset_mm",)
 
 
 # Materials whose friction the motion does not pin down: near its default the foam's swing
@@ -88,6 +88,8 @@ def parse(names: str | None, materials: list[str]) -> list[FitParam]:
     for n in chosen:
         if n in NOT_FITTED:
             raise UserError(f"--params: {n} is a noise spread, which sysid does not fit")
+        if n in MEASURED:
+            raise UserError(f"--params: {n} is measured on the rig (docs/sysid.md), not fitted")
         if n not in PARAMS:
             raise UserError(f"--params: unknown parameter {n!r} (known: {', '.join(PARAMS)})")
         out.append(PARAMS[n])
