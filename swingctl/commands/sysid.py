@@ -99,12 +99,13 @@ def sysid_command(
     from swingctl.sysid import params as fit_params
     from swingctl.sysid import report
     from swingctl.sysid.fit import fit
+    from swingctl.sysid.replay import Processes
 
     if out.exists() and any(out.iterdir()) and not resume:
         raise UserError(f"{out}: exists and is not empty; --resume continues a fit there")
     r, trials, key = _inputs(data, recipe)
     chosen = fit_params.parse(params, sorted(set(trials.material)))
-    with console.progress(not json) as bar:
+    with console.progress(not json) as bar, Processes(workers) as processes:
         task = bar.add_task("replays", total=None)
 
         def on_eval(stage: str, n: int) -> None:
@@ -123,7 +124,7 @@ def sysid_command(
                 resume=resume,
                 on_eval=on_eval,
                 inputs=key,
-                workers=workers,
+                processes=processes,
             )
         except KeyboardInterrupt:
             console.error_line(f"interrupted; `--resume` continues the fit in {out}")

@@ -407,29 +407,11 @@ def fit(
     resume: bool = False,
     on_eval: EvalHook | None = None,
     inputs: dict[str, Any] | None = None,
-    workers: int = 1,
+    processes: Processes | None = None,
 ) -> FitResult:
     """Fit `params` to `trials` from the recipe's [sim.physics]; journal into `out`/.sysid;
-    each replay on `workers` processes."""
-    with Processes(workers) as processes:
-        return _fit(recipe, trials, params, out, heldout, max_iters, gel_trials, same_seeds,
-                    resume, on_eval, inputs, processes)  # fmt: skip
-
-
-def _fit(
-    recipe: Recipe,
-    trials: Trials,
-    params: list[FitParam],
-    out: Path,
-    heldout: list[str] | None,
-    max_iters: int,
-    gel_trials: int,
-    same_seeds: bool,
-    resume: bool,
-    on_eval: EvalHook | None,
-    inputs: dict[str, Any] | None,
-    processes: Processes,
-) -> FitResult:
+    each replay on `processes` (None: this one)."""
+    processes = processes or Processes()
     sysid = _mujoco("sysid")
     start = recipe.sim.physics
     train_objs, held_objs = split_objects(list(trials.object_id), heldout)

@@ -228,23 +228,36 @@ def replay(
     key = f"{fields}:{motion}:{same_seeds}:{sim_physics.model_dump_json()}"
     raw = None if cache is None else cache.get(key)
     if raw is None:
-        job = _Job(recipe, sim_physics, [], [], [], fields, motion, same_seeds)
-        raw = _simulate(job, trials, processes or Processes())
+        raw = _simulate(
+            recipe, sim_physics, trials, fields, motion, same_seeds, processes or Processes()
+        )
         if cache is not None:
             cache.clear()  # the last point only: a Jacobian's latency column reuses its base
             cache[key] = raw
     return _observe(raw, trials, latency)
 
 
-def _simulate(job: _Job, trials: Trials, processes: Processes) -> _Raw:
-    """`trials` replayed as `job` says, in one contiguous chunk per worker, merged in order."""
+def _simulate(
+    recipe: Recipe,
+    physics: PhysicsSettings,
+    trials: Trials,
+    fields: bool,
+    motion: bool,
+    same_seeds: bool,
+    processes: Processes,
+) -> _Raw:
+    """`trials` replayed in one contiguous chunk per worker, merged in order."""
     n = max(1, min(processes.workers, len(trials)))
     jobs = [
-        replace(
-            job,
-            object_id=[str(o) for o in trials.object_id[part]],
-            seed=[int(x) for x in trials.seed[part]],
-            width_mm=[float(w) for w in trials.width_mm[part]],
+        _Job(
+            recipe,
+            physics,
+            [str(o) for o in trials.object_id[part]],
+            [int(x) for x in trials.seed[part]],
+            [float(w) for w in trials.width_mm[part]],
+            fields,
+            motion,
+            same_seeds,
         )
         for part in np.array_split(np.arange(len(trials)), n)
     ]
