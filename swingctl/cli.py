@@ -86,6 +86,19 @@ def usage_error_line(exc: UsageError) -> str:
     return f"{message} (see '{where} --help')"
 
 
+def _caused_by_ctrl_c(exc: BaseException) -> bool:
+    """Ctrl-C inside a compiled callback comes out wrapped: numba's cache loader, interrupted,
+    raises SystemError from the KeyboardInterrupt (the sim's gel contact on its first call)."""
+    seen: set[int] = set()
+    cause = exc.__cause__ or exc.__context__
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return True
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return False
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     _mount_hw(argv)
@@ -117,6 +130,9 @@ def main(argv: list[str] | None = None) -> None:
         error_line(str(exc))
         sys.exit(2)
     except BaseException as exc:
+        if _caused_by_ctrl_c(exc):
+            error_line("interrupted")
+            sys.exit(130)
         # SIGTERM or SIGHUP while the arm was driven (the hardware backend's StopSignal): it
         # has parked; the exit code is the shell's for that signal
         signum = getattr(exc, "signum", None)

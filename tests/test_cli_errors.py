@@ -103,3 +103,26 @@ def test_no_help_text_is_eaten_as_markup() -> None:
 
     walk(get_command(app), "swingctl")
     _mount_hw([])
+
+
+def test_ctrl_c_inside_a_compiled_callback_is_an_interrupt(monkeypatch, capsys) -> None:
+    """Ctrl-C while numba loads the gel contact's cached solve comes out as a SystemError
+    raised from the KeyboardInterrupt (seen in CI, mid `eval-swing`): it exits as Ctrl-C
+    does, 130 and one line, not a traceback."""
+    from backends.sim import contact
+    from swingctl import cli
+
+    def interrupted(*args: object) -> None:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError(
+                "CPUDispatcher(_solve) returned a result with an exception set"
+            ) from exc
+
+    monkeypatch.setattr(contact, "_solve", interrupted)
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["stage", "tilt", "--recipe", str(SMOKE), "--no-record", "--json"])
+    assert stop.value.code == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["swingctl: error: interrupted"], err
