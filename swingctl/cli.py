@@ -89,14 +89,21 @@ def usage_error_line(exc: UsageError) -> str:
 def _caused_by_ctrl_c(exc: BaseException) -> bool:
     """Ctrl-C inside a compiled callback comes out wrapped: numba's cache loader, interrupted,
     raises SystemError from the KeyboardInterrupt (the sim's gel contact on its first call)."""
+    if isinstance(exc, SystemExit):  # a command's own exit, Ctrl-C's included, stands
+        return False
     seen: set[int] = set()
-    cause = exc.__cause__ or exc.__context__
+    cause = _cause(exc)
     while cause is not None and id(cause) not in seen:
         if isinstance(cause, KeyboardInterrupt):
             return True
         seen.add(id(cause))
-        cause = cause.__cause__ or cause.__context__
+        cause = _cause(cause)
     return False
+
+
+def _cause(exc: BaseException) -> BaseException | None:
+    """What `exc` was raised from, or during (unless `raise ... from None` hid it)."""
+    return exc.__cause__ or (None if exc.__suppress_context__ else exc.__context__)
 
 
 def main(argv: list[str] | None = None) -> None:
